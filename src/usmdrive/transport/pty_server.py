@@ -66,6 +66,7 @@ class ServerStats:
 
 _WAKE = "wake"
 _PORT = "port"
+_COMPANION = "companion"
 
 
 class PtyServer:
@@ -128,6 +129,7 @@ class PtyServer:
             raise
         self._closed = False
         self._interest = selectors.EVENT_READ
+        self._companions: list[PtyServer] = []
         try:
             os.set_blocking(self._wake_r, False)
             os.set_blocking(self._wake_w, False)
@@ -175,6 +177,41 @@ class PtyServer:
         with contextlib.suppress(BlockingIOError):
             os.write(self._wake_w, b"\0")
 
+    def send(self, data: bytes) -> None:
+        """Queue bytes for the host that no host bytes asked for (unsolicited traffic).
+
+        For handlers and ticks that talk first — a CAN adapter's received frames, say.
+        Call it from the loop's own thread (the handler, the tick, or an engine
+        observer run inside the tick): the queue is not locked.
+        """
+        if self._closed:
+            raise TransportError("server is closed")
+        if not data:
+            return
+        self._output.push(bytes(data))
+        self._write_host()
+        # Whatever did not fit waits for writability, which this loop's (or its
+        # host loop's) select must now watch for.
+        self._update_interest(time.monotonic())
+
+    def add_companion(self, companion: PtyServer) -> None:
+        """Serve another server's port from this loop, on this thread.
+
+        The companion's selector is itself a pollable descriptor (epoll/kqueue), so
+        this loop wakes when the companion's port is readable, or writable with
+        output queued, and then runs one non-blocking :meth:`poll` of it. A
+        companion's own tick and baud pacing are not served (a control port or a
+        CAN adapter needs neither); its :meth:`send` works from this thread. The
+        companion stays owned by its creator, who closes it.
+        """
+        if self._closed or companion._closed:
+            raise TransportError("server is closed")
+        if companion is self or companion in self._companions:
+            raise ValueError("companion already served")
+        self._selector.register(companion._selector.fileno(), selectors.EVENT_READ,
+                                (_COMPANION, companion))
+        self._companions.append(companion)
+
     def run(self) -> None:
         """Serve until :meth:`stop` is called (returns at once if it already was)."""
         while not self._stop_requested:
@@ -194,6 +231,11 @@ class PtyServer:
             if key.data == _WAKE:
                 self._drain_wake()
                 continue
+            if isinstance(key.data, tuple):
+                companion: PtyServer = key.data[1]
+                if not companion._closed:
+                    companion.poll(0.0)
+                continue
             if mask & selectors.EVENT_READ:
                 self._read_host()
             if mask & selectors.EVENT_WRITE:
@@ -210,6 +252,7 @@ class PtyServer:
         self._closed = True
         with contextlib.suppress(TransportError):
             self._write_host()  # best effort: whatever fits without blocking
+        self._companions.clear()
         self._selector.close()
         os.close(self._wake_r)
         os.close(self._wake_w)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Sequence
 from typing import TextIO
 
 from usmdrive.transport.pty_port import PtyPort
@@ -13,7 +14,8 @@ from usmdrive.transport.signals import install_signal_handlers
 
 def serve_pty(handler: Handler, *, tick: Tick | None = None,
               link: str | os.PathLike[str] | None = None, baud_timing: bool = False,
-              mode: int = 0o600, announce: TextIO | None = None) -> ServerStats:
+              mode: int = 0o600, announce: TextIO | None = None,
+              companions: Sequence[tuple[PtyServer, bool]] = ()) -> ServerStats:
     """Open a pty, print its path, serve ``handler`` until SIGINT/SIGTERM, clean up.
 
     Parameters
@@ -31,6 +33,11 @@ def serve_pty(handler: Handler, *, tick: Tick | None = None,
     announce : text stream, optional
         Where the port path goes, alone on one line, flushed at once (stdout by
         default, so a script can read it).
+    companions : sequence of (PtyServer, bool)
+        Further ports served from the same loop (a fault-injection control port, a CAN
+        adapter), each with whether its path is announced: announced paths follow the
+        main port's, one per line, in this order. The caller keeps ownership and
+        closes them after this returns.
 
     Returns
     -------
@@ -45,9 +52,14 @@ def serve_pty(handler: Handler, *, tick: Tick | None = None,
         port.close()
         raise
     with server:
+        for companion, _ in companions:
+            server.add_companion(companion)
         restore = install_signal_handlers(server)
         try:
             out.write(f"{port.path}\n")
+            for companion, announced in companions:
+                if announced:
+                    out.write(f"{companion.port.path}\n")
             out.flush()
             server.run()
         finally:
