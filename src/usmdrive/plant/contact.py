@@ -109,12 +109,17 @@ def contact_half_angle(y: float, guess: float | None = None) -> float:
         else:
             lo = a
         slope = a * math.sin(a)
-        step = f / slope if slope > 1e-12 else 0.0
-        nxt = a - step
+        if slope > 1e-12:
+            step = f / slope
+            # Converged: tested before the bracket, since at the root the step rounds to
+            # nothing and a = hi (or lo) would otherwise send it off to bisect.
+            if abs(step) < 1e-13:
+                return a - step
+            nxt = a - step
+        else:
+            nxt = a
         if not lo < nxt < hi:
             nxt = 0.5 * (lo + hi)
-        if abs(nxt - a) < 1e-13:
-            return nxt
         a = nxt
     return a
 

@@ -38,6 +38,8 @@ RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 #: amplitude below which the adaptive step judges amplitude changes absolutely, m (the
 #: modes are advanced exactly, so small vibrations need no fine steps of their own)
 AMPLITUDE_FLOOR_M = 1e-7
+#: largest factor by which one adaptive step may exceed the last
+GROW = 2.0
 #: longest adaptive step while the rotor is held at standstill, s
 HELD_STEP_S = 1e-3
 
@@ -182,7 +184,7 @@ class Motor:
         self._h = self.min_step
         self._last_drive: Drive | None = None
         #: (state, drive frequency, c_s, c_r) left by the last step for the next one
-        self._damping: tuple[np.ndarray, float, float, float] | None = None
+        self._damping: tuple[bytes, float, float, float] | None = None
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
@@ -307,7 +309,7 @@ class Motor:
         angle = float(x[Ix.ANGLE])
         omega = drive.omega
         cached = self._damping
-        if cached is not None and cached[1] == omega and np.array_equal(cached[0], x):
+        if cached is not None and cached[1] == omega and cached[0] == x.tobytes():
             # The contact at the end of the last step (at its new amplitudes) serves as
             # this step's damping: one contact evaluation per step instead of two.
             c_s, c_r = cached[2], cached[3]
@@ -341,7 +343,7 @@ class Motor:
         # contact power at the new rotor speed, to first order
         power = st.power_w + st.dpower_dv * r * (w_new - omega_rotor)
         c_s, c_r = self._damping_of(q_new, w_end, power, omega, st.dither_power_w)
-        self._damping = (x.copy(), omega, c_s, c_r)
+        self._damping = (x.tobytes(), omega, c_s, c_r)
 
     def _rotor_update(self, h: float, q: tuple[complex, complex, complex, complex],
                       angle: float, omega_rotor: float, omega: float, load_torque: float):
@@ -406,12 +408,12 @@ class Motor:
         h = self._h if drive == self._last_drive else self.min_step
         self._last_drive = end
         x = self.x
+        d1 = drive
         while t < duration - 1e-15:
             h = min(h, duration - t)
-            f0 = t / duration
-            f1 = (t + h) / duration
-            d0 = _lerp(drive, end, f0) if drive_end is not None else drive
-            d1 = _lerp(drive, end, f1) if drive_end is not None else drive
+            # each step starts where the last one ended
+            d0 = d1
+            d1 = _lerp(drive, end, (t + h) / duration) if drive_end is not None else drive
             w0 = x[Ix.OMEGA]
             a0 = abs(x[0]) + abs(x[1]) + abs(x[4]) + abs(x[5])
             self.step(h, d0, d1)
@@ -422,9 +424,9 @@ class Motor:
                 abs(abs(x[0]) + abs(x[1]) + abs(x[4]) + abs(x[5]) - a0) / (a0 + AMPLITUDE_FLOOR_M),
             )
             if change < 1e-12:
-                grow = 2.0
+                grow = GROW
             else:
-                grow = min(2.0, max(0.5, (self.step_tolerance / change) ** 0.5))
+                grow = min(GROW, max(0.5, (self.step_tolerance / change) ** 0.5))
             h = min(self.max_step, max(self.min_step, h * grow))
             if x[Ix.OMEGA] == 0.0:
                 # Held at standstill nothing changes until the drive breaks the rotor

@@ -114,6 +114,94 @@ def sinusoid(current: complex) -> CurrentWave:
     return lambda theta: (current * np.exp(1j * theta)).real
 
 
+@dataclass(frozen=True)
+class BridgeLayout:
+    """What a bridge's spectrum needs that does not depend on its current.
+
+    The pieces of one period (whole segments where no leg is dead, single clock ticks
+    where one is), each with its source level and bus sign for either current sign, and
+    their Fourier weights. Built once per register set and bus voltage; a spectrum is
+    then the current's signs at the dead ticks and two dot products.
+
+    Attributes
+    ----------
+    orders : ndarray of int
+        Harmonic orders k.
+    weight : ndarray of complex, shape (pieces, orders)
+        ``(2/T) ∫ e^{-j k θ} dθ`` over each piece.
+    source_pos, source_neg : ndarray of float
+        Each piece's bridge level with the current positive / negative, V.
+    bus_pos, bus_neg : ndarray of float
+        Each piece's bus connection sign with the current positive / negative.
+    dead_pieces : ndarray of int
+        Indices of the pieces whose topology follows the current sign.
+    dead_theta : ndarray of float
+        Drive phase at the start of each of those pieces, rad.
+    """
+
+    orders: np.ndarray
+    weight: np.ndarray
+    source_pos: np.ndarray
+    source_neg: np.ndarray
+    bus_pos: np.ndarray
+    bus_neg: np.ndarray
+    dead_pieces: np.ndarray
+    dead_theta: np.ndarray
+
+    @classmethod
+    def build(cls, channel: ChannelRegisters, regs: PwmRegisters, bridge: BridgeParams,
+              bus_v: float, orders: Sequence[int] = (1,)) -> BridgeLayout:
+        """Layout of one bridge for its registers, the bus voltage (V) and harmonic orders."""
+        n = regs.period_counts
+        ks = np.asarray(orders, dtype=int)
+        # Plain lists while walking the segments: a few dozen pieces with long dead runs,
+        # where per-segment numpy calls would cost more than the arithmetic.
+        start: list[int] = []
+        length: list[int] = []
+        source_pos: list[float] = []
+        source_neg: list[float] = []
+        bus_pos: list[float] = []
+        bus_neg: list[float] = []
+        dead: list[int] = []
+        for seg in bridge_segments(channel, regs):
+            pos = topology(seg, True, bus_v, bridge.diode_drop_v)
+            if has_dead_leg(seg):
+                neg = topology(seg, False, bus_v, bridge.diode_drop_v)
+                pieces = seg.length
+                dead.extend(range(len(start), len(start) + pieces))
+                start.extend(range(seg.start, seg.start + pieces))
+                length.extend([1] * pieces)
+            else:
+                neg = pos
+                pieces = 1
+                start.append(seg.start)
+                length.append(seg.length)
+            source_pos.extend([pos.source_v] * pieces)
+            source_neg.extend([neg.source_v] * pieces)
+            bus_pos.extend([float(pos.bus_sign)] * pieces)
+            bus_neg.extend([float(neg.bus_sign)] * pieces)
+        a = (2.0 * np.pi / n) * np.array(start, float)
+        b = a + (2.0 * np.pi / n) * np.array(length, float)
+        weight = (np.exp(-1j * np.outer(a, ks)) - np.exp(-1j * np.outer(b, ks))) / (1j * np.pi * ks)
+        dead_pieces = np.array(dead, int)
+        return cls(ks, weight, np.array(source_pos), np.array(source_neg), np.array(bus_pos),
+                   np.array(bus_neg), dead_pieces, a[dead_pieces])
+
+    def spectrum(self, current_at: CurrentWave) -> BridgeSpectrum:
+        """The spectrum with the dead ticks' diodes set by ``current_at(theta)`` (A)."""
+        source = self.source_pos
+        bus = self.bus_pos
+        if len(self.dead_pieces):
+            negative = self.dead_pieces[current_at(self.dead_theta) < 0.0]
+            if len(negative):
+                source = source.copy()
+                bus = bus.copy()
+                source[negative] = self.source_neg[negative]
+                bus[negative] = self.bus_neg[negative]
+        volts = source @ self.weight
+        return BridgeSpectrum(self.orders, volts, complex(bus @ self.weight[:, 0]))
+
+
 def bridge_spectrum(channel: ChannelRegisters, regs: PwmRegisters, bridge: BridgeParams,
                     bus_v: float, current_at: CurrentWave,
                     orders: Sequence[int] = (1,)) -> BridgeSpectrum:
@@ -121,7 +209,8 @@ def bridge_spectrum(channel: ChannelRegisters, regs: PwmRegisters, bridge: Bridg
 
     The current decides the diodes in each dead segment clock tick by clock tick (as the
     switch-exact chain does), so the dead-time loss (or gain) of volt-seconds follows the
-    load's power factor and the current's ripple.
+    load's power factor and the current's ripple. (A caller that asks for many currents
+    on one register set keeps the :class:`BridgeLayout` instead.)
 
     Parameters
     ----------
@@ -136,31 +225,4 @@ def bridge_spectrum(channel: ChannelRegisters, regs: PwmRegisters, bridge: Bridg
     orders : sequence of int
         Harmonic orders wanted; the first must be 1.
     """
-    n = regs.period_counts
-    ks = np.asarray(orders, dtype=int)
-    starts: list[np.ndarray] = []
-    lengths: list[np.ndarray] = []
-    source: list[np.ndarray] = []
-    bus_sign: list[np.ndarray] = []
-    for seg in bridge_segments(channel, regs):
-        pos = topology(seg, True, bus_v, bridge.diode_drop_v)
-        if has_dead_leg(seg):
-            neg = topology(seg, False, bus_v, bridge.diode_drop_v)
-            ticks = seg.start + np.arange(seg.length)
-            positive = current_at(2.0 * np.pi * ticks / n) >= 0.0
-            starts.append(ticks)
-            lengths.append(np.ones(seg.length))
-            source.append(np.where(positive, pos.source_v, neg.source_v))
-            bus_sign.append(np.where(positive, pos.bus_sign, neg.bus_sign))
-        else:
-            starts.append(np.array([seg.start]))
-            lengths.append(np.array([seg.length]))
-            source.append(np.array([pos.source_v]))
-            bus_sign.append(np.array([pos.bus_sign]))
-    a = 2.0 * np.pi * np.concatenate(starts) / n
-    b = a + 2.0 * np.pi * np.concatenate(lengths) / n
-    # (2/T) * integral of e^{-j k theta} over each piece
-    weight = (np.exp(-1j * np.outer(a, ks)) - np.exp(-1j * np.outer(b, ks))) / (1j * np.pi * ks)
-    volts = np.concatenate(source) @ weight
-    s1 = np.concatenate(bus_sign).astype(float) @ weight[:, 0]
-    return BridgeSpectrum(ks, volts, complex(s1))
+    return BridgeLayout.build(channel, regs, bridge, bus_v, orders).spectrum(current_at)

@@ -26,10 +26,11 @@ from scipy.linalg import expm
 from usmdrive.modes import Direction, Mode
 from usmdrive.params import Params
 from usmdrive.params.power import PowerParams
-from usmdrive.power.bridge import BridgeSpectrum, bridge_spectrum
+from usmdrive.power.bridge import BridgeLayout, BridgeSpectrum
 from usmdrive.power.network import IL, IM, VC, Bvd, MatchingNetwork
 from usmdrive.power.pwm import (
     N_CHANNELS,
+    ChannelRegisters,
     PwmRegisters,
     channel_centres,
     channel_settings,
@@ -43,6 +44,8 @@ DIODE_PASSES = 6
 DIODE_SETTLED = 1e-9
 #: harmonic orders of the bridge output whose currents shape the dead-time diode decisions
 ORDERS = tuple(range(1, 16))
+#: bridge layouts kept (four bridges times the register sets of a ramp or a retune)
+LAYOUT_CACHE = 64
 
 
 def channel_loads(params: Params) -> tuple[Bvd, Bvd, Bvd, Bvd]:
@@ -146,6 +149,8 @@ class EnvelopeChain:
         self.phase = 0.0
         self._step_cache: dict[tuple[int, float, float], tuple[np.ndarray, ...]] = {}
         self._admittance_cache: dict[tuple[int, float], np.ndarray] = {}
+        #: bridge layouts of the register sets in use (a solve asks several currents of one)
+        self._layouts: dict[tuple[ChannelRegisters, int, int, float], BridgeLayout] = {}
 
     @classmethod
     def from_params(cls, params: Params) -> EnvelopeChain:
@@ -216,8 +221,17 @@ class EnvelopeChain:
             wave = (current * np.exp(1j * theta)).real
             return wave + (ripple[None, :] * np.exp(1j * np.outer(theta, orders))).real.sum(axis=1)
 
-        return bridge_spectrum(registers.channels[k], registers, self.power.bridge, bus_voltage,
-                               current_at, ORDERS)
+        # keyed by what the layout depends on: a retune often moves some channels only
+        key = (registers.channels[k], registers.period_counts, registers.dead_counts,
+               bus_voltage)
+        layout = self._layouts.get(key)
+        if layout is None:
+            if len(self._layouts) >= LAYOUT_CACHE:
+                self._layouts.clear()
+            layout = BridgeLayout.build(registers.channels[k], registers, self.power.bridge,
+                                        bus_voltage, ORDERS)
+            self._layouts[key] = layout
+        return layout.spectrum(current_at)
 
     def _ripple(self, k: int, omega: float, spec: BridgeSpectrum) -> np.ndarray:
         """Harmonic currents ``V_k / Z_in(k w)`` of bridge k (orders 2 and up), A."""
