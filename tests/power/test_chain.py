@@ -144,7 +144,7 @@ def test_fidelities_agree_through_a_soft_start(published) -> None:
     bus_end = np.abs(b_env[-20:] / b_sw[-20:] - 1).max()
     print(f"soft start: worst deviation {100 * during:.2f} % of 150 V during the ramp, "
           f"{100 * end:.3f} % after; bus current {100 * bus_end:.2f} % after")
-    assert during <= 0.04
+    assert during <= 0.02
     assert end <= 0.01
     assert bus_end <= 0.03
     np.testing.assert_allclose(np.abs(v_sw[-1]), 150.0, rtol=0.03)
@@ -219,3 +219,12 @@ def test_single_period_calls_match_block_stepping(published) -> None:
                                together.bus_current, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(one.x, block.x, rtol=1e-9, atol=1e-12)
     assert one.time_s == block.time_s
+
+
+def test_fidelities_agree_at_small_pulse_widths(published) -> None:
+    # Below about 1/15 of the period the pulses' current ripple decides the dead-time
+    # diodes; the envelope integrates the loop current through the period there.
+    out = bench.fidelity_amplitude_sweep(published, fractions=(0.05, 0.1, 0.15, 0.2))
+    for row in out["rows"]:
+        print(row)
+    assert out["worst_pct_of_full_scale"] <= 0.5

@@ -59,7 +59,12 @@ def test_sensor_reads_the_supply_current_through_i2c() -> None:
     measured = float(_q(interp, "MEAS:CURR? STAT"))
     lsb = engine.firmware.sensors.current_lsb_a
     assert measured == pytest.approx(true_stator, abs=max(0.02 * true_stator, 5 * lsb))
-    assert float(_q(interp, "MEAS:CURR? ROT")) == pytest.approx(0.0, abs=5 * lsb)
+    # the idle rotor bridges draw nothing: the reading is the sensor's own noise (one
+    # sample, no averaging in the shipped configuration), within four of its sigma
+    sensor = engine.params.power.sensor
+    noise_a = sensor.noise_shunt_v / sensor.shunt_resistance_ohm
+    assert engine._chain_readings.supply_currents[1] == 0.0
+    assert float(_q(interp, "MEAS:CURR? ROT")) == pytest.approx(0.0, abs=4 * noise_a + lsb)
 
 
 def test_supply_off_gives_no_drive_voltage_and_on_again_starts() -> None:

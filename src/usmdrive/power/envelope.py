@@ -201,9 +201,9 @@ class EnvelopeChain:
         net = self.networks[k]
         current = 0j
         ripple = np.zeros(len(ORDERS) - 1, complex)
-        v_piezo = 0j
+        v_piezo: complex | None = None  # unknown before the first pass
         for _ in range(DIODE_PASSES):
-            spec = self._spectrum(k, registers, bus_voltage, current, ripple)
+            spec = self._spectrum(k, registers, bus_voltage, current, ripple, v_piezo)
             v_piezo = piezo_of(spec.fundamental)
             previous = current
             current = net.bridge_current(w, self.loop_resistance, spec.fundamental, v_piezo)
@@ -213,7 +213,8 @@ class EnvelopeChain:
         return spec, v_piezo
 
     def _spectrum(self, k: int, registers: PwmRegisters, bus_voltage: float,
-                  current: complex, ripple: np.ndarray) -> BridgeSpectrum:
+                  current: complex, ripple: np.ndarray,
+                  v_piezo: complex | None = None) -> BridgeSpectrum:
         """Bridge k's harmonics with diodes decided by fundamental plus harmonic currents."""
         orders = np.array(ORDERS[1:])
 
@@ -231,7 +232,17 @@ class EnvelopeChain:
             layout = BridgeLayout.build(registers.channels[k], registers, self.power.bridge,
                                         bus_voltage, ORDERS)
             self._layouts[key] = layout
-        return layout.spectrum(current_at)
+        # Pulses narrower than the highest harmonic resolves leave a current ripple the
+        # harmonics miss, and that ripple decides the dead-time diodes: integrate the
+        # current through the period there. Wider pulses need not (and run faster).
+        narrow = registers.channels[k].width_counts(registers.period_counts) \
+            < registers.period_counts / len(ORDERS)
+        if v_piezo is None or not narrow:
+            return layout.spectrum(current_at)
+        net = self.networks[k].network
+        tick_s = 1.0 / self.power.pwm.clock_hz
+        return layout.spectrum(current_at, v_piezo / net.turns_ratio,
+                               tick_s / self.networks[k].inductance_h)
 
     def _ripple(self, k: int, omega: float, spec: BridgeSpectrum) -> np.ndarray:
         """Harmonic currents ``V_k / Z_in(k w)`` of bridge k (orders 2 and up), A."""
@@ -303,9 +314,9 @@ class EnvelopeChain:
         image_phase = cmath.exp(-2j * self.phase)
         for k in range(N_CHANNELS):
             spec = self._spectrum(k, registers, bus_voltage, self.amplitudes[k, 0],
-                                  np.zeros(len(ORDERS) - 1, complex))
+                                  np.zeros(len(ORDERS) - 1, complex), self.amplitudes[k, 2])
             spec = self._spectrum(k, registers, bus_voltage, self.amplitudes[k, 0],
-                                  self._ripple(k, w, spec))
+                                  self._ripple(k, w, spec), self.amplitudes[k, 2])
             phi, j_mean, j_image = self._step_maps(k, w, dt)
             y = np.concatenate((self.amplitudes[k], [spec.fundamental, motional[k]]))
             mean = j_mean @ y
@@ -410,7 +421,7 @@ class EnvelopeChain:
                 last_channel = regs.channels[k]
                 v_piezo = h * command - z_out * motional[k]
                 current = net.bridge_current(w, self.loop_resistance, command, v_piezo)
-                spec = self._spectrum(k, regs, bus_voltage, current, ripple)
+                spec = self._spectrum(k, regs, bus_voltage, current, ripple, v_piezo)
                 ripple = self._ripple(k, w, spec)
                 got = spec.fundamental
                 if got == 0:
