@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from usmdrive import params
 from usmdrive.protocol import Interpreter
@@ -12,6 +13,10 @@ from usmdrive.protocol.framer import Frame, FrameKind
 from usmdrive.sim import ClockKind, Engine, Fidelity
 from usmdrive.sim.scenario import load_scenario
 from usmdrive.telemetry import TelemetryLog
+
+if TYPE_CHECKING:
+    from usmdrive.bench.can import CanBench
+    from usmdrive.transport import PtyServer
 
 HELP = "serve the emulated drive controller on a pty (port path on stdout's first line)"
 
@@ -48,6 +53,12 @@ def _guarded(run_due, interpreter: Interpreter):
     return tick
 
 
+def _attach_can(spec: str, engine: Engine) -> tuple[CanBench, PtyServer | None]:
+    from usmdrive.bench.can import attach_can  # cantools only when --can is given
+
+    return attach_can(spec, engine)
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--clock", choices=[c.value for c in ClockKind], default="real",
                         help="real: paced to the wall clock; virtual: advances on SYST:STEP")
@@ -63,6 +74,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="TOML scenario: disturbance load and ambient profiles over "
                              "simulated time, start conditions (see PROTOCOL.md)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    parser.add_argument("--can", metavar="SPEC", default=None,
+                        help="bench instruments on CAN: virtual:CHANNEL, slcan (an SLCAN "
+                             "adapter on a second pty, path on stdout's second line) or "
+                             "socketcan:IFACE (see docs/can.md)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -72,16 +87,24 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario) if args.scenario else None
     engine = Engine(p, ClockKind(args.clock), fidelity=Fidelity(args.fidelity),
                     scenario=scenario, seed=args.seed)
+    # --can: the bench as a CAN node; for slcan its adapter pty is served beside the port.
+    can_bench, can_port = _attach_can(args.can, engine) if args.can else (None, None)
     log = TelemetryLog(args.log) if args.log else None
     interpreter = Interpreter(engine.firmware,
                               on_frame=_frame_logger(log, engine) if log is not None else None)
     if log is not None:
         engine.observers.append(lambda e: log.sample(e.time_s, e.measurements()))
     tick = _guarded(engine.run_due, interpreter) if engine.clock is not None else None
+    companions = [(can_port, True)] if can_port is not None else []
     sys.stderr.write(f"usmdrive: serving, clock {args.clock}, fidelity {args.fidelity}\n")
     try:
-        stats = serve_pty(interpreter, tick=tick, link=args.link, baud_timing=args.baud_timing)
+        stats = serve_pty(interpreter, tick=tick, link=args.link, baud_timing=args.baud_timing,
+                          companions=companions)
     finally:
+        if can_bench is not None:
+            can_bench.close()
+        if can_port is not None:
+            can_port.close()
         if log is not None:
             log.sample(engine.time_s, engine.measurements(), force=True)
             log.close()
