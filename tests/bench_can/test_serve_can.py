@@ -15,6 +15,7 @@ from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
 
+import can
 import pytest
 import serial
 
@@ -202,7 +203,7 @@ def test_can_logger_in_another_process_shows_the_bench_traffic(
         emulator: _Emulator, tmp_path: Path) -> None:
     logger = subprocess.Popen(
         [sys.executable, "-u", "-m", "can.logger", "-i", "slcan", "-c", emulator.slcan,
-         "--sleep-after-open=0"],
+         "--bus-kwargs", "sleep_after_open=0"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     assert logger.stdout is not None
     lines = _Lines(logger.stdout)
@@ -236,3 +237,28 @@ def test_a_bad_can_spec_is_a_one_line_usage_error(tmp_path: Path) -> None:
     assert result.stderr.strip().splitlines() == [
         "usmdrive: error: unknown CAN front end 'bogus'; one of virtual:CHANNEL, slcan or "
         "socketcan:IFACE"]
+
+
+def test_real_clock_broadcasts_without_any_host_command(tmp_path: Path) -> None:
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "usmdrive", "serve", "--clock", "real", "--can", "slcan"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    try:
+        assert proc.stdout is not None
+        proc.stdout.readline()
+        path = proc.stdout.readline().strip()
+        bus = can.Bus(interface="slcan", channel=path, sleep_after_open=0)
+        try:
+            ids = Counter()
+            while sum(ids.values()) < 25:
+                frame = bus.recv(WAIT_S)
+                assert frame is not None, "no frame from the real-clock engine"
+                ids[frame.arbitration_id] += 1
+        finally:
+            bus.shutdown()
+        # 25 frames in a row span a 100 ms instant, where all four messages are due
+        assert set(ids) == {0x200, 0x210, 0x220, 0x230}
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=WAIT_S)
+    assert proc.returncode == 0, err
