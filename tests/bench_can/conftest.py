@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import uuid
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 
 import can
 import pytest
@@ -53,9 +53,3 @@ def drain(bus: can.BusABC) -> list[can.Message]:
 
 def output_on(engine: Engine) -> None:
     engine.firmware.execute(Command(CommandId.OUTP, False, (True,)))
-
-
-@pytest.fixture
-def run() -> Callable[[Engine, float], None]:
-    """``run(engine, seconds)``: advance virtual time."""
-    return lambda engine, seconds: engine.step(seconds)
