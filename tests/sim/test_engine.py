@@ -133,3 +133,22 @@ def test_losses_heat_the_motor_and_the_resonance_drifts_away() -> None:
     assert engine.motor.stator.k == pytest.approx(
         engine.motor.stator.m * (2 * 3.141592653589793 * expected) ** 2, rel=1e-3)
     assert warm < 0.93 * cold  # a fixed-frequency drive loses speed as the motor warms
+
+
+@pytest.mark.parametrize("mode", ["STAT", "DUAL"])
+def test_soft_start_never_overshoots_the_ramp(mode: str) -> None:
+    # At a few per cent of amplitude the pulses are narrower than the dead time, where
+    # the fundamental hardly follows the width; a proportional feed-forward once jumped to
+    # full width there and put 227 V on one group at 5 % of the ramp. What remains: the
+    # ramp steps scaled from a narrow anchor run up to about 10 V (B, DUAL) above it
+    # during the first 15 % of the ramp.
+    engine, interp = _drive()
+    interp.feed(f"MODE {mode}\nOUTP ON\n".encode())
+    worst = 0.0
+    for _ in range(110):
+        interp.feed(b"SYST:STEP 0.001\n")
+        level = engine.firmware.sequencer.level
+        d = engine._drive
+        peak = max(abs(d.va), abs(d.vb), abs(d.vap), abs(d.vbp))
+        worst = max(worst, peak - 150.0 * level)
+    assert worst < 12.0, f"{worst:.1f} V above the ramp"

@@ -44,6 +44,8 @@ DIODE_PASSES = 6
 DIODE_SETTLED = 1e-9
 #: harmonic orders of the bridge output whose currents shape the dead-time diode decisions
 ORDERS = tuple(range(1, 16))
+#: spectrum evaluations the feed-forward may spend per channel
+FEED_FORWARD_PASSES = 10
 #: bridge layouts kept (four bridges times the register sets of a ramp or a retune)
 LAYOUT_CACHE = 64
 
@@ -232,17 +234,23 @@ class EnvelopeChain:
             layout = BridgeLayout.build(registers.channels[k], registers, self.power.bridge,
                                         bus_voltage, ORDERS)
             self._layouts[key] = layout
-        # Pulses narrower than the highest harmonic resolves leave a current ripple the
-        # harmonics miss, and that ripple decides the dead-time diodes: integrate the
-        # current through the period there. Wider pulses need not (and run faster).
-        narrow = registers.channels[k].width_counts(registers.period_counts) \
-            < registers.period_counts / len(ORDERS)
-        if v_piezo is None or not narrow:
+        if v_piezo is None or not self._narrow(registers, k):
             return layout.spectrum(current_at)
         net = self.networks[k].network
         tick_s = 1.0 / self.power.pwm.clock_hz
         return layout.spectrum(current_at, v_piezo / net.turns_ratio,
                                tick_s / self.networks[k].inductance_h)
+
+    @staticmethod
+    def _narrow(registers: PwmRegisters, k: int) -> bool:
+        """Channel k's pulse is narrower than the highest harmonic order resolves.
+
+        Such a pulse leaves a current ripple the harmonics miss, and that ripple decides
+        the dead-time diodes: the current is integrated through the period there. Wider
+        pulses need not (and run faster).
+        """
+        n = registers.period_counts
+        return registers.channels[k].width_counts(n) < n / len(ORDERS)
 
     def _ripple(self, k: int, omega: float, spec: BridgeSpectrum) -> np.ndarray:
         """Harmonic currents ``V_k / Z_in(k w)`` of bridge k (orders 2 and up), A."""
@@ -373,8 +381,10 @@ class EnvelopeChain:
         """Pulse widths and phase trims giving the target piezo voltage phasors.
 
         Inverts the network (``V_bridge = (V_target + Z_out I_m) / H``) and then the
-        pulse pattern, dead time included, by a few fixed-point corrections. A target
-        beyond full width is clamped to full width and flagged.
+        pulse pattern, dead time included: wide pulses by a few proportional corrections,
+        narrow ones (below 1/15 of the period) by a bracketed search (see
+        :meth:`_invert_channel`). A target beyond full width is clamped to full width and
+        flagged.
 
         Parameters
         ----------
@@ -405,6 +415,13 @@ class EnvelopeChain:
                 continue
             h, z_out = net.thevenin(w, self.loop_resistance)
             wanted = (targets[k] + z_out * motional[k]) / h
+            if abs(wanted) < full * math.sin(math.pi / len(ORDERS)):
+                # a narrow pulse: the proportional correction below overshoots there
+                current = net.bridge_current(w, self.loop_resistance, wanted, targets[k])
+                widths[k], trims[k], clamped[k] = self._invert_channel(
+                    k, mode, direction, widths, trims, phase_deg, n, dead, bus_voltage,
+                    centres[k], wanted, current, targets[k])
+                continue
             command = wanted
             ripple = np.zeros(len(ORDERS) - 1, complex)
             last_channel = None
@@ -426,10 +443,87 @@ class EnvelopeChain:
                 got = spec.fundamental
                 if got == 0:
                     break
+                # the fundamental is close to proportional to sin(π w / N) for wide pulses
                 command = command * wanted / got
         regs = channel_settings(mode, direction, widths, phase_deg, n, dead_counts=dead,
                                 trim_counts=trims)
         return FeedForward(regs, tuple(widths), tuple(trims), tuple(clamped))
+
+    def _invert_channel(self, k: int, mode: Mode, direction: Direction, widths: list[int],
+                        trims: list[float], phase_deg: float, n: int, dead: int,
+                        bus_voltage: float, centre_nominal: float, wanted: complex,
+                        current: complex, v_piezo: complex) -> tuple[int, float, bool]:
+        """Pulse width (counts), trim (counts) and clamp flag giving bridge k's fundamental
+        ``wanted`` (V).
+
+        The fundamental grows monotonically with the width but not in proportion: below
+        a few dead times the diodes' conduction dominates and the width hardly moves it,
+        where a proportional correction overshoots to full width. So the width is
+        searched by secant steps in ``sin(π w / N)`` (the ideal bridge's law) kept inside
+        a bracket, and the phase trim corrected by the angle still missing.
+        """
+        target = abs(wanted)
+        full = 4.0 / math.pi * max(bus_voltage, 1e-12)
+        angle = cmath.phase(wanted)
+        ripple = np.zeros(len(ORDERS) - 1, complex)
+        lo_w, hi_w = 0, n // 2  # |got(lo)| < target <= |got(hi)| once both are seen
+        lo_amp, hi_amp = 0.0, math.inf
+        bracket_trim = math.inf  # trim (counts) at which the bracket was found
+        best = (math.inf, 0, 0.0)
+        width = round(n / math.pi * math.asin(min(1.0, target / full)))
+        last: ChannelRegisters | None = None
+        for _ in range(FEED_FORWARD_PASSES):
+            width = min(max(width, 0), n // 2)
+            centre = (-angle / (2.0 * math.pi) * n) % n
+            trim = (centre - centre_nominal + n / 2.0) % n - n / 2.0
+            trial_w = list(widths)
+            trial_t = list(trims)
+            trial_w[k], trial_t[k] = width, trim
+            regs = channel_settings(mode, direction, trial_w, phase_deg, n, dead_counts=dead,
+                                    trim_counts=trial_t)
+            key = regs.channels[k]  # the counts the FPGA gets
+            if key == last:
+                break  # the counts no longer move: a further pass gives the same registers
+            last = key
+            spec = self._spectrum(k, regs, bus_voltage, current, ripple, v_piezo)
+            ripple = self._ripple(k, self.omega(n), spec)
+            got = spec.fundamental
+            amp = abs(got)
+            error = abs(amp - target)
+            if error < best[0]:
+                best = (error, width, trim)
+            if got != 0:
+                angle += cmath.phase(wanted / got)
+            if abs(trim - bracket_trim) >= 0.5 and width >= n / len(ORDERS):
+                # The dead-time diodes follow where the edges fall on the current, so a
+                # width's fundamental depends on the trim too: a bracket found at another
+                # trim no longer holds. (Narrow pulses keep theirs: there the diodes
+                # dominate and the phase correction wanders; the bracket keeps it finite.)
+                lo_w, hi_w, lo_amp, hi_amp = 0, n // 2, 0.0, math.inf
+                bracket_trim = trim
+            if amp < target:
+                lo_w, lo_amp = max(lo_w, width), amp
+            else:
+                hi_w, hi_amp = min(hi_w, width), amp
+            if amp < target and width >= n // 2:
+                return n // 2, trim, True  # full width cannot reach it
+            if hi_w - lo_w <= 1 and hi_amp < math.inf:
+                break
+            # secant in s = sin(pi w / N) between the bracket ends seen so far
+            s_lo = math.sin(math.pi * lo_w / n)
+            if hi_amp < math.inf:
+                s_hi = math.sin(math.pi * hi_w / n)
+                frac = (target - lo_amp) / (hi_amp - lo_amp) if hi_amp > lo_amp else 0.5
+                s_new = s_lo + frac * (s_hi - s_lo)
+            else:
+                s_now = math.sin(math.pi * width / n)
+                s_new = s_now * target / amp if amp > 0.0 else 2.0 * s_now + 1.0 / n
+            nxt = round(n / math.pi * math.asin(min(1.0, s_new)))
+            if hi_amp < math.inf:
+                nxt = min(max(nxt, lo_w + 1), hi_w - 1) if hi_w - lo_w > 1 else hi_w
+            width = nxt
+        error, width, trim = best
+        return width, trim, False
 
     def linear_feed_forward(self, mode: Mode, direction: Direction, amplitude_v: float,
                             phase_deg: float, period_counts: int,
