@@ -3,7 +3,7 @@
 from usmdrive.firmware_model.errors import DeviceError
 from usmdrive.firmware_model.firmware import BridgeRequest, EnginePort, Firmware
 from usmdrive.firmware_model.readings import BenchReadings, ChainReadings
-from usmdrive.firmware_model.sensors import SensorPoller
+from usmdrive.firmware_model.sensors import PollEvents, SensorPoller
 from usmdrive.firmware_model.sequencer import Sequencer
 from usmdrive.firmware_model.settings import RESET, DriveSettings
 
@@ -16,6 +16,7 @@ __all__ = [
     "DriveSettings",
     "EnginePort",
     "Firmware",
+    "PollEvents",
     "SensorPoller",
     "Sequencer",
 ]

@@ -20,8 +20,10 @@ from usmdrive.firmware_model.phase_detector import phase_deg
 from usmdrive.firmware_model.readings import IDLE, BenchReadings, ChainReadings
 from usmdrive.firmware_model.sensors import SensorPoller
 from usmdrive.firmware_model.sequencer import Sequencer
-from usmdrive.firmware_model.settings import RESET
+from usmdrive.firmware_model.settings import RESET, DriveSettings
+from usmdrive.firmware_model.watches import Debounced
 from usmdrive.modes import Direction, Mode
+from usmdrive.params.firmware import FirmwareParams
 from usmdrive.protocol import Command, CommandId, ScpiError, Vibrator
 
 IDENTITY = f"usmdrive,USM-DV emulator,0001,{__version__}"
@@ -107,14 +109,20 @@ class Firmware:
         Time and reset services of the engine.
     sensors : SensorPoller
         The I2C master polling the current sensors.
-    trip_current_a : float
-        Supply current per vibrator above which the protection trips, A.
+    params : FirmwareParams
+        Trip level and the thresholds of the supervision (undervoltage, open group).
     """
 
-    def __init__(self, engine: EnginePort, sensors: SensorPoller, trip_current_a: float) -> None:
+    def __init__(self, engine: EnginePort, sensors: SensorPoller,
+                 params: FirmwareParams) -> None:
         self.engine = engine
         self.sensors = sensors
-        self.trip_current_a = trip_current_a
+        self.params = params
+        self.trip_current_a = params.trip_current_a
+        #: the bus is below the undervoltage threshold: bridges held off
+        self.undervoltage = False
+        self._low_bus = Debounced(params.undervoltage_s)
+        self._open = [Debounced(params.open_group_s) for _ in range(4)]
         self.settings = RESET
         self.sequencer = Sequencer()
         self.sequencer.reset(RESET)
@@ -134,6 +142,10 @@ class Firmware:
         out, self._errors = self._errors, []
         return out
 
+    def pending_errors(self) -> tuple[int, ...]:
+        """Codes raised and not yet collected by the protocol, oldest first (kept)."""
+        return tuple(code for code, _ in self._errors)
+
     # ------------------------------------------------------ control period
     def observe(self, chain: ChainReadings, bench: BenchReadings) -> None:
         """Take the hardware's readings at the end of a tick (what queries report)."""
@@ -148,11 +160,17 @@ class Firmware:
             self.settings = dataclasses.replace(self.settings, output=False)
             self.sequencer.stop_now()
             self.raise_device_error(DeviceError.OVERCURRENT)
-        for _ in self.sensors.tick(dt):
-            self.raise_device_error(DeviceError.SENSOR_NACK)
         s = self.settings
-        level = self.sequencer.tick(dt, s, enabled=not self.tripped)
+        events = self.sensors.tick(dt, watch_frozen=s.supply_on and self.sequencer.level > 0.0)
+        for _ in events.lost:
+            self.raise_device_error(DeviceError.SENSOR_NACK)
+        for _ in events.frozen:
+            self.raise_device_error(DeviceError.SENSOR_FROZEN)
+        self._watch_bus(dt, chain.bus_voltage_v)
+        s = self.settings
+        level = self.sequencer.tick(dt, s, enabled=not (self.tripped or self.undervoltage))
         self._watch_stall(dt, level, s.supply_on)
+        self._watch_groups(dt, level, s, chain)
         return BridgeRequest(
             mode=self.sequencer.mode,
             direction=self.sequencer.direction,
@@ -174,12 +192,49 @@ class Firmware:
             self._stalled_s = 0.0
             self._stall_reported = False
 
+    def _watch_bus(self, dt: float, bus_v: float) -> None:
+        # Below the threshold for undervoltage_s with the hard switch closed: 106 once,
+        # the output switched off and held off until the bus is back (OUTP ON is
+        # overridden meanwhile). The debounce covers the period in which the hard
+        # switch has just closed and the last reading is still 0 V.
+        low = self.settings.supply_on and bus_v < self.params.undervoltage_v
+        if self._low_bus.update(dt, low):
+            self.undervoltage = True
+            self.raise_device_error(DeviceError.UNDERVOLTAGE)
+        if not low:
+            self.undervoltage = False
+        if self.undervoltage:
+            if self.settings.output:
+                self._set(output=False)
+            self.sequencer.stop_now()
+
+    def _watch_groups(self, dt: float, level: float, s: DriveSettings,
+                      chain: ChainReadings) -> None:
+        # At full drive every connected group draws at least about omega*C0 times its
+        # voltage; a group far below that (the bound per volt of the target) is open.
+        # Reported once per outage; re-armed when the current is back or the drive is
+        # no longer full.
+        full = level >= 1.0 and s.supply_on and s.voltage_vpp > 0.0 and not self.tripped
+        bound = self.params.open_group_admittance_s * 0.5 * s.voltage_vpp
+        driven = (self.sequencer.mode.drives_stator,) * 2 + (self.sequencer.mode.drives_rotor,) * 2
+        for k, watch in enumerate(self._open):
+            low = full and driven[k] and abs(chain.group_currents[k]) < bound
+            if watch.update(dt, low):
+                self.raise_device_error(DeviceError.GROUP_OPEN)
+
     def quiescent(self) -> bool:
-        """Nothing time-dependent is under way: ramp at its end, no mode change pending."""
+        """Nothing time-dependent is under way: ramp at its end, no mode change pending.
+
+        A supervision timer that is running (a debounce, a sensor repeating its
+        reading) also counts as time-dependent, so its fault is reported on time.
+        """
         s = self.settings
         target = 1.0 if (s.output and not self.tripped) else 0.0
         seq = self.sequencer
-        return seq.level == target and (seq.mode, seq.direction) == (s.mode, s.direction)
+        watching = (self._low_bus.pending or any(w.pending for w in self._open)
+                    or self.sensors.suspect)
+        return (seq.level == target and (seq.mode, seq.direction) == (s.mode, s.direction)
+                and not watching)
 
     def only_ramping(self) -> bool:
         """The soft start or stop is all that moves (no mode change pending, no trip)."""
@@ -193,6 +248,10 @@ class Firmware:
         self.settings = RESET
         self.sequencer.reset(RESET)
         self.tripped = False
+        self.undervoltage = False
+        self._low_bus.reset()
+        for watch in self._open:
+            watch.reset()
         self.chain = IDLE
         self.bench = BenchReadings()
 

@@ -17,11 +17,14 @@ class ChainReadings:
         Current phasors into the groups A, B, A′, B′, A peak.
     supply_currents : tuple of float
         True mean 12 V supply current of the stator's and the rotor's bridges, A.
+    bus_voltage_v : float
+        12 V bus voltage behind the hard switch, from the board's supervisor, V.
     """
 
     piezo_voltages: tuple[complex, complex, complex, complex]
     group_currents: tuple[complex, complex, complex, complex]
     supply_currents: tuple[float, float]
+    bus_voltage_v: float = 0.0
 
 
 IDLE = ChainReadings((0j, 0j, 0j, 0j), (0j, 0j, 0j, 0j), (0.0, 0.0))

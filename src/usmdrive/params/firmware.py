@@ -21,6 +21,21 @@ class FirmwareParams:
         Value written to the INA226 configuration register at start-up.
     trip_current_a : float
         12 V supply current of one vibrator's bridges that trips the protection, A.
+    undervoltage_v : float
+        12 V bus voltage below which the bridges are held off (error 106), V.
+    undervoltage_s : float
+        How long the bus must stay below ``undervoltage_v`` before that happens, s.
+    open_group_admittance_s : float
+        At full drive, a piezo group drawing less than this times the target peak
+        voltage counts as disconnected (error 107), S.
+    open_group_s : float
+        How long a group must stay below that bound before it is reported, s.
+    sensor_frozen_polls : int
+        Consecutive identical current readings of a sensor, with the output on, that
+        count as a frozen sensor (error 105); 0 disables the check.
+    i2c_recovery_attempts : int
+        Bus-recovery sequences (nine SCL clocks and a STOP) tried per poll when SDA is
+        found held low, before the poll is given up.
     """
 
     control_period_s: float = param("s", "design choice: 1 kHz control loop",
@@ -32,6 +47,24 @@ class FirmwareParams:
     trip_current_a: float = param("A", "assumed: above the full-width supply current",
                                   "overcurrent trip level per vibrator", low=0.0,
                                   low_open=True, high=100.0)
+    undervoltage_v: float = param("V", "assumed: gate-driver undervoltage lockout, 12 V bus "
+                                  "less 1/4", "bus undervoltage threshold", low=0.0, high=100.0)
+    undervoltage_s: float = param("s", "design choice: five control periods, longer than the "
+                                  "one-period gap when the hard switch closes",
+                                  "undervoltage debounce", low=0.0, high=1.0)
+    open_group_admittance_s: float = param(
+        "S", "assumed: a fifth of omega*C0 at 40 kHz (2.5 mS); a connected group draws at "
+        "least 0.9 omega*C0 |V| over 40-60 kHz", "open piezo group current bound per volt",
+        low=0.0, high=1.0)
+    open_group_s: float = param("s", "design choice: ten control periods",
+                                "open piezo group debounce", low=0.0, high=1.0)
+    sensor_frozen_polls: int = param("1", "assumed: 2 LSB rms shunt noise makes 16 equal "
+                                     "readings in a row about 1e-11 likely",
+                                     "identical readings that mean a frozen sensor",
+                                     low=0, high=100000)
+    i2c_recovery_attempts: int = param("1", "design choice: NXP UM10204 3.1.16 bus clear, "
+                                       "three tries", "I2C bus-recovery sequences per poll",
+                                       low=0, high=100)
 
 
 @dataclass(frozen=True)

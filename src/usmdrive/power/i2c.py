@@ -3,6 +3,12 @@
 A device that is absent or does not answer leaves SDA high: its address byte is NACKed
 and a byte read from it reads 0xFF. Nothing raises for a silent device; the master sees
 the NACK, as the FPGA's I2C master does.
+
+SDA held low (a shorted line, or a slave latched mid-byte) stops every transfer: the
+master loses arbitration on the first 1 bit it sends (every address byte has one), so
+no byte is acknowledged and a read clocks in 0x00. :meth:`I2cBus.recover` is the bus
+clear of the I2C specification (UM10204 3.1.16): nine SCL clocks and a STOP, after
+which SDA is high again unless something still holds it.
 """
 
 from __future__ import annotations
@@ -44,6 +50,8 @@ class I2cBus:
     """
 
     devices: dict[int, I2cDevice] = field(default_factory=dict)
+    #: SDA held low by a fault that bus recovery cannot release (a short to ground)
+    sda_stuck_low: bool = False
     _active: I2cDevice | None = field(default=None, init=False)
     _in_transfer: bool = field(default=False, init=False)
     _expect_address: bool = field(default=False, init=False)
@@ -60,6 +68,19 @@ class I2cBus:
     def detach(self, address: int) -> None:
         """Remove the device at ``address`` (it is then absent: NACK)."""
         self.devices.pop(address, None)
+
+    def sda_high(self) -> bool:
+        """Whether SDA is released (high) while the bus is idle: a START is possible."""
+        return not self.sda_stuck_low
+
+    def recover(self) -> bool:
+        """Bus clear: nine SCL clocks then a STOP; returns whether SDA is high afterwards.
+
+        The clocks let a slave that holds SDA in the middle of a byte finish it; our
+        slaves never do, so only a stuck line keeps SDA low.
+        """
+        self.stop()
+        return self.sda_high()
 
     def start(self) -> None:
         """START, or a repeated START inside a transfer; the next byte is an address."""
@@ -84,6 +105,8 @@ class I2cBus:
             raise UsageError(f"not a byte: {byte}")
         if not self._in_transfer:
             raise UsageError("I2C byte sent outside a START ... STOP transfer")
+        if self.sda_stuck_low:
+            return False  # arbitration lost on the first 1 bit: nobody hears the byte
         if self._expect_address:
             self._expect_address = False
             address, read = byte >> 1, bool(byte & 1)
@@ -101,6 +124,8 @@ class I2cBus:
         """Master clocks in one byte and answers ACK (more wanted) or NACK (last byte)."""
         if not self._in_transfer or self._expect_address:
             raise UsageError("I2C read outside an addressed transfer")
+        if self.sda_stuck_low:
+            return 0x00
         if self._active is None or not self._reading:
             return IDLE_BYTE
         return self._active.i2c_read() & 0xFF

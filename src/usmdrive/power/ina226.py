@@ -10,6 +10,10 @@ The ADC integrates over each conversion time; with averaging the result register
 once per ``AVG x (t_shunt + t_bus)`` in continuous shunt-and-bus mode, and only then. The
 model keeps the charge and volt-seconds it was fed during the running conversion, adds
 seeded Gaussian noise per conversion and quantises to the LSBs.
+
+``frozen`` models a part whose result registers stop updating (a latched-up ADC): it
+still answers on the bus, but shunt, bus, current and power keep their last values and
+the conversion-ready flag is no longer set.
 """
 
 from __future__ import annotations
@@ -85,6 +89,8 @@ class Ina226:
     #: skip whole cycles of a long constant feed (same results, same random stream)
     fast_forward: bool = True
     responsive: bool = True
+    #: result registers no longer update (the part still answers on the bus)
+    frozen: bool = False
     time_s: float = 0.0
     registers: dict[int, int] = field(default_factory=dict)
     _pointer: int = 0
@@ -200,7 +206,8 @@ class Ina226:
             cycle_end = self._cycle_start + cycle
             if cycle_end > end:
                 break
-            if not first and self.fast_forward and not self.registers[MASK] & ALERT_BITS:
+            if (not first and self.fast_forward and not self.frozen
+                    and not self.registers[MASK] & ALERT_BITS):
                 # Whole cycles under constant input give identical results but for their
                 # noise, and only the last one stays in the registers: draw the skipped
                 # cycles' noise (so the random stream is the same) and move on.
@@ -226,6 +233,12 @@ class Ina226:
         self.time_s = end
 
     def _complete(self) -> None:
+        if self.frozen:
+            # The conversion ends but nothing reaches the result registers.
+            self._cycle_start = self.time_s
+            self._charge = 0.0
+            self._volt_seconds = 0.0
+            return
         cycle = self.cycle_s
         n = self.averages
         mode = self.mode & 3

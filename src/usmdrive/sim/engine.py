@@ -19,6 +19,7 @@ from collections.abc import Callable
 import numpy as np
 
 from usmdrive.bench import Bench
+from usmdrive.faults.injector import FaultInjector
 from usmdrive.firmware_model import BenchReadings, ChainReadings, Firmware, SensorPoller
 from usmdrive.firmware_model.firmware import BridgeRequest
 from usmdrive.firmware_model.readings import IDLE
@@ -129,14 +130,18 @@ class Engine:
             cal,
             params.firmware.sensor_config,
             params.firmware.sensor_poll_s,
+            frozen_polls=params.firmware.sensor_frozen_polls,
+            recovery_attempts=params.firmware.i2c_recovery_attempts,
         )
-        self.firmware = Firmware(self, poller, params.firmware.trip_current_a)
+        self.firmware = Firmware(self, poller, params.firmware)
         self._clk_hz = params.power.pwm.clock_hz
         self._dead = dead_counts_for(params.power.pwm.dead_time_s, self._clk_hz)
         self._c0 = (self.motor.stator.c0, self.motor.stator.c0, self.motor.rotor.c0,
                     self.motor.rotor.c0)
         #: called with the engine after every control period (telemetry, tests)
         self.observers: list[Callable[[Engine], None]] = []
+        #: injected hardware faults (see usmdrive.faults); they survive *RST
+        self.faults = FaultInjector(self)
         self._reset_state()
 
     def _reset_state(self) -> None:
@@ -353,9 +358,12 @@ class Engine:
 
     def _full_solve(self, registers: PwmRegisters, bus_v: float, omega: float,
                     motional: np.ndarray) -> None:
-        state = self.chain.solve(registers, bus_v, motional)
-        self._z_out = np.array([net.thevenin(omega, self.chain.loop_resistance)[1]
-                                for net in self.chain.networks])
+        # The hardware is the firmware's model of it unless a fault changed it (an open
+        # piezo group); the feed-forward keeps using the model.
+        chain = self.faults.hardware_chain(self.chain)
+        state = chain.solve(registers, bus_v, motional)
+        self._z_out = np.array([net.thevenin(omega, chain.loop_resistance)[1]
+                                for net in chain.networks])
         self._solved_registers = registers
         self._solved_bus = bus_v
         self._solved_motional = motional.copy()
@@ -371,12 +379,14 @@ class Engine:
         # The brake follows the host's set point plus the scenario's disturbance, at the
         # end of the tick (the plant interpolates it across the tick).
         end_s = self.time_s + dt
-        self.bench.brake_nm = self.firmware.settings.load_torque_nm + self.scenario.load(end_s)
+        self.bench.brake_nm = (self.firmware.settings.load_torque_nm + self.scenario.load(end_s)
+                               + self.faults.holding_torque_nm())
         if self.scenario.ambient is not None:
             self.bench.ambient_c = self.scenario.ambient(end_s)
         n = period_counts_for(request.frequency_hz, self._clk_hz)
         omega = self.chain.omega(n)
-        bus_v = self.params.power.bridge.bus_voltage_v if request.supply_on else 0.0
+        bus_v = (self.faults.bus_voltage(self.params.power.bridge.bus_voltage_v)
+                 if request.supply_on else 0.0)
         # The firmware estimates the motional current from what its current detection
         # measured last period: group current less the clamped capacitance's share.
         cr = self._chain_readings
@@ -386,7 +396,8 @@ class Engine:
         # The plant's outputs at the end of the last period are its state now.
         if self._outputs is None:
             self._outputs = self.motor.outputs(self._drive)
-        motional = np.array(self._outputs.motional_currents)
+        connected = self.faults.connected()  # 0 for an open piezo group
+        motional = np.array(self._outputs.motional_currents) * connected
         volts = np.array(self._drive[1:5], complex)
         admittance = np.divide(motional, volts, out=np.zeros(4, complex),
                                where=np.abs(volts) > 1e-9)
@@ -395,19 +406,26 @@ class Engine:
                                                  omega, self.bench.brake_nm)
         else:
             v_piezo, supply = self._piezo(registers, bus_v, omega, motional, admittance)
+            sensed = v_piezo  # the board's voltage sense sits before any open connection
+            v_piezo = v_piezo * connected
             drive = Drive(omega, complex(v_piezo[0]), complex(v_piezo[1]),
                           complex(v_piezo[2]), complex(v_piezo[3]), self.bench.brake_nm)
             start = self._drive._replace(omega=omega, load_torque=drive.load_torque)
             self.motor.advance(dt, start, drive)
+        if self._switch is not None:
+            sensed = np.array(drive[1:5], complex)
         self._drive = drive
         out = self.motor.outputs(drive)
         self._outputs = out
+        supply = self.faults.supply_currents(supply, registers, bus_v, request.amplitude_vpp)
         for sensor, current in zip(self.sensors, supply, strict=True):
             sensor.feed(dt, current, bus_v)
         self._chain_readings = ChainReadings(
-            piezo_voltages=drive[1:5],  # type: ignore[arg-type]
-            group_currents=out.group_currents,
+            piezo_voltages=tuple(complex(v) for v in sensed),  # type: ignore[arg-type]
+            group_currents=tuple(complex(i) for i in
+                                 np.array(out.group_currents) * connected),  # type: ignore[arg-type]
             supply_currents=supply,
+            bus_voltage_v=bus_v,
         )
         self._heat(dt, drive, out)
         self._bench_readings = self.bench.read(out, self.thermal.temps)
@@ -426,17 +444,34 @@ class Engine:
         """Losses heat the vibrators; their resonance and damping follow the temperature."""
         heat = heat_sources(self.motor, drive, out, self.params.thermal)
         self.thermal.step(dt, heat, self.bench.ambient_c)
+        if np.max(np.abs(self.thermal.temps - self._temps_applied)) >= TEMP_STEP_K:
+            self.retune()
+
+    def retune(self) -> None:
+        """Re-derive the vibrators' resonance and damping from the temperature.
+
+        A resonance fault (``usmdrive.faults``) shifts the parameters first, so it goes
+        the way the thermal drift goes.
+        """
         temps = self.thermal.temps
-        if np.max(np.abs(temps - self._temps_applied)) < TEMP_STEP_K:
-            return
         self._temps_applied = temps.copy()
         ref = REFERENCE_TEMP_C
         plant = self.params.plant
         cp = plant.contact
-        self.motor.stator = Vibrator(drifted(plant.stator, temps[0] - ref, self.params.thermal),
+        stator, rotor = self.faults.tuned(plant.stator, plant.rotor)
+        self.motor.stator = Vibrator(drifted(stator, temps[0] - ref, self.params.thermal),
                                      cp.wave_number, cp.radius_m)
-        self.motor.rotor = Vibrator(drifted(plant.rotor, temps[1] - ref, self.params.thermal),
+        self.motor.rotor = Vibrator(drifted(rotor, temps[1] - ref, self.params.thermal),
                                     cp.wave_number, cp.radius_m)
+
+    def hardware_changed(self) -> None:
+        """A fault changed the hardware: the next tick solves the chain and the
+        feed-forward afresh and runs a single control period."""
+        self._ff_key = None
+        self._anchor = None
+        self._scaled = None
+        self._solved_registers = None
+        self._registers_held = False
 
     def measurements(self) -> tuple[float, ...]:
         """The telemetry columns: speed, torque, power, sensor currents, frequency, Vpp."""
