@@ -62,7 +62,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", metavar="FILE", default=None,
                         help="TOML scenario: disturbance load and ambient profiles over "
                              "simulated time, start conditions (see PROTOCOL.md)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the sensor noise (and of the line faults)")
+    parser.add_argument("--control", metavar="PATH", default=None,
+                        help="fault-injection control port: a second pty linked at PATH "
+                             "(refused if PATH exists), never seen by the host; see PROTOCOL.md")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -79,9 +83,19 @@ def run(args: argparse.Namespace) -> int:
         engine.observers.append(lambda e: log.sample(e.time_s, e.measurements()))
     tick = _guarded(engine.run_due, interpreter) if engine.clock is not None else None
     sys.stderr.write(f"usmdrive: serving, clock {args.clock}, fidelity {args.fidelity}\n")
+    # --control: the fault-injection port beside the host's, and the host's line through it
+    control = None
+    if args.control:
+        from usmdrive.faults.serve import ControlPort
+
+        control = ControlPort(args.control, engine, interpreter, args.seed)
     try:
-        stats = serve_pty(interpreter, tick=tick, link=args.link, baud_timing=args.baud_timing)
+        stats = serve_pty(control.handler if control else interpreter, tick=tick, link=args.link,
+                          baud_timing=args.baud_timing,
+                          companions=[control.companion] if control else ())
     finally:
+        if control is not None:
+            control.close()
         if log is not None:
             log.sample(engine.time_s, engine.measurements(), force=True)
             log.close()

@@ -1,0 +1,91 @@
+"""Line faults on the host's serial port: a handler wrapper around its interpreter.
+
+:class:`FaultyLine` sits between the transport and the host's
+:class:`~usmdrive.protocol.Interpreter`. With the line faults of the engine's
+injector in force it loses bytes and flips bits in both directions (host to drive
+before the interpreter frames them, drive to host on the replies), and holds replies
+back for a delay in simulated time: a held reply is released by the first ``feed``
+(or :meth:`FaultyLine.release`) that finds simulated time past its release time.
+Replies stay in order: a reply never overtakes one held before it.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from usmdrive.transport.pty_server import Handler
+
+if TYPE_CHECKING:
+    from usmdrive.faults.injector import FaultInjector
+
+#: bits per byte on the line that can flip (8N1: the data bits)
+DATA_BITS = 8
+
+
+def corrupt(data: bytes, drop: float, flip: float, rng: np.random.Generator) -> bytes:
+    """``data`` with each byte lost with probability ``drop`` and each bit of the
+    survivors flipped with probability ``flip``."""
+    if not data or (drop <= 0.0 and flip <= 0.0):
+        return data
+    raw = np.frombuffer(data, dtype=np.uint8)
+    if drop > 0.0:
+        raw = raw[rng.random(raw.size) >= drop]
+    if flip > 0.0 and raw.size:
+        flips = rng.random((raw.size, DATA_BITS)) < flip
+        mask = (flips * (1 << np.arange(DATA_BITS))).sum(axis=1).astype(np.uint8)
+        raw = raw ^ mask
+    return raw.tobytes()
+
+
+class FaultyLine:
+    """The host port's handler: the interpreter behind a faulty line.
+
+    Parameters
+    ----------
+    handler : Handler
+        The host's interpreter (``feed(bytes) -> bytes``).
+    faults : FaultInjector
+        Where the line faults in force are read from.
+    clock : callable
+        Simulated time now, s (the engine's ``time``).
+    rng : numpy.random.Generator
+        Decides which bytes are lost and which bits flip.
+    """
+
+    def __init__(self, handler: Handler, faults: FaultInjector, clock: Callable[[], float],
+                 rng: np.random.Generator) -> None:
+        self._handler = handler
+        self._faults = faults
+        self._clock = clock
+        self._rng = rng
+        self._held: deque[tuple[float, bytes]] = deque()
+
+    @property
+    def held(self) -> int:
+        """Reply bytes held back now."""
+        return sum(len(b) for _, b in self._held)
+
+    def feed(self, data: bytes) -> bytes:
+        """Host bytes in (through the line), reply bytes out (through the line)."""
+        line = self._faults.line()
+        reply = self._handler.feed(corrupt(data, line.drop, line.flip, self._rng))
+        reply = corrupt(reply, line.drop, line.flip, self._rng)
+        if reply:
+            release = self._clock() + line.delay_s
+            if self._held:
+                release = max(release, self._held[-1][0])
+            self._held.append((release, reply))
+        return self.release()
+
+    def release(self) -> bytes:
+        """The held replies that are due now (all of them once no delay is in force)."""
+        now = self._clock()
+        immediate = self._faults.line().delay_s <= 0.0
+        out = []
+        while self._held and (immediate or self._held[0][0] <= now + 1e-12):
+            out.append(self._held.popleft()[1])
+        return b"".join(out)
