@@ -123,6 +123,8 @@ class Firmware:
         self.undervoltage = False
         self._low_bus = Debounced(params.undervoltage_s)
         self._open = [Debounced(params.open_group_s) for _ in range(4)]
+        #: length of the last control tick: the time the readings of this one span, s
+        self._elapsed_s = 0.0
         self.settings = RESET
         self.sequencer = Sequencer()
         self.sequencer.reset(RESET)
@@ -166,11 +168,14 @@ class Firmware:
             self.raise_device_error(DeviceError.SENSOR_NACK)
         for _ in events.frozen:
             self.raise_device_error(DeviceError.SENSOR_FROZEN)
-        self._watch_bus(dt, chain.bus_voltage_v)
+        # The readings are from the end of the last tick: the supervision judges them
+        # over the time since the readings before.
+        elapsed, self._elapsed_s = self._elapsed_s, dt
+        self._watch_bus(elapsed, chain.bus_voltage_v)
         s = self.settings
         level = self.sequencer.tick(dt, s, enabled=not (self.tripped or self.undervoltage))
         self._watch_stall(dt, level, s.supply_on)
-        self._watch_groups(dt, level, s, chain)
+        self._watch_groups(elapsed, level, s, chain)
         return BridgeRequest(
             mode=self.sequencer.mode,
             direction=self.sequencer.direction,
@@ -192,13 +197,13 @@ class Firmware:
             self._stalled_s = 0.0
             self._stall_reported = False
 
-    def _watch_bus(self, dt: float, bus_v: float) -> None:
+    def _watch_bus(self, elapsed: float, bus_v: float) -> None:
         # Below the threshold for undervoltage_s with the hard switch closed: 106 once,
         # the output switched off and held off until the bus is back (OUTP ON is
         # overridden meanwhile). The debounce covers the period in which the hard
         # switch has just closed and the last reading is still 0 V.
         low = self.settings.supply_on and bus_v < self.params.undervoltage_v
-        if self._low_bus.update(dt, low):
+        if self._low_bus.update(elapsed, low):
             self.undervoltage = True
             self.raise_device_error(DeviceError.UNDERVOLTAGE)
         if not low:
@@ -208,7 +213,7 @@ class Firmware:
                 self._set(output=False)
             self.sequencer.stop_now()
 
-    def _watch_groups(self, dt: float, level: float, s: DriveSettings,
+    def _watch_groups(self, elapsed: float, level: float, s: DriveSettings,
                       chain: ChainReadings) -> None:
         # At full drive every connected group draws at least about omega*C0 times its
         # voltage; a group far below that (the bound per volt of the target) is open.
@@ -219,7 +224,7 @@ class Firmware:
         driven = (self.sequencer.mode.drives_stator,) * 2 + (self.sequencer.mode.drives_rotor,) * 2
         for k, watch in enumerate(self._open):
             low = full and driven[k] and abs(chain.group_currents[k]) < bound
-            if watch.update(dt, low):
+            if watch.update(elapsed, low):
                 self.raise_device_error(DeviceError.GROUP_OPEN)
 
     def quiescent(self) -> bool:
