@@ -6,6 +6,8 @@ Mnemonics take the short or the long form in any letter case. The fault names ar
 header-like paths (``SENSor:NACK``), given as the first parameter::
 
     *IDN?                          identity
+    *OPC?                          1, once every earlier command is done (a host that
+                                   writes to both ports syncs on it)
     *CLS                           clear this port's error queue
     SYSTem:ERRor[:NEXT]?           pop this port's oldest error
     SYSTem:TIME?                   simulated time, s
@@ -57,6 +59,7 @@ class Op(enum.Enum):
     """The control port's commands."""
 
     IDN = "*IDN"
+    OPC = "*OPC"
     CLS = "*CLS"
     ERR = "SYST:ERR"
     TIME = "SYST:TIME"
@@ -75,6 +78,7 @@ class _Spec:
 
 SPECS = tuple(_Spec(HeaderPattern.parse(text), op, query) for text, op, query in (
     ("*IDN", Op.IDN, True),
+    ("*OPC", Op.OPC, True),
     ("*CLS", Op.CLS, False),
     ("SYSTem:ERRor[:NEXT]", Op.ERR, True),
     ("SYSTem:TIME", Op.TIME, True),
@@ -278,10 +282,12 @@ class ControlInterpreter:
         return self._execute(spec.op, tokens)
 
     def _execute(self, op: Op, tokens: list[str]) -> str | None:
-        if op in (Op.IDN, Op.CLS, Op.ERR, Op.TIME, Op.LIST, Op.COUN) and tokens:
+        if op in (Op.IDN, Op.OPC, Op.CLS, Op.ERR, Op.TIME, Op.LIST, Op.COUN) and tokens:
             raise _error(ErrorCode.PARAMETER_NOT_ALLOWED, f"{op.value} takes no parameter")
         if op is Op.IDN:
             return IDENTITY
+        if op is Op.OPC:
+            return "1"
         if op is Op.CLS:
             self._queue.clear()
             return None

@@ -1,0 +1,200 @@
+"""``usmdrive serve --clock virtual --control PATH`` end to end: two real ptys, pyserial on both."""
+
+from __future__ import annotations
+
+import os
+import stat
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import serial
+
+
+class Bench:
+    """A served emulator with its host port and its control port open."""
+
+    def __init__(self, tmp_path: Path, *extra: str) -> None:
+        self.control_path = tmp_path / "usm-control"
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual",
+             "--control", str(self.control_path), *extra],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+        assert self.proc.stdout is not None
+        self.host_path = self.proc.stdout.readline().strip()
+        if not self.host_path:
+            raise RuntimeError(f"serve printed no port: {self.proc.stderr.read()}")
+        self.host = serial.Serial(self.host_path, 115200, timeout=10)
+        self.control = serial.Serial(str(self.control_path), 115200, timeout=10)
+
+    @staticmethod
+    def _query(port: serial.Serial, line: str) -> str:
+        port.write(line.encode("ascii") + b"\n")
+        reply = port.readline()
+        assert reply.endswith(b"\n"), f"no reply to {line!r}: {reply!r}"
+        return reply.decode("ascii").rstrip("\n")
+
+    def host_q(self, line: str) -> str:
+        return self._query(self.host, line)
+
+    def ctl_q(self, line: str) -> str:
+        return self._query(self.control, line)
+
+    def host_w(self, line: str) -> None:
+        """Write to the host port and wait until it has run (the ports are not ordered)."""
+        assert self.host_q(f"{line};*OPC?") == "1"
+
+    def ctl_w(self, line: str) -> None:
+        """Write to the control port and wait until it has run."""
+        assert self.ctl_q(f"{line};*OPC?") == "1"
+
+    def host_errors(self) -> list[int]:
+        text = self.host_q("SYST:ERR:ALL?")
+        return [c for c in (int(x) for x in text.split(",")[::2]) if c != 0]
+
+    def close(self) -> tuple[int, str]:
+        for port in (self.host, self.control):
+            if not port.closed:
+                port.close()
+        self.proc.terminate()
+        try:
+            _, err = self.proc.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            _, err = self.proc.communicate()
+        return self.proc.returncode, err
+
+
+@pytest.fixture(scope="module")
+def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Bench]:
+    b = Bench(tmp_path_factory.mktemp("control"))
+    yield b
+    b.close()
+
+
+@pytest.fixture
+def bench(served: Bench) -> Bench:
+    """The module's emulator with no fault, settings at *RST, both error queues empty."""
+    served.ctl_w("FAULT:CLE ALL;*CLS")
+    served.host_w("*RST;*CLS")
+    return served
+
+
+def test_control_port_is_owner_only_and_announced_nowhere(bench: Bench) -> None:
+    mode = stat.S_IMODE(os.stat(bench.control_path).st_mode)
+    assert mode == 0o600
+    assert os.path.realpath(bench.control_path) != os.path.realpath(bench.host_path)
+    assert bench.ctl_q("*IDN?").startswith("usmdrive,USM-DV fault injector,")
+    assert bench.host_q("*IDN?").startswith("usmdrive,USM-DV emulator,")
+
+
+def test_sensor_nack_seen_on_the_host_and_recovered(bench: Bench) -> None:
+    bench.host_w("OUTP ON;:SYST:STEP 0.3")
+    good = float(bench.host_q("MEAS:CURR? STAT"))
+    assert good > 0.5
+    bench.ctl_w("FAULT:INJ SENS:NACK,STAT")
+    assert bench.ctl_q("FAULT:LIST?") == '"SENS:NACK,STAT"'
+    bench.host_w("SYST:STEP 0.01")
+    assert bench.host_q("SYST:ERR?") == '102,"Current sensor not answering"'
+    bench.host_w("FREQ 47800;:SYST:STEP 0.1")
+    assert float(bench.host_q("MEAS:CURR? STAT")) == good  # the last good reading
+    bench.ctl_w("FAULT:CLE SENS:NACK")
+    bench.host_w("SYST:STEP 0.05")
+    assert float(bench.host_q("MEAS:CURR? STAT")) != good
+    assert bench.host_errors() == []
+    assert bench.ctl_q("FAULT:LIST?") == "NONE"
+
+
+def test_bridge_short_trips_and_clears(bench: Bench) -> None:
+    bench.host_w("OUTP ON;:SYST:STEP 0.3")
+    bench.ctl_w("FAULT:INJ BRID:SHOR,A")
+    t0 = float(bench.ctl_q("SYST:TIME?"))
+    bench.host_w("SYST:STEP 0.002")
+    assert bench.host_q("OUTP?") == "0"
+    assert bench.host_errors() == [101]
+    assert float(bench.host_q("SYST:TIME?")) - t0 == pytest.approx(0.002)
+    bench.ctl_w("FAULT:CLE ALL")
+    bench.host_w("OUTP ON;:SYST:STEP 0.3")
+    assert bench.host_q("OUTP?") == "1"
+    assert float(bench.host_q("MEAS:SPE?")) > 20.0
+    assert bench.host_errors() == []
+
+
+def test_undervoltage_and_recovery(bench: Bench) -> None:
+    bench.host_w("OUTP ON;:SYST:STEP 0.3")
+    bench.ctl_w("FAULT:INJ SUPP:SAG,8.5 V")
+    bench.host_w("SYST:STEP 0.02")
+    assert bench.host_errors() == [106]
+    assert bench.host_q("OUTP?") == "0"
+    bench.ctl_w("FAULT:CLE SUPP:SAG")
+    bench.host_w("SYST:STEP 0.01;:OUTP ON;:SYST:STEP 0.3")
+    assert float(bench.host_q("MEAS:VOLT? STAT")) == pytest.approx(300.0, rel=0.01)
+
+
+def test_bad_control_commands_get_errors_there_and_change_nothing(bench: Bench) -> None:
+    bench.ctl_w("FAULT:INJ ROT:JAM")
+    for line in ("FAULT:INJ NOPE", "FAULT:INJ SUPP:SAG,500", "FAULT:BOGUS", "FAULT:INJ SENS:NACK",
+                 "OUTP ON"):
+        bench.control.write(line.encode() + b"\n")
+    assert bench.ctl_q("SYST:ERR?") == '-224,"Illegal parameter value"'
+    assert bench.ctl_q("SYST:ERR?") == '-222,"Data out of range"'
+    assert bench.ctl_q("SYST:ERR?") == '-113,"Undefined header"'
+    assert bench.ctl_q("SYST:ERR?") == '-109,"Missing parameter"'
+    assert bench.ctl_q("SYST:ERR?") == '-113,"Undefined header"'
+    assert bench.ctl_q("SYST:ERR?") == '0,"No error"'
+    assert bench.ctl_q("FAULT:LIST?") == '"ROT:JAM"'
+    assert bench.host_q("OUTP?") == "0"
+    assert bench.host_errors() == []  # the host saw nothing of it
+    bench.host_w("FAULT:COUN?")  # and the host has none of the control commands
+    assert bench.host_errors() == [-113]
+
+
+def test_delayed_replies_arrive_after_simulated_time(bench: Bench) -> None:
+    bench.ctl_w("FAULT:INJ LINE:DEL,50 MS")
+    assert bench.ctl_q("FAULT:COUN?") == "1"
+    bench.host.write(b"*IDN?\n")
+    bench.host.timeout = 0.5
+    assert bench.host.readline() == b""  # held: simulated time stands still
+    bench.host.timeout = 10
+    bench.host.write(b"SYST:STEP 0.06\n")
+    assert bench.host.readline().startswith(b"usmdrive,USM-DV emulator")
+    bench.ctl_w("FAULT:CLE LINE:DEL")
+    assert bench.ctl_q("FAULT:LIST?") == "NONE"
+    assert bench.host_q("*OPC?") == "1"
+
+
+def test_dropped_bytes_on_the_host_line(bench: Bench) -> None:
+    bench.ctl_w("FAULT:INJ LINE:DROP,1")
+    assert bench.ctl_q("FAULT:COUN?") == "1"
+    bench.host.write(b"*IDN?\n")
+    bench.host.timeout = 0.5
+    assert bench.host.readline() == b""
+    bench.host.timeout = 10
+    bench.ctl_w("FAULT:CLE ALL")
+    assert bench.ctl_q("FAULT:COUN?") == "0"
+    assert bench.host_q("*OPC?") == "1"
+
+
+def test_an_existing_control_path_is_refused(tmp_path: Path) -> None:
+    taken = tmp_path / "usm-control"
+    taken.write_text("mine")
+    proc = subprocess.run([sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual",
+                           "--control", str(taken)], capture_output=True, text=True,
+                          timeout=60, cwd=tmp_path)
+    assert proc.returncode == 2
+    assert "usm-control" in proc.stderr
+    assert taken.read_text() == "mine"
+
+
+def test_the_control_link_goes_away_on_exit(tmp_path: Path) -> None:
+    b = Bench(tmp_path)
+    assert b.control_path.is_symlink()
+    code, _ = b.close()
+    assert code == 0
+    deadline = time.monotonic() + 5
+    while b.control_path.is_symlink() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not b.control_path.exists() and not b.control_path.is_symlink()

@@ -1,0 +1,110 @@
+"""Line faults on the host port: the wrapper around the host's interpreter."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from usmdrive import params
+from usmdrive.faults import FaultKind, LineDelay, LineDrop, LineFlip
+from usmdrive.faults.line import FaultyLine, corrupt
+from usmdrive.protocol import Interpreter
+from usmdrive.sim import Engine
+
+P = params.load()
+
+
+def _line(seed: int = 0) -> tuple[Engine, Interpreter, FaultyLine]:
+    engine = Engine(P)
+    interp = Interpreter(engine.firmware)
+    return engine, interp, FaultyLine(interp, engine.faults, engine.time,
+                                      np.random.default_rng(seed))
+
+
+def test_a_clean_line_passes_everything() -> None:
+    _, _, line = _line()
+    assert line.feed(b"*IDN?\n").startswith(b"usmdrive,")
+    assert line.held == 0
+
+
+def test_corrupt_rates_match_the_probabilities() -> None:
+    rng = np.random.default_rng(1)
+    data = bytes(range(256)) * 400  # 102400 bytes
+    kept = corrupt(data, 0.1, 0.0, rng)
+    assert_allclose(len(kept) / len(data), 0.9, atol=0.005)  # 3 sigma is 0.0028
+    flipped = corrupt(data, 0.0, 0.01, rng)
+    bits = np.unpackbits(np.frombuffer(data, np.uint8) ^ np.frombuffer(flipped, np.uint8))
+    assert_allclose(bits.mean(), 0.01, rtol=0.05)  # 819200 bits: 3 sigma is 3.3 %
+    assert corrupt(data, 0.0, 0.0, rng) == data
+    assert corrupt(data, 1.0, 0.0, rng) == b""
+
+
+def test_dropping_every_byte_silences_the_host() -> None:
+    engine, interp, line = _line()
+    engine.faults.inject(LineDrop(1.0))
+    assert line.feed(b"FREQ 47000\n*IDN?\n") == b""
+    assert interp.feed(b"FREQ?\n") != b"47000.0\n"  # the set never arrived
+    engine.faults.clear(FaultKind.LINE_DROP)
+    assert line.feed(b"*IDN?\n").startswith(b"usmdrive,")
+
+
+def test_flipped_bits_reach_the_interpreter_as_bad_input() -> None:
+    engine, interp, line = _line(seed=3)
+    engine.faults.inject(LineFlip(0.05))
+    for _ in range(50):
+        line.feed(b"FREQ 47000\n")
+    # about a third of the 10-byte lines are hit: each lands on the host's own queue
+    errors = len(interp.error_queue)
+    assert 5 <= errors <= 16
+    engine.faults.clear_all()
+    assert line.feed(b"SYST:ERR?\n").startswith(b"-")
+
+
+def test_same_seed_same_corruption() -> None:
+    outs = []
+    for _ in range(2):
+        engine, _, line = _line(seed=7)
+        engine.faults.inject(LineFlip(0.02))
+        engine.faults.inject(LineDrop(0.02))
+        outs.append(b"".join(line.feed(b"*IDN?\n") for _ in range(30)))
+    assert outs[0] == outs[1]
+
+
+def test_delay_holds_replies_in_simulated_time_and_keeps_their_order() -> None:
+    engine, _, line = _line()
+    engine.faults.inject(LineDelay(0.05))
+    assert line.feed(b"*IDN?\n") == b""
+    assert line.held > 0
+    assert line.feed(b"SYST:TIME?\n") == b""  # still 0 s: nothing is due
+    out = line.feed(b"SYST:STEP 0.03\n")
+    assert out == b""  # 30 ms of the 50 ms
+    out = line.feed(b"SYST:STEP 0.03;TIME?\n")
+    # both earlier replies are due at 50 ms; the new one (at 60 ms) waits
+    lines = out.decode().splitlines()
+    assert lines[0].startswith("usmdrive,")
+    assert lines[1] == "0.0"
+    assert len(lines) == 2
+    out = line.feed(b"SYST:STEP 0.05\n")
+    assert out == b"0.06\n"
+
+
+def test_clearing_the_delay_releases_what_is_held() -> None:
+    engine, _, line = _line()
+    engine.faults.inject(LineDelay(1.0))
+    line.feed(b"*OPC?\n")
+    engine.faults.clear(FaultKind.LINE_DELAY)
+    assert line.release() == b"1\n"
+    assert line.feed(b"*OPC?\n") == b"1\n"
+
+
+@pytest.mark.parametrize("delay", [0.001, 0.01, 0.2])
+def test_the_delay_is_what_was_asked(delay: float) -> None:
+    engine, _, line = _line()
+    engine.faults.inject(LineDelay(delay))
+    line.feed(b"*OPC?\n")
+    waited = 0.0
+    while not line.release():
+        engine.step(0.001)
+        waited += 0.001
+    assert_allclose(waited, delay, atol=1e-9)
