@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import sys
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -12,6 +13,9 @@ from usmdrive.faults.control import ControlInterpreter
 from usmdrive.faults.line import FaultyLine
 from usmdrive.transport import PtyPort, PtyServer
 from usmdrive.transport.pty_server import Handler
+
+if TYPE_CHECKING:
+    from usmdrive.sim.engine import Engine
 
 #: second entropy word of the line faults' random stream (the sensors use the seed alone)
 LINE_STREAM = 0x11E
@@ -41,8 +45,8 @@ class ControlPort:
         The control port's server, a companion of the host port's loop.
     """
 
-    def __init__(self, path: str | os.PathLike[str], engine, host_handler: Handler, seed: int,
-                 log: Callable[[str], None] | None = None) -> None:
+    def __init__(self, path: str | os.PathLike[str], engine: Engine, host_handler: Handler,
+                 seed: int, log: Callable[[str], None] | None = None) -> None:
         def note(text: str) -> None:
             sys.stderr.write(f"usmdrive: fault {text} at t={engine.time_s:.6g} s\n")
 

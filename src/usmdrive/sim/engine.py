@@ -6,6 +6,11 @@ the registers into the four piezo voltages (given the plant's motional currents)
 the plant advances with those voltages, ramped linearly across the period. The bench
 instruments and the current sensors then read the new state. Simulated time is the
 only time the models know; the clock decides when it advances.
+
+Injected faults (``engine.faults``, see :mod:`usmdrive.faults`) are asked for at a few
+fixed points of a tick: the bus voltage, the brake's holding torque, which piezo
+groups are connected and the chain that really drives them, the bridges' supply
+current, and the vibrators' tuning. The firmware is never told; it measures.
 """
 
 from __future__ import annotations
@@ -404,6 +409,7 @@ class Engine:
         if self._switch is not None:
             drive, supply = self._switch.advance(self.time_s + dt, registers, request.supply_on,
                                                  omega, self.bench.brake_nm)
+            sensed = np.array(drive[1:5], complex)
         else:
             v_piezo, supply = self._piezo(registers, bus_v, omega, motional, admittance)
             sensed = v_piezo  # the board's voltage sense sits before any open connection
@@ -412,18 +418,17 @@ class Engine:
                           complex(v_piezo[2]), complex(v_piezo[3]), self.bench.brake_nm)
             start = self._drive._replace(omega=omega, load_torque=drive.load_torque)
             self.motor.advance(dt, start, drive)
-        if self._switch is not None:
-            sensed = np.array(drive[1:5], complex)
         self._drive = drive
         out = self.motor.outputs(drive)
         self._outputs = out
         supply = self.faults.supply_currents(supply, registers, bus_v, request.amplitude_vpp)
         for sensor, current in zip(self.sensors, supply, strict=True):
             sensor.feed(dt, current, bus_v)
+        # An open group's lead carries no current, whatever its mode does.
+        group = np.array(out.group_currents) * connected
         self._chain_readings = ChainReadings(
             piezo_voltages=tuple(complex(v) for v in sensed),  # type: ignore[arg-type]
-            group_currents=tuple(complex(i) for i in
-                                 np.array(out.group_currents) * connected),  # type: ignore[arg-type]
+            group_currents=tuple(complex(i) for i in group),  # type: ignore[arg-type]
             supply_currents=supply,
             bus_voltage_v=bus_v,
         )
