@@ -17,7 +17,7 @@ REG_CONFIG = 0x00
 REG_CURRENT = 0x04
 REG_CALIBRATION = 0x05
 #: repeats of a reading after which the firmware stops skipping control periods
-SUSPECT_REPEATS = 2
+SUSPECT_REPEATS = 3
 
 
 def _signed(value: int) -> int:
