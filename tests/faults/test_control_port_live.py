@@ -198,3 +198,22 @@ def test_the_control_link_goes_away_on_exit(tmp_path: Path) -> None:
     while b.control_path.is_symlink() and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not b.control_path.exists() and not b.control_path.is_symlink()
+
+
+def test_real_clock_control_port(tmp_path: Path) -> None:
+    b = Bench(tmp_path, "--clock", "real")
+    try:
+        b.host_w("OUTP ON")
+        b.ctl_w("FAULT:INJ SENS:NACK,ROT")
+        deadline = time.monotonic() + 10
+        errors: list[int] = []
+        while not errors and time.monotonic() < deadline:
+            time.sleep(0.05)
+            errors = b.host_errors()
+        assert errors == [102]
+        b.control.write(b"FAULT:INJ LINE:DEL,0.1\n")
+        assert b.ctl_q("SYST:ERR?") == '-221,"Settings conflict"'
+        assert b.ctl_q("FAULT:LIST?") == '"SENS:NACK,ROT"'
+    finally:
+        code, _ = b.close()
+    assert code == 0

@@ -83,13 +83,12 @@ def run(args: argparse.Namespace) -> int:
         engine.observers.append(lambda e: log.sample(e.time_s, e.measurements()))
     tick = _guarded(engine.run_due, interpreter) if engine.clock is not None else None
     sys.stderr.write(f"usmdrive: serving, clock {args.clock}, fidelity {args.fidelity}\n")
-    # --control: the fault-injection port beside the host's, and the host's line through it
     control = None
-    if args.control:
-        from usmdrive.faults.serve import ControlPort
-
-        control = ControlPort(args.control, engine, interpreter, args.seed)
     try:
+        if args.control:  # the fault-injection port beside the host's; the host's line through it
+            from usmdrive.faults.serve import ControlPort
+
+            control = ControlPort(args.control, engine, interpreter, args.seed)
         stats = serve_pty(control.handler if control else interpreter, tick=tick, link=args.link,
                           baud_timing=args.baud_timing,
                           companions=[control.companion] if control else ())
