@@ -73,11 +73,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", metavar="FILE", default=None,
                         help="TOML scenario: disturbance load and ambient profiles over "
                              "simulated time, start conditions (see PROTOCOL.md)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the sensor noise (and of the line faults)")
     parser.add_argument("--can", metavar="SPEC", default=None,
                         help="bench instruments on CAN: virtual:CHANNEL, slcan (an SLCAN "
                              "adapter on a second pty, path on stdout's second line) or "
                              "socketcan:IFACE (see docs/can.md)")
+    parser.add_argument("--control", metavar="PATH", default=None,
+                        help="fault-injection control port: a second pty linked at PATH "
+                             "(refused if PATH exists), never seen by the host; see PROTOCOL.md")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -97,10 +101,19 @@ def run(args: argparse.Namespace) -> int:
     tick = _guarded(engine.run_due, interpreter) if engine.clock is not None else None
     companions = [(can_port, True)] if can_port is not None else []
     sys.stderr.write(f"usmdrive: serving, clock {args.clock}, fidelity {args.fidelity}\n")
+    control = None
     try:
-        stats = serve_pty(interpreter, tick=tick, link=args.link, baud_timing=args.baud_timing,
-                          companions=companions)
+        if args.control:  # the fault-injection port beside the host's; the host's line through it
+            from usmdrive.faults.serve import ControlPort
+
+            control = ControlPort(args.control, engine, interpreter, args.seed)
+            # announced ports first: the CAN adapter's path stays on stdout's second line
+            companions.append(control.companion)
+        stats = serve_pty(control.handler if control else interpreter, tick=tick, link=args.link,
+                          baud_timing=args.baud_timing, companions=companions)
     finally:
+        if control is not None:
+            control.close()
         if can_bench is not None:
             can_bench.close()
         if can_port is not None:
