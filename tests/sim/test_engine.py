@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 import pytest
 
 from usmdrive import params
@@ -152,3 +153,22 @@ def test_soft_start_never_overshoots_the_ramp(mode: str) -> None:
         peak = max(abs(d.va), abs(d.vb), abs(d.vap), abs(d.vbp))
         worst = max(worst, peak - 150.0 * level)
     assert worst < 12.0, f"{worst:.1f} V above the ramp"
+
+
+def test_hard_stop_in_dual_rings_down_and_stays_down() -> None:
+    # After OUTP OFF with no ramp the waves ring down from both vibrators at random
+    # relative phase; the contact's power shares are ill-conditioned there, and the
+    # negative damping they gave once pumped the rotor's modes up to 7 um and ran the
+    # rotor backwards (then the model overflowed: device error 100).
+    engine, interp = _drive()
+    interp.feed(b"MODE DUAL;:OUTP ON;:SYST:STEP 0.4;:OUTP:RAMP 0;:OUTP OFF\n")
+    running = np.abs(engine.motor.x[:8]).max()
+    peak, slowest = 0.0, 0.0
+    for _ in range(300):
+        engine.step(0.001)
+        peak = max(peak, float(np.abs(engine.motor.x[:8]).max()))
+        slowest = min(slowest, float(engine.motor.x[8]))
+    assert peak <= running
+    assert slowest >= 0.0
+    assert _q(interp, "SYST:ERR?") == '0,"No error"'
+    assert float(_q(interp, "MEAS:SPE?")) == 0.0

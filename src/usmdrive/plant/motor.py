@@ -38,6 +38,8 @@ RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 #: amplitude below which the adaptive step judges amplitude changes absolutely, m (the
 #: modes are advanced exactly, so small vibrations need no fine steps of their own)
 AMPLITUDE_FLOOR_M = 1e-7
+#: most the contact may undo of a vibrator's own modal damping (1)
+NEGATIVE_DAMPING_SHARE = 0.5
 #: largest factor by which one adaptive step may exceed the last
 GROW = 2.0
 #: longest adaptive step while the rotor is held at standstill, s
@@ -277,8 +279,7 @@ class Motor:
         c_s, c_r = self._damping_of(q, w, st.power_w, omega, st.dither_power_w)
         return w, st, c_s, c_r
 
-    @staticmethod
-    def _damping_of(q, w: Waves, power_w: float, omega: float,
+    def _damping_of(self, q, w: Waves, power_w: float, omega: float,
                     dither_w: float = 0.0) -> tuple[float, float]:
         """Extra modal damping of stator and rotor (N·s/m) that draws the contact power
         ``power_w`` (W), of which ``dither_w`` (W) is the dither's dissipation, drawn from
@@ -294,7 +295,13 @@ class Motor:
         p_r = power_w - p_s
         c_s = 2.0 * p_s / (w2 * es) if es > 0.0 else 0.0
         c_r = 2.0 * p_r / (w2 * er) if er > 0.0 else 0.0
-        return c_s, c_r
+        # Counter-running waves may pump one vibrator (a negative share), but where the
+        # net wave nearly cancels — tiny waves ringing down after a hard stop — the shares
+        # are ill-conditioned and a negative damping beyond the mode's own would make it
+        # grow by itself (up to 7 µm and the rotor running backwards, seen). Running
+        # values are a few per cent of the modal damping, far from the bound.
+        floor = -NEGATIVE_DAMPING_SHARE
+        return max(c_s, floor * self.stator.c), max(c_r, floor * self.rotor.c)
 
     # ------------------------------------------------------------ integrators
     def step(self, h: float, drive: Drive, drive_end: Drive | None = None) -> None:
