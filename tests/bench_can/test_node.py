@@ -246,3 +246,22 @@ def test_close_detaches_from_the_engine_and_shuts_the_bus(engine, channel) -> No
     assert bench.on_period not in engine.observers
     with pytest.raises(can.CanOperationError):
         bus.send(can.Message(arbitration_id=1, is_extended_id=False))
+
+
+def test_a_set_point_sent_between_steps_acts_from_the_first_period() -> None:
+    from usmdrive.bench.can.messages import encode, load_database
+    from usmdrive.protocol import Interpreter
+
+    engine = Engine(params.load())
+    interp = Interpreter(engine.firmware)
+    channel = "before-tick-test"
+    with can.Bus(interface="virtual", channel=channel) as bench_bus, \
+            can.Bus(interface="virtual", channel=channel) as host:
+        bench = CanBench(engine, bench_bus)
+        interp.feed(b"OUTP ON\nSYST:STEP 0.3\n")
+        host.send(encode(load_database(), "BENCH_BRAKE_CMD", {"BrakeSetpoint": 0.3}))
+        interp.feed(b"SYST:STEP 0.001\n")  # one period
+        # the dynamometer's reading of that period already has the new brake on
+        torque = float(interp.feed(b"MEAS:TORQ?\n"))
+        assert torque == pytest.approx(0.3, abs=1e-3)
+        bench.close()

@@ -145,6 +145,9 @@ class Engine:
                     self.motor.rotor.c0)
         #: called with the engine after every control period (telemetry, tests)
         self.observers: list[Callable[[Engine], None]] = []
+        #: called with the engine before every tick (inputs that arrived meanwhile: a
+        #: bus's received frames act on the tick they arrive before)
+        self.before_tick: list[Callable[[Engine], None]] = []
         #: injected hardware faults (see usmdrive.faults); they survive *RST
         self.faults = FaultInjector(self)
         self._reset_state()
@@ -377,6 +380,8 @@ class Engine:
 
     def tick(self, periods: int = 1) -> None:
         """One control tick of ``periods`` control periods (1 but in quiet stretches)."""
+        for hook in self.before_tick:
+            hook(self)
         dt = self.dt * periods
         w_before = float(self.motor.x[8])
         ff_before = self._registers

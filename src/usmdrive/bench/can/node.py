@@ -130,12 +130,14 @@ class CanBench:
         """Run after every engine tick (idempotent)."""
         if not self._attached:
             self.engine.observers.append(self.on_period)
+            self.engine.before_tick.append(self._poll_before_tick)
             self._attached = True
 
     def detach(self) -> None:
         """Stop running after engine ticks (idempotent)."""
         if self._attached:
             self.engine.observers.remove(self.on_period)
+            self.engine.before_tick.remove(self._poll_before_tick)
             self._attached = False
 
     def close(self) -> None:
@@ -151,6 +153,11 @@ class CanBench:
         """Engine observer: take received frames, then send the broadcasts now due."""
         self.poll()
         self.broadcast()
+
+    def _poll_before_tick(self, engine: Engine) -> None:
+        """Frames received since the last tick act on this one (a set point sent
+        between two ``SYST:STEP`` is in force from the first period of the next)."""
+        self.poll()
 
     def poll(self) -> int:
         """Handle the frames the bus holds (at most POLL_LIMIT); returns how many."""
