@@ -11,6 +11,8 @@ lets the motor restart.
 from __future__ import annotations
 
 import dataclasses
+import enum
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -30,6 +32,21 @@ WINDOW_S = 0.05
 STEADY_TOL = 1e-4
 #: the longest a point may take to settle, s
 MAX_SETTLE_S = 5.0
+#: admissible range and unit of each drive setting a sweep can take
+SETTING_LIMITS = {
+    "torque": (0.0, 2.0, "N*m"),
+    "freq": (40000.0, 60000.0, "Hz"),
+    "phase": (-180.0, 180.0, "deg"),
+    "volt": (0.0, 350.0, "Vpp"),
+}
+
+
+def check_setting(name: str, values: Sequence[float]) -> None:
+    """Refuse a value of setting ``name`` (a key of :data:`SETTING_LIMITS`) out of range."""
+    lo, hi, unit = SETTING_LIMITS[name]
+    for v in values:
+        if not lo <= v <= hi:
+            raise UsageError(f"--{name}: {v:g} {unit} is outside {lo:g}..{hi:g}")
 
 
 @dataclass(frozen=True)
@@ -51,13 +68,39 @@ class Settings:
 
 @dataclass(frozen=True)
 class Point:
-    """Steady running at one setting: mean speed (rpm), shaft torque (N·m), power (W)."""
+    """Steady running at one setting.
+
+    Attributes
+    ----------
+    settings : Settings
+        The operating point.
+    speed_rpm : float
+        Mean rotor speed over the last window, rpm.
+    torque_nm : float
+        Mean shaft torque at the dynamometer, N·m.
+    power_w : float
+        Mean mechanical output power, W.
+    settle_s : float
+        Simulated time the point took to settle, s.
+    input_power_w : float
+        Mean electrical input power, W: the 12 V supply of the bridges when the drive
+        goes through the power chain, the real power into the piezo groups with an
+        ideal drive (NaN when not measured).
+    """
 
     settings: Settings
     speed_rpm: float
     torque_nm: float
     power_w: float
     settle_s: float
+    input_power_w: float = math.nan
+
+    @property
+    def efficiency(self) -> float:
+        """Mechanical output over electrical input power, 1 (NaN without an input)."""
+        if not self.input_power_w > 0.0:
+            return math.nan
+        return self.power_w / self.input_power_w
 
 
 def default_phase(plant: PlantParams, mode: Mode, freq_hz: float) -> float:
@@ -67,23 +110,25 @@ def default_phase(plant: PlantParams, mode: Mode, freq_hz: float) -> float:
     return 0.0
 
 
-def _window_means(advance: Callable[[float], tuple[float, float]],
-                  window: float) -> tuple[float, float, float]:
-    """Ten sub-steps of one window; mean speed (rad/s), torque (N·m) and power (W).
+#: ``advance(dt)`` moves a run on by ``dt`` seconds and returns (speed rad/s, shaft
+#: torque N·m, electrical input power W)
+Advance = Callable[[float], tuple[float, float, float]]
 
-    ``advance(dt)`` moves the run on by ``dt`` seconds and returns (speed, torque).
-    """
+
+def _window_means(advance: Advance, window: float) -> tuple[float, float, float, float]:
+    """Ten sub-steps of one window; mean speed (rad/s), torque (N·m), power and input (W)."""
     n = 10
     speeds = np.empty(n)
     torques = np.empty(n)
+    inputs = np.empty(n)
     for i in range(n):
-        speeds[i], torques[i] = advance(window / n)
-    return float(speeds.mean()), float(torques.mean()), float((speeds * torques).mean())
+        speeds[i], torques[i], inputs[i] = advance(window / n)
+    return (float(speeds.mean()), float(torques.mean()), float((speeds * torques).mean()),
+            float(inputs.mean()))
 
 
-def _settle_windows(advance: Callable[[float], tuple[float, float]],
-                    window: float) -> tuple[float, float, float, float]:
-    """Windows until the mean speed is steady; returns (speed, torque, power, time)."""
+def _settle_windows(advance: Advance, window: float) -> tuple[float, float, float, float, float]:
+    """Windows until the mean speed is steady; (speed, torque, power, input, time)."""
     elapsed = window
     prev = _window_means(advance, window)
     while elapsed < MAX_SETTLE_S:
@@ -95,15 +140,28 @@ def _settle_windows(advance: Callable[[float], tuple[float, float]],
     return (*prev, elapsed)
 
 
+def piezo_power_w(drive: Drive, group_currents: Sequence[complex]) -> float:
+    """Real power into the four piezo groups, W (peak phasors: ½ Re V I*)."""
+    volts = (drive.va, drive.vb, drive.vap, drive.vbp)
+    return float(sum(0.5 * (v * i.conjugate()).real
+                     for v, i in zip(volts, group_currents, strict=True)))
+
+
 def settle(
     motor: Motor, drive: Drive, window: float = WINDOW_S
 ) -> tuple[float, float, float, float]:
     """Run until the window mean speed is steady; returns (speed, torque, power, time)."""
+    speed, torque, power, _, elapsed = _settle_plant(motor, drive, window)
+    return speed, torque, power, elapsed
 
-    def advance(dt: float) -> tuple[float, float]:
+
+def _settle_plant(
+    motor: Motor, drive: Drive, window: float
+) -> tuple[float, float, float, float, float]:
+    def advance(dt: float) -> tuple[float, float, float]:
         motor.advance(dt, drive)
         out = motor.outputs(drive)
-        return out.speed_rad_s, out.shaft_torque_nm
+        return out.speed_rad_s, out.shaft_torque_nm, piezo_power_w(drive, out.group_currents)
 
     return _settle_windows(advance, window)
 
@@ -126,8 +184,8 @@ class Sweep:
                 self._started = True
             # A differential drive ripples with the rotor angle: average over longer windows.
             window = 0.5 if s.mode is Mode.DIFF else WINDOW_S
-            speed, torque, power, t = settle(self.motor, drive, window)
-            points.append(Point(s, speed * RPM_PER_RAD_S, torque, power, t))
+            speed, torque, power, p_in, t = _settle_plant(self.motor, drive, window)
+            points.append(Point(s, speed * RPM_PER_RAD_S, torque, power, t, p_in))
         return points
 
 
@@ -189,12 +247,15 @@ class ChainSweep:
         from usmdrive.sim import Engine
 
         self.engine = Engine(params)
+        self.bus_voltage_v = params.power.bridge.bus_voltage_v
         self._started = False
 
-    def _advance(self, dt: float) -> tuple[float, float]:
+    def _advance(self, dt: float) -> tuple[float, float, float]:
         self.engine.step(dt)
-        bench = self.engine.firmware.bench  # what the bench instruments read now
-        return bench.speed_rpm / RPM_PER_RAD_S, bench.torque_nm
+        firmware = self.engine.firmware
+        bench = firmware.bench  # what the bench instruments read now
+        supply_w = self.bus_voltage_v * sum(firmware.chain.supply_currents)
+        return bench.speed_rpm / RPM_PER_RAD_S, bench.torque_nm, supply_w
 
     def run(self, settings: Sequence[Settings]) -> list[Point]:
         """Steady running at each setting in order."""
@@ -216,6 +277,24 @@ class ChainSweep:
                 self.engine.step(RAMP_S)
                 self._started = True
             window = 0.5 if s.mode is Mode.DIFF else WINDOW_S
-            speed, torque, power, elapsed = _settle_windows(self._advance, window)
-            points.append(Point(s, speed * RPM_PER_RAD_S, torque, power, elapsed))
+            speed, torque, power, p_in, elapsed = _settle_windows(self._advance, window)
+            points.append(Point(s, speed * RPM_PER_RAD_S, torque, power, elapsed, p_in))
         return points
+
+
+class DriveKind(enum.Enum):
+    """What makes the piezo voltages of a sweep."""
+
+    CHAIN = "chain"  #: firmware, PWM, bridges and matching network (the engine)
+    IDEAL = "ideal"  #: perfect sinusoids at the piezo groups (the plant alone)
+
+
+def run_settings(params: Params, settings: Sequence[Settings],
+                 drive: DriveKind = DriveKind.CHAIN) -> list[Point]:
+    """Steady running at each setting in order, on one motor started from rest.
+
+    This is what ``usmdrive sweep load|freq|phase`` runs; the report calls it too, so
+    its tables are the sweep's numbers.
+    """
+    runner = ChainSweep(params) if drive is DriveKind.CHAIN else Sweep(params.plant)
+    return runner.run(settings)

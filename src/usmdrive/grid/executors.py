@@ -1,0 +1,146 @@
+"""Where grid points are computed: in this process, a local process pool, or dask.
+
+Every executor runs the same function (:func:`usmdrive.grid.point.compute`) on the
+same self-contained tasks, so the rows are bit-identical whichever runs them. The
+executors hand results back as points finish (not in grid order) and keep only a
+bounded number of points in flight, so a stop request takes effect quickly: nothing
+new is started, the points already running are finished and handed back.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import enum
+import multiprocessing
+import os
+import signal
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any
+
+from usmdrive.errors import UsageError
+from usmdrive.grid.point import GridResult, compute_batch
+from usmdrive.grid.spec import GridTask
+
+#: how long a wait for results lasts before the stop flag is looked at again, s
+POLL_S = 0.2
+
+
+class ExecutorKind(enum.Enum):
+    """Which executor computes the points."""
+
+    INPROC = "inproc"  #: serially in this process
+    POOL = "pool"  #: a process pool over the local cores
+    DASK = "dask"  #: a dask.distributed cluster
+
+
+def _batches(tasks: Iterable[GridTask], size: int) -> Iterator[list[GridTask]]:
+    batch: list[GridTask] = []
+    for t in tasks:
+        batch.append(t)
+        if len(batch) == size:
+            yield batch
+            batch = []
+    if batch:
+        yield batch
+
+
+def run_inproc(tasks: Iterable[GridTask], stop: Callable[[], bool]) -> Iterator[GridResult]:
+    """Compute the points one after the other here; stops between points."""
+    for task in tasks:
+        if stop():
+            return
+        yield from compute_batch([task])
+
+
+def _ignore_sigint() -> None:
+    # Ctrl-C reaches the whole process group: the parent decides what stops.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _windowed(
+    submit: Callable[[list[GridTask]], Any],
+    wait_some: Callable[[set[Any]], tuple[set[Any], set[Any]]],
+    result: Callable[[Any], list[GridResult]],
+    cancel: Callable[[Any], bool],
+    tasks: Iterable[GridTask],
+    window: int,
+    batch: int,
+    stop: Callable[[], bool],
+) -> Iterator[GridResult]:
+    """Keep ``window`` batches in flight; yield results as they finish; honour ``stop``."""
+    pending = iter(_batches(tasks, batch))
+    running: set[Any] = set()
+    exhausted = False
+    while True:
+        while not exhausted and not stop() and len(running) < window:
+            nxt = next(pending, None)
+            if nxt is None:
+                exhausted = True
+                break
+            running.add(submit(nxt))
+        if not running:
+            return
+        if stop():
+            # Nothing new: cancel what has not started, finish what has.
+            running = {f for f in running if not cancel(f)}
+            exhausted = True
+            if not running:
+                return
+        done, running = wait_some(running)
+        for fut in done:
+            yield from result(fut)
+
+
+def run_pool(tasks: Iterable[GridTask], stop: Callable[[], bool], workers: int | None = None,
+             batch: int = 1) -> Iterator[GridResult]:
+    """Compute the points in a pool of ``workers`` local processes (default: all cores)."""
+    workers = workers or os.cpu_count() or 1
+    # forkserver: workers do not inherit this process's threads (the fsync thread).
+    context = multiprocessing.get_context("forkserver")
+    with cf.ProcessPoolExecutor(workers, mp_context=context, initializer=_ignore_sigint) as pool:
+
+        def wait_some(running: set[Any]) -> tuple[set[Any], set[Any]]:
+            done, rest = cf.wait(running, timeout=POLL_S, return_when=cf.FIRST_COMPLETED)
+            return set(done), set(rest)
+
+        yield from _windowed(lambda b: pool.submit(compute_batch, b), wait_some,
+                             lambda f: f.result(), lambda f: f.cancel(), tasks,
+                             2 * workers, batch, stop)
+
+
+def run_dask(tasks: Iterable[GridTask], stop: Callable[[], bool], scheduler: str,
+             batch: int = 1) -> Iterator[GridResult]:
+    """Compute the points on the dask.distributed cluster at ``scheduler`` (``tcp://h:p``).
+
+    The workers must have this version of usmdrive installed.
+    """
+    try:
+        import distributed
+    except ImportError as exc:
+        raise UsageError("--executor dask needs dask.distributed installed") from exc
+    try:
+        client = distributed.Client(scheduler, timeout=10, set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise UsageError(f"--scheduler {scheduler}: cannot connect ({exc})") from exc
+    try:
+        n_workers = max(1, sum(w.get("nthreads", 1) for w in
+                               client.scheduler_info()["workers"].values()))
+
+        def wait_some(running: set[Any]) -> tuple[set[Any], set[Any]]:
+            try:
+                done, rest = distributed.wait(list(running), timeout=POLL_S,
+                                              return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                return set(), running
+            return set(done), set(rest)
+
+        def cancel(fut: Any) -> bool:
+            if fut.done():
+                return False
+            fut.cancel()
+            return True
+
+        yield from _windowed(lambda b: client.submit(compute_batch, b, pure=False), wait_some,
+                             lambda f: f.result(), cancel, tasks, 2 * n_workers, batch, stop)
+    finally:
+        client.close()
