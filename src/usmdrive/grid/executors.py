@@ -14,6 +14,8 @@ import enum
 import multiprocessing
 import os
 import signal
+import threading
+import time
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
@@ -23,6 +25,8 @@ from usmdrive.grid.spec import GridTask
 
 #: how long a wait for results lasts before the stop flag is looked at again, s
 POLL_S = 0.2
+#: how often a pool worker checks that the sweep that started it is still there, s
+PARENT_CHECK_S = 1.0
 
 
 class ExecutorKind(enum.Enum):
@@ -52,9 +56,20 @@ def run_inproc(tasks: Iterable[GridTask], stop: Callable[[], bool]) -> Iterator[
         yield from compute_batch([task])
 
 
-def _ignore_sigint() -> None:
+def _watch_parent(pid: int) -> None:
+    while True:
+        time.sleep(PARENT_CHECK_S)
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            os._exit(1)  # the sweep was killed: nobody will read this worker's results
+
+
+def _init_worker(parent_pid: int) -> None:
     # Ctrl-C reaches the whole process group: the parent decides what stops.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # A parent killed outright (SIGKILL) cannot shut the pool down; do not outlive it.
+    threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
 
 
 def _windowed(
@@ -97,7 +112,8 @@ def run_pool(tasks: Iterable[GridTask], stop: Callable[[], bool], workers: int |
     workers = workers or os.cpu_count() or 1
     # forkserver: workers do not inherit this process's threads (the fsync thread).
     context = multiprocessing.get_context("forkserver")
-    with cf.ProcessPoolExecutor(workers, mp_context=context, initializer=_ignore_sigint) as pool:
+    with cf.ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker,
+                                initargs=(os.getpid(),)) as pool:
 
         def wait_some(running: set[Any]) -> tuple[set[Any], set[Any]]:
             done, rest = cf.wait(running, timeout=POLL_S, return_when=cf.FIRST_COMPLETED)
@@ -128,8 +144,9 @@ def run_dask(tasks: Iterable[GridTask], stop: Callable[[], bool], scheduler: str
 
         def wait_some(running: set[Any]) -> tuple[set[Any], set[Any]]:
             try:
-                done, rest = distributed.wait(list(running), timeout=POLL_S,
-                                              return_when="FIRST_COMPLETED")
+                with client.as_current():
+                    done, rest = distributed.wait(list(running), timeout=POLL_S,
+                                                  return_when="FIRST_COMPLETED")
             except TimeoutError:
                 return set(), running
             return set(done), set(rest)

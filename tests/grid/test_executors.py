@@ -1,0 +1,67 @@
+"""Every executor computes the same rows, bit for bit."""
+
+from __future__ import annotations
+
+import pytest
+
+from usmdrive.grid import ExecutorKind, compute, run_grid
+from usmdrive.grid.store import format_row
+
+
+def _sorted_rows(path) -> list[str]:
+    lines = path.read_text().splitlines()
+    return sorted(lines[2:], key=lambda ln: int(ln.split(",")[0]))
+
+
+@pytest.fixture(scope="module")
+def dask_cluster():
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, processes=True, host="127.0.0.1",
+                                  dashboard_address=None, threads_per_worker=1) as cluster:
+        yield cluster
+
+
+@pytest.fixture
+def inproc_rows(tmp_path, tiny) -> list[str]:
+    run = run_grid(tiny, tmp_path / "inproc.csv")
+    assert (run.computed, run.skipped, run.interrupted) == (8, 0, False)
+    return _sorted_rows(tmp_path / "inproc.csv")
+
+
+def test_inproc_rows_are_the_point_function(tiny, inproc_rows) -> None:
+    expected = [format_row(tiny, compute(t)).rstrip("\n") for t in tiny.tasks()]
+    assert inproc_rows == expected
+    speeds = [float(r.split(",")[5]) for r in inproc_rows]
+    assert all(s > 10.0 for s in speeds)  # the stator turns at every point of this grid
+
+
+def test_pool_rows_equal_inproc(tmp_path, tiny, inproc_rows) -> None:
+    run = run_grid(tiny, tmp_path / "pool.csv", executor=ExecutorKind.POOL, workers=2)
+    assert run.computed == 8
+    assert _sorted_rows(tmp_path / "pool.csv") == inproc_rows
+
+
+def test_pool_batches_give_the_same_rows(tmp_path, tiny, inproc_rows) -> None:
+    run_grid(tiny, tmp_path / "pool3.csv", executor=ExecutorKind.POOL, workers=2, batch=3)
+    assert _sorted_rows(tmp_path / "pool3.csv") == inproc_rows
+
+
+def test_dask_rows_equal_inproc(tmp_path, tiny, inproc_rows, dask_cluster) -> None:
+    run = run_grid(tiny, tmp_path / "dask.csv", executor=ExecutorKind.DASK,
+                   scheduler=dask_cluster.scheduler_address)
+    assert run.computed == 8
+    assert _sorted_rows(tmp_path / "dask.csv") == inproc_rows
+
+
+def test_resume_in_process_computes_only_the_missing_points(tmp_path, tiny, inproc_rows) -> None:
+    path = tmp_path / "part.csv"
+    seen = []
+    run = run_grid(tiny, path, stop=None, on_result=lambda r: seen.append(r.index))
+    assert len(seen) == 8
+    lines = path.read_text().splitlines()
+    path.write_text("\n".join(lines[:2] + lines[2:5]) + "\n")  # keep points 0, 1, 2
+    seen.clear()
+    run = run_grid(tiny, path, resume=True, on_result=lambda r: seen.append(r.index))
+    assert (run.skipped, run.computed) == (3, 5)
+    assert seen == [3, 4, 5, 6, 7]
+    assert _sorted_rows(path) == inproc_rows
