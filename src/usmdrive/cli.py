@@ -19,6 +19,7 @@ COMMANDS: dict[str, str] = {
     "scope": "usmdrive.commands.scope_cmd",
     "host": "usmdrive.commands.host_cmd",
     "track": "usmdrive.commands.track_cmd",
+    "report": "usmdrive.commands.report_cmd",
 }
 
 

@@ -290,11 +290,19 @@ class DriveKind(enum.Enum):
 
 
 def run_settings(params: Params, settings: Sequence[Settings],
-                 drive: DriveKind = DriveKind.CHAIN) -> list[Point]:
+                 drive: DriveKind = DriveKind.CHAIN,
+                 on_point: Callable[[Point], None] | None = None) -> list[Point]:
     """Steady running at each setting in order, on one motor started from rest.
 
     This is what ``usmdrive sweep load|freq|phase`` runs; the report calls it too, so
-    its tables are the sweep's numbers.
+    its tables are the sweep's numbers. ``on_point`` is called after each point (a
+    progress bar); the points are the same with or without it.
     """
     runner = ChainSweep(params) if drive is DriveKind.CHAIN else Sweep(params.plant)
-    return runner.run(settings)
+    points = []
+    for s in settings:  # one at a time on the same runner: the same run as all at once
+        (point,) = runner.run([s])
+        points.append(point)
+        if on_point is not None:
+            on_point(point)
+    return points

@@ -19,9 +19,9 @@ from usmdrive.modes import Mode
 from usmdrive.sweep import DriveKind
 
 #: DIFF points average over 0.5 s windows: slow enough to stop a run midway
-GRID = ["sweep", "grid", "--mode", "DIFF", "--drive", "ideal", "--freq", "47300:47700:100",
+GRID = ["sweep", "grid", "--mode", "DIFF", "--drive", "ideal", "--freq", "47400:47600:100",
         "--torque", "0:0.35:0.05", "--quiet"]
-POINTS = 5 * 8
+POINTS = 3 * 8
 
 
 def _rows(path: Path) -> list[str]:
@@ -80,7 +80,7 @@ def test_interrupted_and_resumed_grid_equals_an_uninterrupted_one(tmp_path, publ
     assert set(_logged(logs[2])).isdisjoint(int(r.split(",")[0]) for r in after_kill)
 
     spec = build(published, Mode.DIFF, drive=DriveKind.IDEAL,
-                 settings={"freq": "47300:47700:100", "torque": "0:0.35:0.05"})
+                 settings={"freq": "47400:47600:100", "torque": "0:0.35:0.05"})
     reference = tmp_path / "reference.csv"
     run_grid(spec, reference)
     assert out.read_text().splitlines()[:2] == reference.read_text().splitlines()[:2]

@@ -74,8 +74,12 @@ def line_figure(
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)
-    handles = [s for s in series if s.label] or overlays
-    if handles and len(series) + len(overlays) <= 14:
+    entries = len(series) + sum(o is not None for o in overlays)
+    if entries > 3:  # beside the axes, where it hides no curve
+        fig.set_figwidth(SIZE[0] + 2.5)
+        ax.legend(title=legend_title, fontsize="small", loc="upper left",
+                  bbox_to_anchor=(1.01, 1.0))
+    elif entries:
         ax.legend(title=legend_title, fontsize="small")
     return fig
 
@@ -89,9 +93,11 @@ def _colors(n: int) -> list:
 
 
 def power_figure(title: str, series_power: Sequence[Series], series_eff: Sequence[Series],
-                 overlays: Sequence[Overlay | None] = ()) -> Figure:
+                 overlays: Sequence[Overlay | None] = (),
+                 efficiency_label: str = "efficiency (%)") -> Figure:
     """Output power and efficiency against load torque, one panel each."""
     fig, (top, bottom) = _figure(2, 6.5)
+    fig.set_figwidth(SIZE[0] + 2.5)  # room for the legend beside the panels
     colors = _colors(len(series_power))
     for s, c in zip(series_power, colors, strict=True):
         top.plot(s.x, s.y, "-", color=c, label=s.label)
@@ -100,11 +106,11 @@ def power_figure(title: str, series_power: Sequence[Series], series_eff: Sequenc
     top.set_xlabel("load torque (N·m)")
     top.set_ylabel("output power (W)")
     top.grid(True, alpha=0.3)
-    top.legend(fontsize="small")
+    top.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
     for s, c in zip(series_eff, colors, strict=True):
         bottom.plot(s.x, 100.0 * np.asarray(s.y, dtype=float), "-", color=c, label=s.label)
     bottom.set_xlabel("load torque (N·m)")
-    bottom.set_ylabel("efficiency (%)")
+    bottom.set_ylabel(efficiency_label)
     bottom.grid(True, alpha=0.3)
     return fig
 
