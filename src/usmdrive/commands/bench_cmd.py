@@ -52,6 +52,12 @@ def _tracking(p: params.Params, params_file: str | None) -> dict[str, float]:
     return tracking.run(p, params_file)  # type: ignore[return-value]
 
 
+def _sweep(p: params.Params, _: str | None) -> dict[str, float]:
+    from usmdrive.benchmarks import grid
+
+    return grid.run(p)  # type: ignore[return-value]
+
+
 #: section name -> benchmark; sections of later milestones are absent until they exist
 AVAILABLE: dict[str, Callable[[params.Params, str | None], dict[str, float]]] = {
     "plant": lambda p, _: _plant(p),
@@ -59,6 +65,7 @@ AVAILABLE: dict[str, Callable[[params.Params, str | None], dict[str, float]]] = 
     "switch": _switch,
     "chain": _chain,
     "tracking": _tracking,
+    "sweep": _sweep,
 }
 
 
