@@ -67,14 +67,14 @@ class Plan:
     def full(cls, drive: DriveKind = DriveKind.CHAIN) -> Plan:
         """The report's grids: 100 Hz and 0.01 N·m steps (0.02 N·m for DIFF, slow to settle)."""
         curves = {m: "0:1.0:0.01" for m in (Mode.STAT, Mode.ROT, Mode.DUAL)}
-        curves[Mode.DIFF] = "0:0.8:0.02"
+        curves[Mode.DIFF] = "0:0.5:0.02"
         return cls(drive, "49000:46000:-100", "49500:46500:-100", curves)
 
     @classmethod
     def quick(cls, drive: DriveKind = DriveKind.CHAIN) -> Plan:
         """Coarse grids (250 Hz, 0.05–0.1 N·m) for a look in seconds."""
         curves = {m: "0:1.0:0.05" for m in (Mode.STAT, Mode.ROT, Mode.DUAL)}
-        curves[Mode.DIFF] = "0:0.6:0.1"
+        curves[Mode.DIFF] = "0:0.5:0.1"
         return cls(drive, "49000:46000:-250", "49500:46500:-250", curves)
 
     def sweeps(self) -> list[SweepDef]:
@@ -205,7 +205,7 @@ def startup(p: Params) -> Startup:
     amp, speed = _step_response(Motor(p.plant), Mode.STAT, freq, n)
     t = [STARTUP_DT_S * (i + 1) for i in range(n)]
     return Startup(t, amp, free_amp, free_amp[-1], p.plant.stator.envelope_time_constant_s,
-                   t, speed)
+                   t, speed, p.plant.contact.preload_n)
 
 
 def fitted_tau(t: Sequence[float], amplitude: Sequence[float], final: float) -> float:

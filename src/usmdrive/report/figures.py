@@ -135,6 +135,8 @@ class Startup:
         Times of the speed samples, s.
     speed_rpm : sequence of float
         Rotor speed, rpm.
+    preload_n : float
+        Preload of the run with the rotor pressed on, N.
     """
 
     t_amp_s: Sequence[float]
@@ -144,16 +146,18 @@ class Startup:
     tau_s: float
     t_speed_s: Sequence[float]
     speed_rpm: Sequence[float]
+    preload_n: float
 
 
 def startup_figure(title: str, run: Startup) -> Figure:
     """Vibration amplitude (with the 1 − exp(−t/τ) envelope, τ marked) and speed against time."""
     fig, (top, bottom) = _figure(2, 7.0)
     t_ms = 1e3 * np.asarray(run.t_amp_s)
-    top.plot(t_ms, 1e6 * np.asarray(run.free_amplitude_m), "-", color="tab:blue",
-             label="stator amplitude, contact lifted")
+    # wide and pale: the envelope drawn over it must be seen to coincide
+    top.plot(t_ms, 1e6 * np.asarray(run.free_amplitude_m), "-", color="tab:blue", linewidth=4,
+             alpha=0.45, label="stator amplitude, contact lifted")
     top.plot(t_ms, 1e6 * np.asarray(run.amplitude_m), "-", color="tab:orange",
-             label="stator amplitude, rotor pressed on (150 N)")
+             label=f"stator amplitude, rotor pressed on ({run.preload_n:g} N)")
     envelope = run.free_final_m * (1.0 - np.exp(-np.asarray(run.t_amp_s) / run.tau_s))
     top.plot(t_ms, 1e6 * envelope, "--", color="black",
              label=r"$A\,(1-e^{-t/\tau})$, $\tau = 2m/c$")
