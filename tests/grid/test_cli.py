@@ -80,3 +80,29 @@ def test_a_grid_plot_has_labelled_axes(tmp_path) -> None:
     labels = [line.get_label() for line in ax.get_lines()]
     assert labels == ["freq_hz=47400", "freq_hz=47600"]
     assert list(ax.get_lines()[0].get_xdata()) == [0.0, 0.2]
+
+
+def test_a_one_axis_grid_plot_is_one_emulator_line(tmp_path) -> None:
+    out = tmp_path / "g.csv"
+    png = tmp_path / "g.png"
+    argv = ["sweep", "grid", "--mode", "ROT", "--drive", "ideal", "--freq", "47900,48000,48100",
+            "--out", str(out), "--plot", str(png), "--quiet"]
+    assert cli.main(argv) == 0
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    rows = sorted(read_rows(out), key=lambda r: r["index"])
+    assert [r["freq_hz"] for r in rows] == [47900.0, 48000.0, 48100.0]
+    assert rows[1]["speed_rpm"] > rows[0]["speed_rpm"]  # 48 kHz is the rotor's best
+
+
+def test_progress_bars_only_on_a_terminal(monkeypatch) -> None:
+    import sys
+
+    from usmdrive.grid.progress import progress_bar
+
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: False, raising=False)
+    assert progress_bar(10, "x").disable
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
+    bar = progress_bar(10, "x")
+    assert not bar.disable
+    bar.close()
+    assert progress_bar(10, "x", quiet=True).disable

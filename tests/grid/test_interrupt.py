@@ -85,3 +85,17 @@ def test_interrupted_and_resumed_grid_equals_an_uninterrupted_one(tmp_path, publ
     run_grid(spec, reference)
     assert out.read_text().splitlines()[:2] == reference.read_text().splitlines()[:2]
     assert sorted(_rows(out)) == sorted(_rows(reference))
+
+
+def test_ctrl_c_on_a_pool_keeps_every_computed_point(tmp_path) -> None:
+    out = tmp_path / "pool.csv"
+    log = tmp_path / "pool.log"
+    proc = _start(out, log, "--executor", "pool", "--workers", "2")
+    _stop_after(proc, out, 3, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    rows = _rows(out)
+    assert 3 <= len(rows) < POINTS
+    # the points running at Ctrl-C were finished and written, none was lost
+    assert sorted(_logged(log)) == sorted(int(r.split(",")[0]) for r in rows)
+    assert f"{len(rows)} of {POINTS} points" in err

@@ -76,6 +76,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="chain: voltages from the PWM, bridges and matching network "
                              "(default); ideal: perfect sinusoids at the piezo")
     parser.add_argument("--format", choices=["table", "json"], default="table")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress bar (it is on stderr, and only on a terminal)")
     parser.add_argument("--plot", metavar="FILE.png", default=None,
                         help="also draw the sweep as a PNG (published points overlaid where "
                              "the sweep repeats a published experiment)")
@@ -102,7 +104,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help="points per task sent to a worker (default 1)")
     grid.add_argument("--log", metavar="FILE", default=None,
                       help="append 'index<TAB>seconds' for every point this run computes")
-    grid.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def _values(args: argparse.Namespace, name: str, default: float | None) -> list[float]:
@@ -133,7 +134,7 @@ def _rows(points: list[Point], first: str) -> list[dict[str, float]]:
 def _refuse_grid_options(args: argparse.Namespace) -> None:
     given = [f"--{n}" for n in ("preload", "out", "scheduler", "workers", "log")
              if getattr(args, n) is not None]
-    given += [f"--{n}" for n in ("resume", "force", "quiet") if getattr(args, n)]
+    given += [f"--{n}" for n in ("resume", "force") if getattr(args, n)]
     if args.param:
         given.append("--param")
     if args.executor != "inproc":
@@ -165,7 +166,10 @@ def _run_kind(args: argparse.Namespace) -> int:
     settings = [
         Settings(args.mode, f, volts[0], ph, t, args.direction) for f, ph, t in grid
     ]
-    points = run_settings(p, settings, DriveKind(args.drive))
+    from usmdrive.grid.progress import progress_bar
+
+    with progress_bar(len(settings), f"sweep {args.kind}", args.quiet) as bar:
+        points = run_settings(p, settings, DriveKind(args.drive), lambda _pt: bar.update(1))
     rows = _rows(points, first)
     if plot is not None:
         from usmdrive.report.sweep_plot import plot_sweep

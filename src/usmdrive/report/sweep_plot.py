@@ -95,7 +95,7 @@ def grid_figure(spec: GridSpec, rows: Sequence[Mapping[str, float]]) -> Figure:
     for key, pts in lines.items():
         pts.sort()
         label = ", ".join(f"{a.name.rsplit('.', 1)[-1]}={v:g}"
-                          for a, v in zip(others, key, strict=True))
+                          for a, v in zip(others, key, strict=True)) or "emulator"
         series.append(Series([q[0] for q in pts], [q[1] for q in pts], label))
     fixed = ", ".join(f"{k}={v:g}" for k, v in spec.fixed.items() if v is not None)
     title = f"{spec.mode.value} grid, each point from rest" + (f" ({fixed})" if fixed else "")
