@@ -128,7 +128,8 @@ def run_dask(tasks: Iterable[GridTask], stop: Callable[[], bool], scheduler: str
              batch: int = 1) -> Iterator[GridResult]:
     """Compute the points on the dask.distributed cluster at ``scheduler`` (``tcp://h:p``).
 
-    The workers must have this version of usmdrive installed.
+    Connects at once (a wrong address fails before anything is written); the workers
+    must have this version of usmdrive installed.
     """
     try:
         import distributed
@@ -138,6 +139,11 @@ def run_dask(tasks: Iterable[GridTask], stop: Callable[[], bool], scheduler: str
         client = distributed.Client(scheduler, timeout=10, set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:
         raise UsageError(f"--scheduler {scheduler}: cannot connect ({exc})") from exc
+    return _dask_results(distributed, client, tasks, stop, batch)
+
+
+def _dask_results(distributed: Any, client: Any, tasks: Iterable[GridTask],
+                  stop: Callable[[], bool], batch: int) -> Iterator[GridResult]:
     try:
         n_workers = max(1, sum(w.get("nthreads", 1) for w in
                                client.scheduler_info()["workers"].values()))
