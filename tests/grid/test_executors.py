@@ -65,3 +65,20 @@ def test_resume_in_process_computes_only_the_missing_points(tmp_path, tiny, inpr
     assert (run.skipped, run.computed) == (3, 5)
     assert seen == [3, 4, 5, 6, 7]
     assert _sorted_rows(path) == inproc_rows
+
+
+def test_chain_points_are_the_same_in_a_fresh_process(tmp_path, published) -> None:
+    from usmdrive.grid import build
+    from usmdrive.modes import Mode
+
+    # through the engine and power chain; the pool's processes start with no caches
+    spec = build(published, Mode.DUAL, settings={"torque": "0,0.3"},
+                 param_axes=["power.network.turns_ratio=4.434"])
+    run_grid(spec, tmp_path / "a.csv")
+    run_grid(spec, tmp_path / "b.csv", executor=ExecutorKind.POOL, workers=2)
+    rows = _sorted_rows(tmp_path / "a.csv")
+    assert rows == _sorted_rows(tmp_path / "b.csv")
+    from usmdrive.grid import read_rows
+
+    speeds = {r["torque_nm"]: r["speed_rpm"] for r in read_rows(tmp_path / "a.csv")}
+    assert speeds[0.0] > 40.0 > speeds[0.3] > 30.0  # dual: about 46 and 36 rpm
