@@ -106,3 +106,28 @@ def test_progress_bars_only_on_a_terminal(monkeypatch) -> None:
     assert not bar.disable
     bar.close()
     assert progress_bar(10, "x", quiet=True).disable
+
+
+def test_a_three_axis_grid_plot_has_a_panel_per_value_of_the_first_axis(published) -> None:
+    from usmdrive.grid import build
+    from usmdrive.modes import Mode
+    from usmdrive.report.sweep_plot import grid_figure
+
+    spec = build(published, Mode.DUAL, settings={"freq": "47000,47500", "torque": "0:0.4:0.1"},
+                 param_axes=["contact.preload_n=140,150,160"])
+    rows = [{"index": t.index, "plant.contact.preload_n": t.coords[0], "freq_hz": t.coords[1],
+             "torque_nm": t.coords[2], "speed_rpm": 40.0 - 20.0 * t.coords[2]}
+            for t in spec.tasks()]
+    fig = grid_figure(spec, rows)
+    visible = [ax for ax in fig.axes if ax.get_visible()]
+    assert [ax.get_title() for ax in visible] == [
+        "preload_n=140", "preload_n=150", "preload_n=160"]
+    assert all(ax.get_xlabel() == "load torque (N·m)" for ax in visible)
+    assert visible[0].get_ylabel() == "rotor speed (rpm)"
+    for ax in visible:
+        labels = [ln.get_label() for ln in ax.get_lines()]
+        published_here = [lab for lab in labels if lab.startswith("Dong & Xu")]
+        # the paper's dual curve is the 150 N panel's 47.5 kHz line
+        assert published_here == (["Dong & Xu 2023 (dual) at 47500 Hz, 150 N"]
+                                  if ax.get_title() == "preload_n=150" else [])
+        assert labels[:2] == ["freq_hz=47000", "freq_hz=47500"]

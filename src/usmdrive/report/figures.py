@@ -84,6 +84,52 @@ def line_figure(
     return fig
 
 
+@dataclass(frozen=True)
+class Panel:
+    """One panel of a faceted figure: its title, curves and published points."""
+
+    title: str
+    series: Sequence[Series]
+    overlays: Sequence[Overlay | None] = ()
+
+
+def facet_figure(title: str, xlabel: str, ylabel: str, panels: Sequence[Panel],
+                 legend_title: str | None = None) -> Figure:
+    """Panels side by side (three a row) sharing axes, curves coloured alike in each."""
+    if len(panels) == 1:
+        only = panels[0]
+        return line_figure(title, xlabel, ylabel, only.series, only.overlays, legend_title)
+    cols = min(3, len(panels))
+    rows = -(-len(panels) // cols)
+    fig = Figure(figsize=(3.4 * cols + 2.5, 2.8 * rows + 0.6), dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(rows, cols, sharex=True, sharey=True, squeeze=False).ravel()
+    colors = _colors(max(len(p.series) for p in panels))
+    for ax, panel in zip(axes, panels, strict=False):
+        for s, c in zip(panel.series, colors, strict=False):
+            ax.plot(s.x, s.y, "-", color=c, marker="." if len(s.x) < 30 else None,
+                    label=s.label)
+        _overlay(ax, panel.overlays)
+        ax.set_title(panel.title, fontsize="small")
+        ax.grid(True, alpha=0.3)
+    for ax in axes[len(panels):]:
+        ax.set_visible(False)
+    for col in range(cols):  # the lowest panel of each column carries the x axis
+        lowest = axes[max(i for i in range(col, len(panels), cols))]
+        lowest.set_xlabel(xlabel)
+        lowest.xaxis.set_tick_params(labelbottom=True)
+    for ax in axes[::cols]:
+        ax.set_ylabel(ylabel)
+    handles: dict[str, object] = {}
+    for ax in axes[: len(panels)]:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(lab, h)
+    fig.legend(list(handles.values()), list(handles), loc="outside right upper",
+               title=legend_title, fontsize="small")
+    fig.suptitle(title)
+    return fig
+
+
 def _colors(n: int) -> list:
     from matplotlib import colormaps
 
