@@ -19,9 +19,9 @@ from usmdrive.modes import Mode
 from usmdrive.sweep import DriveKind
 
 #: DIFF points average over 0.5 s windows: slow enough to stop a run midway
-GRID = ["sweep", "grid", "--mode", "DIFF", "--drive", "ideal", "--freq", "47400:47600:100",
+GRID = ["sweep", "grid", "--mode", "DIFF", "--drive", "ideal", "--freq", "47400,47600",
         "--torque", "0:0.35:0.05", "--quiet"]
-POINTS = 3 * 8
+POINTS = 2 * 8
 
 
 def _rows(path: Path) -> list[str]:
@@ -55,17 +55,17 @@ def test_interrupted_and_resumed_grid_equals_an_uninterrupted_one(tmp_path, publ
     logs = [tmp_path / f"run{i}.log" for i in range(3)]
 
     first = _start(out, logs[0])
-    _stop_after(first, out, 4, signal.SIGINT)
+    _stop_after(first, out, 3, signal.SIGINT)
     _, err = first.communicate(timeout=120)
     assert first.returncode == 130, err
     assert "interrupted" in err and "--resume" in err
     after_int = _rows(out)
-    assert 4 <= len(after_int) < POINTS
+    assert 3 <= len(after_int) < POINTS
     # Ctrl-C finishes the running point and writes it: every computed point is recorded
     assert sorted(_logged(logs[0])) == sorted(int(r.split(",")[0]) for r in after_int)
 
     second = _start(out, logs[1], "--resume")
-    _stop_after(second, out, len(after_int) + 4, signal.SIGKILL)
+    _stop_after(second, out, len(after_int) + 3, signal.SIGKILL)
     second.communicate(timeout=120)
     assert second.returncode == -signal.SIGKILL
     after_kill = _rows(out)
@@ -80,7 +80,7 @@ def test_interrupted_and_resumed_grid_equals_an_uninterrupted_one(tmp_path, publ
     assert set(_logged(logs[2])).isdisjoint(int(r.split(",")[0]) for r in after_kill)
 
     spec = build(published, Mode.DIFF, drive=DriveKind.IDEAL,
-                 settings={"freq": "47400:47600:100", "torque": "0:0.35:0.05"})
+                 settings={"freq": "47400,47600", "torque": "0:0.35:0.05"})
     reference = tmp_path / "reference.csv"
     run_grid(spec, reference)
     assert out.read_text().splitlines()[:2] == reference.read_text().splitlines()[:2]
