@@ -17,10 +17,8 @@ A row cut short by a kill is dropped when the file is resumed.
 from __future__ import annotations
 
 import json
-import math
 import os
 import threading
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -192,7 +190,3 @@ class ResultsWriter:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-
-def nan_to_none(values: Sequence[float]) -> list[float | None]:
-    """JSON-friendly copy: NaN becomes None."""
-    return [None if isinstance(v, float) and math.isnan(v) else v for v in values]
