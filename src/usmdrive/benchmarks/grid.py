@@ -12,6 +12,7 @@ The three files must hold the same rows, bit for bit.
 from __future__ import annotations
 
 import os
+import resource
 import tempfile
 import time
 from pathlib import Path
@@ -33,25 +34,39 @@ def grid_spec(params: Params) -> GridSpec:
     return spec
 
 
+def _children_cpu_s() -> float:
+    """CPU seconds of this process's finished children (the pool's workers once shut down)."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def _rows(path: Path) -> list[str]:
     return sorted(path.read_text().splitlines()[2:])
 
 
 def run(params: Params, workers: int | None = None) -> dict[str, float | int | bool]:
-    """``grid1000_inproc_s``, ``grid1000_pool_s``, ``grid1000_dask_s`` (wall seconds)."""
+    """``grid1000_inproc_s``, ``grid1000_pool_s``, ``grid1000_dask_s`` (wall seconds).
+
+    Also the CPU seconds of the in-process and pool runs (the pool's workers included)
+    and the 1-minute load average before the runs: on a shared machine the wall times
+    say little about the speed-up without them.
+    """
     import distributed
 
     spec = grid_spec(params)
     workers = workers or os.cpu_count() or 1
-    out: dict[str, float | int | bool] = {"grid1000_workers": workers}
+    out: dict[str, float | int | bool] = {"grid1000_workers": workers,
+                                          "grid1000_loadavg_1min": os.getloadavg()[0]}
     with tempfile.TemporaryDirectory() as tmp:
         files = {kind: Path(tmp) / f"{kind.value}.csv" for kind in ExecutorKind}
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         run_grid(spec, files[ExecutorKind.INPROC])
         out["grid1000_inproc_s"] = time.perf_counter() - start
-        start = time.perf_counter()
+        out["grid1000_inproc_cpu_s"] = time.process_time() - cpu
+        start, cpu, children = time.perf_counter(), time.process_time(), _children_cpu_s()
         run_grid(spec, files[ExecutorKind.POOL], executor=ExecutorKind.POOL, workers=workers)
         out["grid1000_pool_s"] = time.perf_counter() - start
+        out["grid1000_pool_cpu_s"] = (time.process_time() - cpu) + (_children_cpu_s() - children)
         start = time.perf_counter()
         with distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                       host="127.0.0.1", dashboard_address=None) as cluster:
