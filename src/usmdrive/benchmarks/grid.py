@@ -12,7 +12,6 @@ The three files must hold the same rows, bit for bit.
 from __future__ import annotations
 
 import os
-import resource
 import tempfile
 import time
 from pathlib import Path
@@ -34,12 +33,6 @@ def grid_spec(params: Params) -> GridSpec:
     return spec
 
 
-def _children_cpu_s() -> float:
-    """CPU seconds of this process's finished children (the pool's workers once shut down)."""
-    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return usage.ru_utime + usage.ru_stime
-
-
 def _rows(path: Path) -> list[str]:
     return sorted(path.read_text().splitlines()[2:])
 
@@ -47,9 +40,8 @@ def _rows(path: Path) -> list[str]:
 def run(params: Params, workers: int | None = None) -> dict[str, float | int | bool]:
     """``grid1000_inproc_s``, ``grid1000_pool_s``, ``grid1000_dask_s`` (wall seconds).
 
-    Also the CPU seconds of the in-process and pool runs (the pool's workers included)
-    and the 1-minute load average before the runs: on a shared machine the wall times
-    say little about the speed-up without them.
+    Also the CPU seconds of the in-process run and the 1-minute load average before the
+    runs: on a shared machine the wall times say little about the speed-up without them.
     """
     import distributed
 
@@ -63,10 +55,9 @@ def run(params: Params, workers: int | None = None) -> dict[str, float | int | b
         run_grid(spec, files[ExecutorKind.INPROC])
         out["grid1000_inproc_s"] = time.perf_counter() - start
         out["grid1000_inproc_cpu_s"] = time.process_time() - cpu
-        start, cpu, children = time.perf_counter(), time.process_time(), _children_cpu_s()
+        start = time.perf_counter()
         run_grid(spec, files[ExecutorKind.POOL], executor=ExecutorKind.POOL, workers=workers)
         out["grid1000_pool_s"] = time.perf_counter() - start
-        out["grid1000_pool_cpu_s"] = (time.process_time() - cpu) + (_children_cpu_s() - children)
         start = time.perf_counter()
         with distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                       host="127.0.0.1", dashboard_address=None) as cluster:
