@@ -147,3 +147,21 @@ def test_the_command_writes_the_report_with_force(tmp_path, capsys) -> None:
     assert err == f"usmdrive: report in {tmp_path / 'report.md'}\n"  # no bar: not a tty
     assert (tmp_path / "report.md").read_text().startswith("# Dong & Xu 2023 on the emulator")
     assert len(list(tmp_path.glob("*.png"))) == len(FIGURES)
+
+
+def test_no_published_values_beside_another_preload(tmp_path, published) -> None:
+    import dataclasses
+
+    from usmdrive.report.build import write_report
+
+    from .conftest import TINY
+
+    contact = dataclasses.replace(published.plant.contact, preload_n=120.0)
+    p = dataclasses.replace(published, plant=dataclasses.replace(published.plant,
+                                                                 contact=contact))
+    report = write_report(tmp_path, p, TINY, params_label="preload 120 N")
+    assert all(r.published is None for r in report.rows
+               if not r.quantity.startswith("envelope time constant"))
+    assert "not the paper's 150 N: no published values" in (tmp_path / "report.md").read_text()
+    (ax,) = report.figures["load_curve_stat.png"].axes
+    assert [ln.get_label() for ln in ax.get_lines()] == ["emulator"]

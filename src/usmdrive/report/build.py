@@ -88,7 +88,7 @@ def comparisons(p: Params, sweeps: dict[tuple[str, Mode], ex.SweepResult], start
     def pub(value: float) -> float | None:
         return value if published else None
 
-    group = "Operating point (300 Vpp, 150 N)"
+    group = f"Operating point ({ex.VPP:g} Vpp, {p.plant.contact.preload_n:g} N)"
     for mode, key in ((Mode.STAT, "stator"), (Mode.ROT, "rotor")):
         res = sweeps[("freq", mode)]
         f_best, n_max = ex.peak(res.x, res.speeds)
