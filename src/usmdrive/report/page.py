@@ -81,7 +81,10 @@ def _num(v: float | None, unit: str, signed: bool = False) -> str:
     if math.isnan(v):
         return "n/a"
     spec = FORMATS.get(unit, ".4g")
-    return format(v, ("+" if signed else "") + spec)
+    text = format(v, ("+" if signed else "") + spec)
+    if v != 0.0 and float(text) == 0.0:  # below the unit's resolution: say how small
+        text = format(v, ("+" if signed else "") + ".1e")
+    return text
 
 
 def table(rows: Sequence[Comparison]) -> list[str]:
