@@ -8,10 +8,11 @@ Layout::
 
 The first line identifies the grid (``pandas.read_csv(path, comment="#")`` skips it;
 ``numpy.genfromtxt(path, delimiter=",", names=True, skip_header=1)`` reads past it).
-Rows come in the order points finish, keyed by their grid index and coordinates; floats are written with ``repr`` so they read back
-exactly. Every row is flushed as it is written (a killed process keeps it) and the
-file is fsynced at least once a second while rows are pending and when it is closed.
-A row cut short by a kill is dropped when the file is resumed.
+Rows come in the order points finish, keyed by their grid index and coordinates;
+floats are written with ``repr`` so they read back exactly. Every row is flushed as it
+is written (a killed process keeps it) and the file is fsynced at least once a second
+while rows are pending and when it is closed. A row cut short by a kill is dropped
+when the file is resumed.
 """
 
 from __future__ import annotations
