@@ -3,12 +3,19 @@
 from __future__ import annotations
 
 import os
+import select
 import threading
 import time
 
 import pytest
 import serial
-from transport_doubles import IDN_REPLY, EchoHandler, FloodHandler, IdnHandler
+from transport_doubles import (
+    IDN_REPLY,
+    EchoHandler,
+    FloodHandler,
+    ForgetfulIdnHandler,
+    IdnHandler,
+)
 
 from usmdrive.transport import PtyPort, PtyServer, TransportError, open_fds
 
@@ -87,9 +94,45 @@ def test_raw_line_passes_cr_lf_control_and_non_ascii_bytes_unchanged() -> None:
         assert bytes(handler.received) == payload
 
 
-def test_host_vanishing_mid_line_then_next_host_is_served(serve) -> None:
-    handler = IdnHandler()
+def _read_now(fd: int) -> bytes:
+    """What a host could read at once (pyserial leaves VMIN 0, so empty reads return b"")."""
+    try:
+        return os.read(fd, 4096)
+    except BlockingIOError:
+        return b""
+
+
+def _wait_for_hangups(served, count: int, rounds: int = 2_000) -> None:
+    for _ in range(rounds):
+        if served.stats.hangups >= count:
+            return
+        time.sleep(0.005)
+    raise AssertionError(f"server saw {served.stats.hangups} hang-ups, expected {count}")
+
+
+def test_host_vanishing_mid_line_leaves_nothing_for_the_next_host(serve) -> None:
+    handler = ForgetfulIdnHandler()
     served = serve(handler)
+    host = _open_host(served.path)
+    host.write(b"*IDN?\n*ID")  # a reply the host never reads, then half a line
+    host.close()
+    _wait_for_hangups(served, 1)
+    assert handler.discards == 1
+    assert served.stats.discarded_bytes + served.stats.bytes_out >= len(IDN_REPLY)
+    fd = os.open(served.path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)  # no flush on open
+    try:
+        assert _read_now(fd) == b"", served.stats  # the stale reply was flushed
+        os.write(fd, b"*IDN?\n")
+        ready, _, _ = select.select([fd], [], [], 5.0)
+        assert ready
+        assert os.read(fd, 100) == IDN_REPLY  # not "*ID*IDN?" echoed back
+    finally:
+        os.close(fd)
+
+
+def test_without_hangup_detection_a_partial_line_carries_over(serve) -> None:
+    handler = ForgetfulIdnHandler()
+    served = serve(handler, detect_hangup=False)
     host = _open_host(served.path)
     host.write(b"*ID")
     host.close()
@@ -97,6 +140,57 @@ def test_host_vanishing_mid_line_then_next_host_is_served(serve) -> None:
         host.write(b"\n*IDN?\n")  # a leading LF terminates whatever was left
         assert host.readline() == b"*ID\n"
         assert host.readline() == IDN_REPLY
+    assert served.stats.hangups == 0
+    assert handler.discards == 0
+
+
+def test_every_close_of_the_last_host_is_one_hang_up(serve) -> None:
+    served = serve(ForgetfulIdnHandler())
+    for cycle in range(20):
+        with _open_host(served.path) as host:
+            host.write(b"*IDN?\n")
+            assert host.readline() == IDN_REPLY
+        _wait_for_hangups(served, cycle + 1)
+    # Two hosts at once: only the last close is a hang-up.
+    first, second = _open_host(served.path), _open_host(served.path)
+    first.write(b"*IDN?\n")
+    assert first.readline() == IDN_REPLY
+    first.close()
+    second.write(b"*IDN?\n")
+    assert second.readline() == IDN_REPLY
+    second.close()
+    _wait_for_hangups(served, 21)
+    time.sleep(0.05)
+    assert served.stats.hangups == 21
+
+
+def test_no_host_does_not_spin_the_loop() -> None:
+    # POLLHUP lasts while no host has the port open; a level-triggered wait on it
+    # would return at once, every time. poll(None) must sleep until the stop.
+    with PtyServer(PtyPort(), EchoHandler()) as server:
+        assert not server.host_present
+        stopper = threading.Timer(0.3, server.stop)
+        stopper.start()
+        server.poll(None)
+        stopper.join()
+        assert server.stopping  # poll returned because of the stop, not a hang-up event
+
+
+def test_unsolicited_output_is_dropped_without_a_host_and_sent_to_a_silent_one() -> None:
+    with PtyServer(PtyPort(), EchoHandler()) as server:
+        server.send(b"nobody\n")
+        assert server.stats.discarded_bytes == len(b"nobody\n")
+        fd = os.open(server.port.path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        try:
+            server.send(b"frame 1\n")  # the host listens but never wrote: found by probing
+            assert server.host_present
+            ready, _, _ = select.select([fd], [], [], 5.0)
+            assert ready
+            assert os.read(fd, 100) == b"frame 1\n"
+        finally:
+            os.close(fd)
+        _poll_until(server, lambda: not server.host_present)
+        assert server.stats.hangups == 1
 
 
 def test_burst_of_one_megabyte_is_read_completely_in_bounded_chunks() -> None:

@@ -41,3 +41,15 @@ class FloodHandler:
 
     def feed(self, data: bytes) -> bytes:
         return self.line * len(data)
+
+
+class ForgetfulIdnHandler(IdnHandler):
+    """:class:`IdnHandler` that forgets its partial line on a hang-up, as the interpreter does."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.discards = 0
+
+    def discard_input(self) -> None:
+        self.discards += 1
+        self._partial = b""

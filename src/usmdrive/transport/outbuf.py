@@ -94,6 +94,21 @@ class OutputQueue:
             self._tail_open = False
             self._discarding = True
 
+    def clear(self) -> int:
+        """Drop everything queued (the host it was for is gone); return the bytes dropped.
+
+        Not counted in :attr:`dropped_lines`, which counts evictions for a slow host.
+        """
+        size = self._size
+        self._lines.clear()
+        self._size = 0
+        self._head_started = False
+        # The handler may still be in the middle of a line: its rest is not for
+        # the next host either.
+        self._discarding = self._tail_open or self._discarding
+        self._tail_open = False
+        return size
+
     def peek(self, count: int) -> bytes:
         """Up to ``count`` of the oldest unsent bytes, without removing them."""
         chunks = []

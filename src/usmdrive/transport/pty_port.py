@@ -68,9 +68,11 @@ def raw_8n1_attributes(attributes: list, baudrate: int) -> list:
 class PtyPort:
     """A pty pair whose slave is the port a host opens.
 
-    The port keeps its own descriptor of the slave open for its whole life: a host
-    closing the port is then not the last close, so the master never sees EIO or a
-    hangup, and a host reopening the port finds the line settings it left.
+    The port opens with its own descriptor of the slave held: while it is held, a
+    host closing the port is never the last close, so the master never sees EIO or a
+    hang-up. :meth:`release_slave` closes it (a :class:`PtyServer` does so to notice
+    hosts leaving); the line settings stay on the pty either way, so a host
+    reopening the port finds the raw 8N1 settings, or the ones it left.
 
     Parameters
     ----------
@@ -102,6 +104,7 @@ class PtyPort:
         except OSError as exc:
             raise TransportError(f"cannot open a pseudo-terminal: {exc}") from exc
         self._closed = False
+        self._slave_held = True
         try:
             os.set_blocking(self._master, False)
             attrs = raw_8n1_attributes(termios.tcgetattr(self._slave), baudrate)
@@ -152,10 +155,36 @@ class PtyPort:
 
     @property
     def slave_fd(self) -> int:
-        """The port's own slave descriptor (held open; never read by the port)."""
+        """The port's own slave descriptor (held open; never read by the port).
+
+        Raises
+        ------
+        TransportError
+            If the port is closed or the descriptor was released.
+        """
         if self._closed:
             raise TransportError("port is closed")
+        if not self._slave_held:
+            raise TransportError("the port's slave descriptor was released")
         return self._slave
+
+    @property
+    def holds_slave(self) -> bool:
+        """True while the port keeps its own slave descriptor open."""
+        return self._slave_held and not self._closed
+
+    def release_slave(self) -> None:
+        """Close the port's own slave descriptor, so the last host's close is seen.
+
+        From then on, whenever no host has the slave open, the master polls
+        ``POLLHUP`` and reads fail with ``EIO`` (after any bytes still buffered).
+        Idempotent.
+        """
+        if self._closed:
+            raise TransportError("port is closed")
+        if self._slave_held:
+            self._slave_held = False
+            os.close(self._slave)
 
     @property
     def closed(self) -> bool:
@@ -167,8 +196,31 @@ class PtyPort:
         return self.master_fd
 
     def discard_to_host(self) -> None:
-        """Drop bytes already delivered to the slave that no host has read yet."""
-        termios.tcflush(self.slave_fd, termios.TCIFLUSH)
+        """Drop bytes already delivered to the slave that no host has read yet.
+
+        With the slave released, the slave is opened for the flush and closed again
+        (not as a controlling terminal); that close is then the last one, so the
+        master sees a hang-up, as it does while no host has the port open.
+        """
+        if self._closed:
+            raise TransportError("port is closed")
+        if self._slave_held:
+            self._flush(self._slave)
+            return
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        except OSError as exc:
+            raise TransportError(f"cannot open {self.path} to flush it: {exc}") from exc
+        try:
+            self._flush(fd)
+        finally:
+            os.close(fd)
+
+    def _flush(self, slave: int) -> None:
+        try:
+            termios.tcflush(slave, termios.TCIFLUSH)
+        except termios.error as exc:
+            raise TransportError(f"cannot flush {self.path}: {exc}") from exc
 
     def close(self) -> None:
         """Remove the link (if still ours) and close both descriptors; idempotent."""
@@ -178,7 +230,8 @@ class PtyPort:
         try:
             self._remove_link()
         finally:
-            for fd in (getattr(self, "_master", -1), getattr(self, "_slave", -1)):
+            slave = getattr(self, "_slave", -1) if getattr(self, "_slave_held", True) else -1
+            for fd in (getattr(self, "_master", -1), slave):
                 if fd >= 0:
                     os.close(fd)
 

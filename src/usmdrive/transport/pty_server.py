@@ -3,6 +3,14 @@
 The server never interprets what it carries: bytes read from the host go to the
 handler's ``feed``, whatever ``feed`` returns goes back to the host, and between
 the two the engine gets bounded time slices through ``tick``.
+
+Hang-ups: the server releases the port's own slave descriptor, so when the last host
+closes the port the master polls ``POLLHUP`` and reads ``EIO``. The server then feeds
+the bytes that host sent before closing, tells the handler to forget a partial line
+(``discard_input()``, if it has one), drops the replies still queued for that host,
+and parks the master in an edge-triggered epoll until a new host writes (a
+level-triggered poll would report the hang-up again at once, for as long as no host
+is there).
 """
 
 from __future__ import annotations
@@ -10,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
+import select
 import selectors
 import time
 from collections.abc import Callable
@@ -35,7 +44,11 @@ Tick = Callable[[], float]
 
 
 class Handler(Protocol):
-    """What the server feeds: bytes from the host in, reply bytes out."""
+    """What the server feeds: bytes from the host in, reply bytes out.
+
+    A handler may also have ``discard_input() -> None``, called when the host hangs
+    up, to forget a partial line (the interpreter has it); it is optional.
+    """
 
     def feed(self, data: bytes) -> bytes:
         """Consume host bytes (any split); return the reply bytes to send (may be empty)."""
@@ -56,16 +69,23 @@ class ServerStats:
         Reply lines dropped because the host did not read them in time.
     ticks : int
         Engine time slices run.
+    hangups : int
+        Times the last host closed the port (seen by the server).
+    discarded_bytes : int
+        Reply or unsolicited bytes dropped because no host had the port open.
     """
 
     bytes_in: int = 0
     bytes_out: int = 0
     dropped_lines: int = 0
     ticks: int = 0
+    hangups: int = 0
+    discarded_bytes: int = 0
 
 
 _WAKE = "wake"
 _PORT = "port"
+_VACANT = "vacant"
 _COMPANION = "companion"
 
 
@@ -93,6 +113,10 @@ class PtyServer:
         Maximum unsent reply bytes held before the oldest whole lines are dropped.
     baudrate : float
         Line rate for ``baud_timing``, bit/s.
+    detect_hangup : bool
+        Release the port's slave descriptor and notice when the last host closes
+        (see the module notes). False keeps it held: closes then pass unseen and a
+        partial line or unread replies carry over to the next host.
 
     Notes
     -----
@@ -106,7 +130,7 @@ class PtyServer:
     def __init__(self, port: PtyPort, handler: Handler, *, tick: Tick | None = None,
                  baud_timing: bool = False, read_chunk: int = DEFAULT_READ_CHUNK,
                  output_limit: int = DEFAULT_OUTPUT_LIMIT,
-                 baudrate: float = NOMINAL_BAUD) -> None:
+                 baudrate: float = NOMINAL_BAUD, detect_hangup: bool = True) -> None:
         if read_chunk < 1:
             raise ValueError("read_chunk must be at least 1 byte")
         self.port = port
@@ -127,14 +151,22 @@ class PtyServer:
         except OSError:
             self._selector.close()
             raise
+        self._vacancy: select.epoll | None = None
         self._closed = False
         self._interest = selectors.EVENT_READ
+        self._host_present = True
         self._companions: list[PtyServer] = []
         try:
             os.set_blocking(self._wake_r, False)
             os.set_blocking(self._wake_w, False)
             self._selector.register(self._wake_r, selectors.EVENT_READ, _WAKE)
             self._selector.register(port.master_fd, self._interest, _PORT)
+            if detect_hangup:
+                self._vacancy = select.epoll()
+                self._selector.register(self._vacancy.fileno(), selectors.EVENT_READ,
+                                        _VACANT)
+                port.release_slave()
+                self._vacate()  # no host has opened the port yet
         except BaseException:
             self.close()
             raise
@@ -146,6 +178,11 @@ class PtyServer:
         """Counters so far (a copy)."""
         self._stats.dropped_lines = self._output.dropped_lines
         return ServerStats(**vars(self._stats))
+
+    @property
+    def host_present(self) -> bool:
+        """False from a hang-up until a host writes (or is found when output is sent)."""
+        return self._host_present
 
     @property
     def pending_output(self) -> int:
@@ -187,6 +224,9 @@ class PtyServer:
         if self._closed:
             raise TransportError("server is closed")
         if not data:
+            return
+        if not self._host_present and not self._host_returned():
+            self._stats.discarded_bytes += len(data)  # nobody is there to read it
             return
         self._output.push(bytes(data))
         self._write_host()
@@ -231,6 +271,9 @@ class PtyServer:
             if key.data == _WAKE:
                 self._drain_wake()
                 continue
+            if key.data == _VACANT:
+                self._check_vacancy()
+                continue
             if isinstance(key.data, tuple):
                 companion: PtyServer = key.data[1]
                 if not companion._closed:
@@ -238,7 +281,7 @@ class PtyServer:
                 continue
             if mask & selectors.EVENT_READ:
                 self._read_host()
-            if mask & selectors.EVENT_WRITE:
+            if mask & selectors.EVENT_WRITE and self._host_present:
                 self._write_host()
         if self._tick is not None and time.monotonic() >= self._next_tick:
             delay = float(self._tick())
@@ -254,6 +297,8 @@ class PtyServer:
             self._write_host()  # best effort: whatever fits without blocking
         self._companions.clear()
         self._selector.close()
+        if self._vacancy is not None:
+            self._vacancy.close()
         os.close(self._wake_r)
         os.close(self._wake_w)
         self.port.close()
@@ -282,9 +327,12 @@ class PtyServer:
 
     def _update_interest(self, now: float) -> None:
         interest = 0
-        if self._rx_pacer is None or self._rx_pacer.allowance(now) > 0:
+        if not self._host_present:
+            pass  # the master is parked in the vacancy epoll
+        elif self._rx_pacer is None or self._rx_pacer.allowance(now) > 0:
             interest |= selectors.EVENT_READ
-        if self._output and (self._tx_pacer is None or self._tx_pacer.allowance(now) > 0):
+        if (self._host_present and self._output
+                and (self._tx_pacer is None or self._tx_pacer.allowance(now) > 0)):
             interest |= selectors.EVENT_WRITE
         if interest == self._interest:
             return
@@ -315,6 +363,10 @@ class PtyServer:
         except BlockingIOError:
             return
         except OSError as exc:
+            if exc.errno == errno.EIO and self._vacancy is not None:
+                # Every byte the host sent has been read: the last host closed.
+                self._hang_up()
+                return
             # With the port's own slave descriptor held open this cannot be a host
             # hanging up; it is a real fault of the pty.
             raise TransportError(f"reading the pty master failed: {exc}") from exc
@@ -328,7 +380,62 @@ class PtyServer:
             self._output.push(bytes(reply))
             self._write_host()
 
+    # -- hang-ups --------------------------------------------------------------------
+
+    def _hang_up(self) -> None:
+        discard_input = getattr(self._handler, "discard_input", None)
+        if callable(discard_input):
+            discard_input()
+        self._stats.discarded_bytes += self._output.clear()
+        # Replies already in the pty but unread are as stale as the queued ones;
+        # pyserial flushes them on open anyway, so failing here is not fatal.
+        with contextlib.suppress(TransportError):
+            self.port.discard_to_host()
+        self._vacate()
+        self._stats.hangups += 1  # last: another thread watching it sees the work done
+
+    def _vacate(self) -> None:
+        assert self._vacancy is not None
+        if self._interest:
+            self._selector.unregister(self.port.master_fd)
+            self._interest = 0
+        self._host_present = False
+        # Edge-triggered: reported once per wake of the master (a host writing, a host
+        # closing), not for as long as POLLHUP lasts.
+        self._vacancy.register(self.port.master_fd, select.EPOLLIN | select.EPOLLET)
+
+    def _check_vacancy(self) -> None:
+        assert self._vacancy is not None
+        events = self._vacancy.poll(0)
+        if self._host_present:
+            return
+        if any(mask & select.EPOLLIN for _, mask in events) or self._host_returned():
+            self._occupy()
+
+    def _host_returned(self) -> bool:
+        """Whether a host has the port open (checked once, without waiting)."""
+        probe = select.poll()
+        probe.register(self.port.master_fd, select.POLLIN)
+        found = probe.poll(0)
+        hung_up = any(mask & select.POLLHUP for _, mask in found)
+        if not hung_up:
+            self._occupy()
+        return not hung_up
+
+    def _occupy(self) -> None:
+        if self._host_present:
+            return
+        assert self._vacancy is not None
+        self._vacancy.unregister(self.port.master_fd)
+        self._host_present = True
+        # Register the master now: a companion is polled only when its own selector
+        # is ready, so waiting for the next poll could wait forever.
+        self._update_interest(time.monotonic())
+
     def _write_host(self) -> None:
+        if not self._host_present:
+            self._stats.discarded_bytes += self._output.clear()
+            return
         fd = self.port.master_fd
         while self._output:
             count = len(self._output)
