@@ -411,6 +411,9 @@ class PtyServer:
             return
         if any(mask & select.EPOLLIN for _, mask in events) or self._host_returned():
             self._occupy()
+            # Read now rather than a loop round later: the sooner the first bytes are
+            # read, the less a fast reconnect can join them to the next host's.
+            self._read_host()
 
     def _host_returned(self) -> bool:
         """Whether a host has the port open (checked once, without waiting)."""
