@@ -1,0 +1,31 @@
+"""Fixtures of the robustness tests: a fresh ``usmdrive serve`` per test."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+
+from tests.robustness.serve_process import ServeProcess
+
+
+@pytest.fixture
+def start_server(tmp_path: Path) -> Iterator[Callable[..., ServeProcess]]:
+    """``start_server(*args)`` runs ``usmdrive serve ARGS``; every one is stopped at teardown."""
+    started: list[ServeProcess] = []
+
+    def start(*args: str) -> ServeProcess:
+        server = ServeProcess(list(args), tmp_path)
+        started.append(server)
+        return server
+
+    yield start
+    for server in started:
+        server.stop()
+
+
+@pytest.fixture
+def virtual_server(start_server: Callable[..., ServeProcess]) -> ServeProcess:
+    """A virtual-clock server."""
+    return start_server("--clock", "virtual")

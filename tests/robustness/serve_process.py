@@ -1,0 +1,137 @@
+"""A real ``usmdrive serve`` subprocess and what a test measures about it.
+
+Shared by the robustness tests and ``tools/soak.py``: start the server, read the
+port path it announces, open the port as a host would (pyserial), and read the
+server's descriptor count and resident memory from ``/proc``.
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import serial
+
+#: how long a host waits for one reply, s (a loaded machine is slow, never this slow)
+REPLY_TIMEOUT_S = 20.0
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """Resources of the server process at one moment.
+
+    Attributes
+    ----------
+    fds : int
+        Open file descriptors (entries of ``/proc/PID/fd``).
+    rss_kib : int
+        Resident set size, KiB (``VmRSS`` of ``/proc/PID/status``).
+    """
+
+    fds: int
+    rss_kib: int
+
+    def __str__(self) -> str:
+        return f"{self.fds} fds, RSS {self.rss_kib} KiB"
+
+
+class ServeProcess:
+    """``python -m usmdrive serve ARGS`` in a subprocess, stderr kept in a file.
+
+    Parameters
+    ----------
+    args : list of str
+        Options of ``usmdrive serve`` (``--clock virtual`` and so on).
+    workdir : Path
+        Working directory and where stderr is written.
+    """
+
+    def __init__(self, args: list[str], workdir: Path) -> None:
+        self._stderr_path = workdir / f"serve-{time.monotonic_ns()}.err"
+        self._stderr = open(self._stderr_path, "w+b")  # noqa: SIM115 (closed in stop)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "usmdrive", "serve", *args],
+            stdout=subprocess.PIPE, stderr=self._stderr, cwd=workdir,
+        )
+        assert self.proc.stdout is not None
+        line = self.proc.stdout.readline().decode("ascii", "replace").strip()
+        if not line:
+            self.proc.wait(timeout=30)
+            raise RuntimeError(f"serve did not print a port: {self.stderr_text()}")
+        self.port = line
+        self.companions = self._announced_companions()
+
+    def _announced_companions(self, wait_s: float = 0.2) -> list[str]:
+        """Further paths announced right after the port (companion ports), if any."""
+        assert self.proc.stdout is not None
+        paths = []
+        fd = self.proc.stdout.fileno()
+        while select.select([fd], [], [], wait_s)[0]:
+            line = self.proc.stdout.readline().decode("ascii", "replace").strip()
+            if not line:
+                break
+            paths.append(line)
+        return paths
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def footprint(self) -> Footprint:
+        """Descriptor count and resident memory now."""
+        fds = len(os.listdir(f"/proc/{self.pid}/fd"))
+        rss = 0
+        with open(f"/proc/{self.pid}/status", encoding="ascii") as status:
+            for line in status:
+                if line.startswith("VmRSS:"):
+                    rss = int(line.split()[1])
+        return Footprint(fds, rss)
+
+    def host(self, timeout: float = REPLY_TIMEOUT_S, path: str | None = None) -> serial.Serial:
+        """Open the port (or ``path``) as a host: 115200 8N1, pyserial."""
+        return serial.Serial(path or self.port, 115200, timeout=timeout)
+
+    def stderr_text(self) -> str:
+        if not self._stderr.closed:
+            self._stderr.flush()
+        return self._stderr_path.read_text(encoding="utf-8", errors="replace")
+
+    def stop(self, sig: signal.Signals = signal.SIGTERM, timeout: float = 30.0) -> int:
+        """Send ``sig`` and wait; returns the exit code (kills after ``timeout`` s)."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        if self.proc.stdout is not None:
+            self.proc.stdout.close()
+        self._stderr.close()
+        return self.proc.returncode
+
+
+def query(host: serial.Serial, line: str) -> str:
+    """Send one line, return its one reply line (without LF); fails on a timeout."""
+    host.write(line.encode("ascii") + b"\n")
+    reply = host.readline()
+    if not reply.endswith(b"\n"):
+        raise AssertionError(f"no reply to {line!r} (got {reply!r})")
+    return reply[:-1].decode("ascii")
+
+
+def errors(host: serial.Serial) -> list[int]:
+    """Pop the whole error queue (``SYST:ERR:ALL?``); the codes, oldest first, 0 if empty."""
+    reply = query(host, "SYST:ERR:ALL?")
+    codes = []
+    for item in reply.split(","):
+        item = item.strip()
+        if item.lstrip("+-").isdigit():
+            codes.append(int(item))
+    return codes
