@@ -99,6 +99,7 @@ class PtyPort:
         if self.link is not None and os.path.lexists(self.link):
             raise LinkExistsError(f"link path {self.link} already exists; not replacing it")
         self._link_identity: tuple[int, int] | None = None
+        self._link_fd = -1
         try:
             self._master, self._slave = os.openpty()
         except OSError as exc:
@@ -127,8 +128,17 @@ class PtyPort:
                 from exc
         except OSError as exc:
             raise TransportError(f"cannot create link {self.link}: {exc}") from exc
-        info = os.lstat(self.link)
-        self._link_identity = (info.st_dev, info.st_ino)
+        # Pin the link's inode with an O_PATH descriptor: while it is held, no file made
+        # later can get the same inode number (tmpfs reuses freed numbers at once), so
+        # the identity check at cleanup cannot be fooled by a look-alike.
+        try:
+            self._link_fd = os.open(self.link, os.O_PATH | os.O_NOFOLLOW | os.O_CLOEXEC)
+        except OSError as exc:
+            raise TransportError(f"cannot hold link {self.link}: {exc}") from exc
+        pinned = os.fstat(self._link_fd)
+        self._link_identity = (pinned.st_dev, pinned.st_ino)
+        if not stat.S_ISLNK(pinned.st_mode):
+            raise LinkExistsError(f"link path {self.link} was replaced while it was made")
 
     def _remove_link(self) -> None:
         if self.link is None or self._link_identity is None:
@@ -145,6 +155,13 @@ class PtyPort:
             return
         except OSError as exc:
             raise TransportError(f"cannot remove link {self.link}: {exc}") from exc
+        finally:
+            self._release_link_fd()
+
+    def _release_link_fd(self) -> None:
+        if self._link_fd >= 0:
+            os.close(self._link_fd)
+            self._link_fd = -1
 
     @property
     def master_fd(self) -> int:
@@ -230,6 +247,7 @@ class PtyPort:
         try:
             self._remove_link()
         finally:
+            self._release_link_fd()
             slave = getattr(self, "_slave", -1) if getattr(self, "_slave_held", True) else -1
             for fd in (getattr(self, "_master", -1), slave):
                 if fd >= 0:
