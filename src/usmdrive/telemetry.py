@@ -58,14 +58,14 @@ class RowBudget:
         self._tokens = float(burst)
         self._stamp = now
 
-    def take(self, now: float) -> bool:
-        """Spend one row if the budget allows at time ``now`` (s); False if not."""
+    def take(self, now: float, rows: int = 1) -> bool:
+        """Spend ``rows`` rows if the budget allows them all at time ``now`` (s)."""
         if now > self._stamp:
             self._tokens = min(self._burst, self._tokens + (now - self._stamp) * self._rate)
             self._stamp = now
-        if self._tokens < 1.0:
+        if self._tokens < rows:
             return False
-        self._tokens -= 1.0
+        self._tokens -= rows
         return True
 
 
@@ -127,11 +127,7 @@ class TelemetryLog:
     def _write(self, row: list[object], *, force: bool = False) -> None:
         now = self._clock()
         # The announcement of a gap needs a row of budget too, then the row itself.
-        if not force and not self._budget.take(now):
-            self.skipped += 1
-            self._unreported += 1
-            return
-        if self._unreported and not force and not self._budget.take(now):
+        if not force and not self._budget.take(now, 2 if self._unreported else 1):
             self.skipped += 1
             self._unreported += 1
             return
