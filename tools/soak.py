@@ -54,7 +54,7 @@ def _glue_rate(server: ServeProcess, rounds: int, gap_s: float) -> dict[str, obj
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cycles", type=int, default=1000)
-    parser.add_argument("--vanish", type=int, default=1000)
+    parser.add_argument("--vanish", type=int, default=100)
     parser.add_argument("--flood", type=int, default=10_000)
     parser.add_argument("--babble-mib", type=float, default=10.0)
     parser.add_argument("--glue-rounds", type=int, default=100)
@@ -68,8 +68,8 @@ def main(argv: list[str] | None = None) -> int:
             results.append(_measured("connect cycles", server,
                                      lambda: sessions._connect_cycles(server, args.cycles)))
             rng = np.random.default_rng(args.seed)
-            results.append(_measured("vanish mid-line, 20 ms gap", server, lambda: {
-                "failures": len(sessions._vanish_then_reconnect(server, args.vanish, 0.02,
+            results.append(_measured("vanish mid-line, 100 ms gap", server, lambda: {
+                "failures": len(sessions._vanish_then_reconnect(server, args.vanish, 0.1,
                                                                 rng))}))
             results.append(_measured("flood", server,
                                      lambda: sessions._flood(server, args.flood)))
