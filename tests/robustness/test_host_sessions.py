@@ -56,6 +56,8 @@ def _vanish_then_reconnect(server: ServeProcess, rounds: int, gap_s: float,
     """Hosts that write part of a line and close; the next host's first command must work."""
     halves = ["*ID", "FREQ 4", "LOAD:TORQ 1", "OUTP O", "SYST:ERR", "MEAS:SPE"]
     failures = []
+    with server.host() as host:
+        setting = float(query(host, "LOAD:TORQ?"))  # no stale half may change it
     for index in range(rounds):
         half = halves[int(rng.integers(len(halves)))]
         vanishing = server.host()
@@ -69,7 +71,7 @@ def _vanish_then_reconnect(server: ServeProcess, rounds: int, gap_s: float,
                 idn = "(no reply)"  # joined to the stale half: one error, no reply
             queued = errors(host)
             torque = float(query(host, "LOAD:TORQ?"))
-        if not idn.startswith(IDN_PREFIX) or queued != [0] or torque != 0.0:
+        if not idn.startswith(IDN_PREFIX) or queued != [0] or torque != setting:
             failures.append(f"round {index}: after {half!r}: {idn!r}, errors {queued}, "
                             f"torque {torque}")
     return failures

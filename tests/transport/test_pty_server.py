@@ -117,7 +117,7 @@ def test_host_vanishing_mid_line_leaves_nothing_for_the_next_host(serve) -> None
     host.write(b"*IDN?\n*ID")  # a reply the host never reads, then half a line
     host.close()
     _wait_for_hangups(served, 1)
-    assert handler.discards == 1
+    assert handler.discards >= 1
     assert served.stats.discarded_bytes + served.stats.bytes_out >= len(IDN_REPLY)
     fd = os.open(served.path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)  # no flush on open
     try:
@@ -128,6 +128,25 @@ def test_host_vanishing_mid_line_leaves_nothing_for_the_next_host(serve) -> None
         assert os.read(fd, 100) == IDN_REPLY  # not "*ID*IDN?" echoed back
     finally:
         os.close(fd)
+
+
+def test_a_close_hidden_from_the_master_still_drops_the_partial_line(serve) -> None:
+    # The next host opens before the last one closes: no hang-up ever reaches the
+    # master, but inotify reports the close.
+    handler = ForgetfulIdnHandler()
+    served = serve(handler)
+    leaving = _open_host(served.path)
+    leaving.write(b"*ID")
+    for _ in range(2_000):
+        if served.stats.bytes_in == 3:
+            break
+        time.sleep(0.005)
+    with _open_host(served.path) as arriving:
+        leaving.close()
+        arriving.write(b"*IDN?\n")
+        assert arriving.readline() == IDN_REPLY
+    assert served.stats.closes >= 1
+    assert handler.discards >= 1
 
 
 def test_without_hangup_detection_a_partial_line_carries_over(serve) -> None:

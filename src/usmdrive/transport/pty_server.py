@@ -10,7 +10,10 @@ the bytes that host sent before closing, tells the handler to forget a partial l
 (``discard_input()``, if it has one), drops the replies still queued for that host,
 and parks the master in an edge-triggered epoll until a new host writes (a
 level-triggered poll would report the hang-up again at once, for as long as no host
-is there).
+is there). A new host that opens the port before the server has polled hides the
+hang-up from the master, so the server also watches the slave with inotify
+(:class:`CloseWatch`): any close of the port, checked before every read, makes the
+handler forget its partial line too.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from dataclasses import dataclass
 from types import TracebackType
 from typing import Protocol
 
+from usmdrive.transport.closewatch import CloseWatch
 from usmdrive.transport.errors import TransportError
 from usmdrive.transport.outbuf import OutputQueue
 from usmdrive.transport.pacing import NOMINAL_BAUD, LinePacer
@@ -73,6 +77,8 @@ class ServerStats:
         Times the last host closed the port (seen by the server).
     discarded_bytes : int
         Reply or unsolicited bytes dropped because no host had the port open.
+    closes : int
+        Closes of the port seen through inotify (at least one per batch of closes).
     """
 
     bytes_in: int = 0
@@ -81,11 +87,13 @@ class ServerStats:
     ticks: int = 0
     hangups: int = 0
     discarded_bytes: int = 0
+    closes: int = 0
 
 
 _WAKE = "wake"
 _PORT = "port"
 _VACANT = "vacant"
+_CLOSED = "closed"
 _COMPANION = "companion"
 
 
@@ -152,6 +160,7 @@ class PtyServer:
             self._selector.close()
             raise
         self._vacancy: select.epoll | None = None
+        self._close_watch: CloseWatch | None = None
         self._closed = False
         self._interest = selectors.EVENT_READ
         self._host_present = True
@@ -167,6 +176,11 @@ class PtyServer:
                                         _VACANT)
                 port.release_slave()
                 self._vacate()  # no host has opened the port yet
+                with contextlib.suppress(TransportError):  # without inotify: hang-ups only
+                    self._close_watch = CloseWatch(port.path)
+                if self._close_watch is not None:
+                    self._selector.register(self._close_watch.fileno(),
+                                            selectors.EVENT_READ, _CLOSED)
         except BaseException:
             self.close()
             raise
@@ -274,6 +288,9 @@ class PtyServer:
             if key.data == _VACANT:
                 self._check_vacancy()
                 continue
+            if key.data == _CLOSED:
+                self._check_closes()
+                continue
             if isinstance(key.data, tuple):
                 companion: PtyServer = key.data[1]
                 if not companion._closed:
@@ -299,6 +316,8 @@ class PtyServer:
         self._selector.close()
         if self._vacancy is not None:
             self._vacancy.close()
+        if self._close_watch is not None:
+            self._close_watch.close()
         os.close(self._wake_r)
         os.close(self._wake_w)
         self.port.close()
@@ -358,6 +377,8 @@ class PtyServer:
             count = min(count, self._rx_pacer.allowance(time.monotonic()))
             if count <= 0:
                 return
+        # A close reported before this read came after every byte read so far.
+        self._check_closes()
         try:
             data = os.read(self.port.master_fd, count)
         except BlockingIOError:
@@ -382,15 +403,27 @@ class PtyServer:
 
     # -- hang-ups --------------------------------------------------------------------
 
-    def _hang_up(self) -> None:
+    def _discard_input(self) -> None:
         discard_input = getattr(self._handler, "discard_input", None)
         if callable(discard_input):
             discard_input()
+
+    def _check_closes(self) -> None:
+        if self._close_watch is not None and self._close_watch.drain():
+            self._stats.closes += 1
+            self._discard_input()
+
+    def _hang_up(self) -> None:
+        self._check_closes()
+        self._discard_input()
         self._stats.discarded_bytes += self._output.clear()
         # Replies already in the pty but unread are as stale as the queued ones;
         # pyserial flushes them on open anyway, so failing here is not fatal.
         with contextlib.suppress(TransportError):
             self.port.discard_to_host()
+        if self._close_watch is not None:
+            # The flush's own open and close: nothing is pending to lose right now.
+            self._close_watch.drain()
         self._vacate()
         self._stats.hangups += 1  # last: another thread watching it sees the work done
 
