@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import csv
 import os
+import signal
+import subprocess
 import time
+
+import pytest
 
 from tests.robustness.serve_process import errors, query
 from usmdrive.telemetry import COLUMNS
@@ -40,3 +44,23 @@ def test_sigterm_during_a_soft_start_ramp_exits_0_with_a_complete_log(
     assert float(last["sim_s"]) > 0.3, last
     assert 0.0 < float(last["output_vpp"]) < 300.0, last  # stopped mid-ramp
     assert "stopped" in stderr, f"{stderr} (server before SIGTERM: {before})"
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "no bound on the work one line may ask for: the interpreter runs a whole line "
+    "(SYST:STEP 60 several times, minutes of simulation) before the serve loop can see "
+    "a stop request; SIGTERM waits for it (protocol/ and sim/ own the fix)"))
+def test_sigterm_is_served_promptly_even_while_long_steps_are_queued(start_server) -> None:
+    server = start_server("--clock", "virtual")
+    with server.host() as host:
+        query(host, "*IDN?")
+        host.write(b"SYST:STEP 60;STEP 60;STEP 60;STEP 60;STEP 60\n")  # minutes of work
+        time.sleep(0.5)
+        server.proc.send_signal(signal.SIGTERM)
+        try:
+            code = server.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            code = None
+            server.proc.kill()  # not worth waiting minutes for
+            server.proc.wait()
+    assert code == 0, "still running 10 s after SIGTERM"
