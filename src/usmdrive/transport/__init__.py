@@ -7,6 +7,7 @@ signal handling; :class:`BackgroundServer` runs a server on a thread for tests.
 """
 
 from usmdrive.transport.background import BackgroundServer
+from usmdrive.transport.closewatch import CloseWatch
 from usmdrive.transport.errors import LinkExistsError, TransportError
 from usmdrive.transport.fds import open_fds
 from usmdrive.transport.outbuf import OutputQueue
@@ -20,6 +21,7 @@ __all__ = [
     "BITS_PER_BYTE_8N1",
     "NOMINAL_BAUD",
     "BackgroundServer",
+    "CloseWatch",
     "Handler",
     "LinePacer",
     "LinkExistsError",
