@@ -50,8 +50,8 @@ Tick = Callable[[], float]
 class Handler(Protocol):
     """What the server feeds: bytes from the host in, reply bytes out.
 
-    A handler may also have ``discard_input() -> None``, called when the host hangs
-    up, to forget a partial line (the interpreter has it); it is optional.
+    A handler may also have ``discard_input() -> None``, called when a host closes
+    the port, to forget a partial line (the interpreter has it); it is optional.
     """
 
     def feed(self, data: bytes) -> bytes:
@@ -233,7 +233,9 @@ class PtyServer:
 
         For handlers and ticks that talk first — a CAN adapter's received frames, say.
         Call it from the loop's own thread (the handler, the tick, or an engine
-        observer run inside the tick): the queue is not locked.
+        observer run inside the tick): the queue is not locked. With no host on the
+        port the bytes are dropped and counted in ``ServerStats.discarded_bytes`` (a
+        host that opened the port but has not written yet is found and gets them).
         """
         if self._closed:
             raise TransportError("server is closed")
