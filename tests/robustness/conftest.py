@@ -29,3 +29,14 @@ def start_server(tmp_path: Path) -> Iterator[Callable[..., ServeProcess]]:
 def virtual_server(start_server: Callable[..., ServeProcess]) -> ServeProcess:
     """A virtual-clock server."""
     return start_server("--clock", "virtual")
+
+
+@pytest.fixture(scope="module")
+def shared_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServeProcess]:
+    """One virtual-clock server for a whole module (starting one costs about a second).
+
+    Tests using it start from ``*CLS`` and read back only what they set themselves.
+    """
+    server = ServeProcess(["--clock", "virtual"], tmp_path_factory.mktemp("shared"))
+    yield server
+    server.stop()

@@ -13,20 +13,22 @@ from usmdrive.transport.pty_server import DEFAULT_OUTPUT_LIMIT
 RSS_SLACK_KIB = 4096
 
 
-def test_input_line_past_256_bytes_is_one_overrun_and_costs_no_memory(virtual_server) -> None:
-    with virtual_server.host() as host:
+def test_input_line_past_256_bytes_is_one_overrun_and_costs_no_memory(shared_server) -> None:
+    with shared_server.host() as host:
+        host.write(b"*CLS\n")
         query(host, "*IDN?")
-        before = virtual_server.footprint()
+        before = shared_server.footprint()
         host.write(b"A" * 4_000_000 + b"\n")  # one 4 MB line
         assert errors(host) == [-363]
         host.write(b"*ESE 1" + b" " * 250 + b"\n")  # 256 bytes: still a line
         assert query(host, "*ESE?") == "1"
-        after = virtual_server.footprint()
+        after = shared_server.footprint()
     assert after.rss_kib - before.rss_kib < RSS_SLACK_KIB, f"before {before}, after {after}"
 
 
-def test_error_queue_holds_16_then_overflow(virtual_server) -> None:
-    with virtual_server.host() as host:
+def test_error_queue_holds_16_then_overflow(shared_server) -> None:
+    with shared_server.host() as host:
+        host.write(b"*CLS\n")
         for _ in range(1000):
             host.write(b"NOSUCH\n")
         assert query(host, "SYST:ERR:COUN?") == "16"
@@ -34,11 +36,11 @@ def test_error_queue_holds_16_then_overflow(virtual_server) -> None:
         assert queued == [-113] * 15 + [-350]
 
 
-def test_output_for_a_host_that_never_reads_stays_bounded(virtual_server) -> None:
+def test_output_for_a_host_that_never_reads_stays_bounded(shared_server) -> None:
     queries = 40_000  # about 1.5 MB of replies, never read while they are sent
-    with virtual_server.host(timeout=2) as host:
+    with shared_server.host(timeout=2) as host:
         query(host, "*IDN?")
-        before = virtual_server.footprint()
+        before = shared_server.footprint()
         reply = query(host, "*IDN?").encode() + b"\n"
         for _ in range(queries // 1000):
             host.write(b"*IDN?\n" * 1000)
@@ -48,7 +50,7 @@ def test_output_for_a_host_that_never_reads_stays_bounded(virtual_server) -> Non
             chunk = host.read(65536)
             assert chunk, f"reply stream stopped after {len(received)} bytes"
             received += chunk
-        after = virtual_server.footprint()
+        after = shared_server.footprint()
     lines = bytes(received).split(b"\n")[:-2]
     figures = f"{len(received)} bytes read of {queries * len(reply)}; before {before}, " \
               f"after {after}"

@@ -23,6 +23,7 @@ RSS_SLACK_KIB = 4096
 def _warm_up(server: ServeProcess) -> None:
     # Lazy imports and caches of the first commands are not what is measured.
     with server.host() as host:
+        host.write(b"*CLS\n")
         assert query(host, "*IDN?").startswith(IDN_PREFIX)
         assert query(host, "LOAD:TORQ 0.001;:LOAD:TORQ?") == "0.001"
         assert float(query(host, "LOAD:TORQ 0;:LOAD:TORQ?")) == 0.0
@@ -46,9 +47,9 @@ def _connect_cycles(server: ServeProcess, cycles: int) -> None:
     assert after.rss_kib - before.rss_kib < RSS_SLACK_KIB, figures
 
 
-def test_1000_connect_disconnect_cycles_keep_state_fds_and_memory(virtual_server) -> None:
-    _warm_up(virtual_server)
-    _connect_cycles(virtual_server, 1000)  # all of them: fast enough for the default run
+def test_1000_connect_disconnect_cycles_keep_state_fds_and_memory(shared_server) -> None:
+    _warm_up(shared_server)
+    _connect_cycles(shared_server, 1000)  # all of them: fast enough for the default run
 
 
 def _vanish_then_reconnect(server: ServeProcess, rounds: int, gap_s: float,
@@ -77,15 +78,15 @@ def _vanish_then_reconnect(server: ServeProcess, rounds: int, gap_s: float,
     return failures
 
 
-def test_host_vanishing_mid_line_leaves_nothing_for_the_next_host(virtual_server) -> None:
+def test_host_vanishing_mid_line_leaves_nothing_for_the_next_host(shared_server) -> None:
     # A host that reconnects 100 ms after the last one closed (a restarted host takes
     # longer): the server has seen the hang-up by then, even on a loaded machine. A
     # reconnect within the server's reaction time cannot be told apart by the kernel;
     # docs/robustness.md has the measured rate.
-    _warm_up(virtual_server)
-    before = virtual_server.footprint()
-    failures = _vanish_then_reconnect(virtual_server, 30, 0.1, np.random.default_rng(6))
-    after = virtual_server.footprint()
+    _warm_up(shared_server)
+    before = shared_server.footprint()
+    failures = _vanish_then_reconnect(shared_server, 30, 0.1, np.random.default_rng(6))
+    after = shared_server.footprint()
     assert not failures, "\n".join(failures[:10])
     assert after.fds == before.fds, f"before {before}, after {after}"
 
@@ -114,11 +115,11 @@ def _flood(server: ServeProcess, count: int) -> None:
         assert errors(host) == [0]
 
 
-def test_flood_of_10000_commands_loses_and_reorders_no_reply(virtual_server) -> None:
-    _warm_up(virtual_server)
-    before = virtual_server.footprint()
-    _flood(virtual_server, 10_000)
-    after = virtual_server.footprint()
+def test_flood_of_10000_commands_loses_and_reorders_no_reply(shared_server) -> None:
+    _warm_up(shared_server)
+    before = shared_server.footprint()
+    _flood(shared_server, 10_000)
+    after = shared_server.footprint()
     figures = f"before {before}, after {after}"
     assert after.fds == before.fds, figures
     assert after.rss_kib - before.rss_kib < RSS_SLACK_KIB, figures
@@ -157,11 +158,11 @@ def _babble(server: ServeProcess, megabytes: float, seed: int) -> None:
         assert query(host, "*IDN?").startswith(IDN_PREFIX)
 
 
-def test_ten_megabytes_of_random_bytes_then_the_server_still_answers(virtual_server) -> None:
-    _warm_up(virtual_server)
-    before = virtual_server.footprint()
-    _babble(virtual_server, 10.0, seed=6)
-    after = virtual_server.footprint()
+def test_ten_megabytes_of_random_bytes_then_the_server_still_answers(shared_server) -> None:
+    _warm_up(shared_server)
+    before = shared_server.footprint()
+    _babble(shared_server, 10.0, seed=6)
+    after = shared_server.footprint()
     figures = f"10 MiB: before {before}, after {after}"
     assert after.fds == before.fds, figures
     assert after.rss_kib - before.rss_kib < RSS_SLACK_KIB, figures

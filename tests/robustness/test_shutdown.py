@@ -58,9 +58,9 @@ def test_sigterm_is_served_promptly_even_while_long_steps_are_queued(start_serve
         time.sleep(0.5)
         server.proc.send_signal(signal.SIGTERM)
         try:
-            code = server.proc.wait(timeout=5)
+            code = server.proc.wait(timeout=3)
         except subprocess.TimeoutExpired:
             code = None
             server.proc.kill()  # not worth waiting minutes for
             server.proc.wait()
-    assert code == 0, "still running 5 s after SIGTERM"
+    assert code == 0, "still running 3 s after SIGTERM"
