@@ -68,9 +68,11 @@ def raw_8n1_attributes(attributes: list, baudrate: int) -> list:
 class PtyPort:
     """A pty pair whose slave is the port a host opens.
 
-    The port keeps its own descriptor of the slave open for its whole life: a host
-    closing the port is then not the last close, so the master never sees EIO or a
-    hangup, and a host reopening the port finds the line settings it left.
+    The port opens with its own descriptor of the slave held: while it is held, a
+    host closing the port is never the last close, so the master never sees EIO or a
+    hang-up. :meth:`release_slave` closes it (a :class:`PtyServer` does so to notice
+    hosts leaving); the line settings stay on the pty either way, so a host
+    reopening the port finds the raw 8N1 settings, or the ones it left.
 
     Parameters
     ----------
@@ -97,11 +99,13 @@ class PtyPort:
         if self.link is not None and os.path.lexists(self.link):
             raise LinkExistsError(f"link path {self.link} already exists; not replacing it")
         self._link_identity: tuple[int, int] | None = None
+        self._link_fd = -1
         try:
             self._master, self._slave = os.openpty()
         except OSError as exc:
             raise TransportError(f"cannot open a pseudo-terminal: {exc}") from exc
         self._closed = False
+        self._slave_held = True
         try:
             os.set_blocking(self._master, False)
             attrs = raw_8n1_attributes(termios.tcgetattr(self._slave), baudrate)
@@ -124,8 +128,17 @@ class PtyPort:
                 from exc
         except OSError as exc:
             raise TransportError(f"cannot create link {self.link}: {exc}") from exc
-        info = os.lstat(self.link)
-        self._link_identity = (info.st_dev, info.st_ino)
+        # Pin the link's inode with an O_PATH descriptor: while it is held, no file made
+        # later can get the same inode number (tmpfs reuses freed numbers at once), so
+        # the identity check at cleanup cannot be fooled by a look-alike.
+        try:
+            self._link_fd = os.open(self.link, os.O_PATH | os.O_NOFOLLOW | os.O_CLOEXEC)
+        except OSError as exc:
+            raise TransportError(f"cannot hold link {self.link}: {exc}") from exc
+        pinned = os.fstat(self._link_fd)
+        self._link_identity = (pinned.st_dev, pinned.st_ino)
+        if not stat.S_ISLNK(pinned.st_mode):
+            raise LinkExistsError(f"link path {self.link} was replaced while it was made")
 
     def _remove_link(self) -> None:
         if self.link is None or self._link_identity is None:
@@ -142,6 +155,13 @@ class PtyPort:
             return
         except OSError as exc:
             raise TransportError(f"cannot remove link {self.link}: {exc}") from exc
+        finally:
+            self._release_link_fd()
+
+    def _release_link_fd(self) -> None:
+        if self._link_fd >= 0:
+            os.close(self._link_fd)
+            self._link_fd = -1
 
     @property
     def master_fd(self) -> int:
@@ -152,10 +172,36 @@ class PtyPort:
 
     @property
     def slave_fd(self) -> int:
-        """The port's own slave descriptor (held open; never read by the port)."""
+        """The port's own slave descriptor (held open; never read by the port).
+
+        Raises
+        ------
+        TransportError
+            If the port is closed or the descriptor was released.
+        """
         if self._closed:
             raise TransportError("port is closed")
+        if not self._slave_held:
+            raise TransportError("the port's slave descriptor was released")
         return self._slave
+
+    @property
+    def holds_slave(self) -> bool:
+        """True while the port keeps its own slave descriptor open."""
+        return self._slave_held and not self._closed
+
+    def release_slave(self) -> None:
+        """Close the port's own slave descriptor, so the last host's close is seen.
+
+        From then on, whenever no host has the slave open, the master polls
+        ``POLLHUP`` and reads fail with ``EIO`` (after any bytes still buffered).
+        Idempotent.
+        """
+        if self._closed:
+            raise TransportError("port is closed")
+        if self._slave_held:
+            self._slave_held = False
+            os.close(self._slave)
 
     @property
     def closed(self) -> bool:
@@ -167,8 +213,31 @@ class PtyPort:
         return self.master_fd
 
     def discard_to_host(self) -> None:
-        """Drop bytes already delivered to the slave that no host has read yet."""
-        termios.tcflush(self.slave_fd, termios.TCIFLUSH)
+        """Drop bytes already delivered to the slave that no host has read yet.
+
+        With the slave released, the slave is opened for the flush and closed again
+        (not as a controlling terminal); that close is then the last one, so the
+        master sees a hang-up, as it does while no host has the port open.
+        """
+        if self._closed:
+            raise TransportError("port is closed")
+        if self._slave_held:
+            self._flush(self._slave)
+            return
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        except OSError as exc:
+            raise TransportError(f"cannot open {self.path} to flush it: {exc}") from exc
+        try:
+            self._flush(fd)
+        finally:
+            os.close(fd)
+
+    def _flush(self, slave: int) -> None:
+        try:
+            termios.tcflush(slave, termios.TCIFLUSH)
+        except termios.error as exc:
+            raise TransportError(f"cannot flush {self.path}: {exc}") from exc
 
     def close(self) -> None:
         """Remove the link (if still ours) and close both descriptors; idempotent."""
@@ -178,7 +247,9 @@ class PtyPort:
         try:
             self._remove_link()
         finally:
-            for fd in (getattr(self, "_master", -1), getattr(self, "_slave", -1)):
+            self._release_link_fd()
+            slave = getattr(self, "_slave", -1) if getattr(self, "_slave_held", True) else -1
+            for fd in (getattr(self, "_master", -1), slave):
                 if fd >= 0:
                     os.close(fd)
 
