@@ -8,8 +8,6 @@ import signal
 import subprocess
 import time
 
-import pytest
-
 from tests.robustness.serve_process import errors, query
 from usmdrive.telemetry import COLUMNS
 
@@ -46,10 +44,6 @@ def test_sigterm_during_a_soft_start_ramp_exits_0_with_a_complete_log(
     assert "stopped" in stderr, f"{stderr} (server before SIGTERM: {before})"
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "no bound on the work one line may ask for: the interpreter runs a whole line "
-    "(SYST:STEP 60 several times, minutes of simulation) before the serve loop can see "
-    "a stop request; SIGTERM waits for it (protocol/ and sim/ own the fix)"))
 def test_sigterm_is_served_promptly_even_while_long_steps_are_queued(start_server) -> None:
     server = start_server("--clock", "virtual")
     with server.host() as host:

@@ -59,6 +59,11 @@ def _attach_can(spec: str, engine: Engine) -> tuple[CanBench, PtyServer | None]:
     return attach_can(spec, engine)
 
 
+def _stop_steps_with(engine: Engine, server: PtyServer) -> None:
+    """A SIGTERM or Ctrl-C during a long ``SYST:STEP`` ends the step, then the server."""
+    engine.interrupted = lambda: server.stopping
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--clock", choices=[c.value for c in ClockKind], default="real",
                         help="real: paced to the wall clock; virtual: advances on SYST:STEP")
@@ -110,7 +115,8 @@ def run(args: argparse.Namespace) -> int:
             # announced ports first: the CAN adapter's path stays on stdout's second line
             companions.append(control.companion)
         stats = serve_pty(control.handler if control else interpreter, tick=tick, link=args.link,
-                          baud_timing=args.baud_timing, companions=companions)
+                          baud_timing=args.baud_timing, companions=companions,
+                          on_server=lambda server: _stop_steps_with(engine, server))
     finally:
         if control is not None:
             control.close()

@@ -145,6 +145,9 @@ class Engine:
                     self.motor.rotor.c0)
         #: called with the engine after every control period (telemetry, tests)
         self.observers: list[Callable[[Engine], None]] = []
+        #: polled between ticks of a SYST:STEP; True cuts the step short (a serve loop
+        #: that was asked to stop must not wait for minutes of simulation first)
+        self.interrupted: Callable[[], bool] = lambda: False
         #: called with the engine before every tick (inputs that arrived meanwhile: a
         #: bus's received frames act on the tick they arrive before)
         self.before_tick: list[Callable[[Engine], None]] = []
@@ -197,6 +200,8 @@ class Engine:
             raise ScpiError(-221, detail="SYST:STEP needs the virtual clock")
         remaining = max(1, round(seconds / self.dt))
         while remaining > 0:
+            if self.interrupted():
+                return  # the server is stopping: time stays where it got to
             periods = min(remaining, self._quiet_periods())
             self.tick(periods)
             remaining -= periods

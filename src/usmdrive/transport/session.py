@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import TextIO
 
 from usmdrive.transport.pty_port import PtyPort
@@ -15,7 +15,8 @@ from usmdrive.transport.signals import install_signal_handlers
 def serve_pty(handler: Handler, *, tick: Tick | None = None,
               link: str | os.PathLike[str] | None = None, baud_timing: bool = False,
               mode: int = 0o600, announce: TextIO | None = None,
-              companions: Sequence[tuple[PtyServer, bool]] = ()) -> ServerStats:
+              companions: Sequence[tuple[PtyServer, bool]] = (),
+              on_server: Callable[[PtyServer], None] | None = None) -> ServerStats:
     """Open a pty, print its path, serve ``handler`` until SIGINT/SIGTERM, clean up.
 
     Parameters
@@ -38,6 +39,10 @@ def serve_pty(handler: Handler, *, tick: Tick | None = None,
         adapter), each with whether its path is announced: announced paths follow the
         main port's, one per line, in this order. The caller keeps ownership and
         closes them after this returns.
+    on_server : callable, optional
+        Called with the host port's server once it exists, before serving starts: for
+        work that must see the loop (its :attr:`PtyServer.stopping` flag, or
+        :meth:`PtyServer.send` from the tick).
 
     Returns
     -------
@@ -54,6 +59,8 @@ def serve_pty(handler: Handler, *, tick: Tick | None = None,
     with server:
         for companion, _ in companions:
             server.add_companion(companion)
+        if on_server is not None:
+            on_server(server)
         restore = install_signal_handlers(server)
         try:
             out.write(f"{port.path}\n")
