@@ -5,6 +5,7 @@ from __future__ import annotations
 import enum
 import math
 import re
+import time
 from dataclasses import dataclass, field
 from types import TracebackType
 from typing import TypeVar
@@ -30,6 +31,8 @@ from usmdrive.modes import Direction, Mode
 
 #: the query that pops the oldest entry of the drive's error queue
 ERROR_QUERY = "SYST:ERR?"
+#: pause after opening the port before the first command, s (see __init__)
+SETTLE_AFTER_OPEN_S = 0.005
 
 #: the drive's error queue holds at least 16 entries; drain no more than this per call
 _MAX_DRAIN = 64
@@ -123,6 +126,10 @@ class DriveClient:
                                          write_timeout=timeout)
         except (serial.SerialException, ValueError, OSError) as exc:
             raise DriveConnectionError(f"cannot open serial port {port}: {exc}") from exc
+        # The emulator discards the half line of a host that left when it sees the
+        # close; a host that writes within a millisecond of reopening could still be
+        # glued to it (PROTOCOL.md section 1): give it that moment.
+        time.sleep(SETTLE_AFTER_OPEN_S)
         self._attach(link, check)
 
     @classmethod
