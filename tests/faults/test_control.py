@@ -158,11 +158,12 @@ def test_a_fault_the_fidelity_does_not_model_is_a_settings_conflict() -> None:
     assert engine.faults.active() == ()
 
 
-def test_line_delay_on_the_real_clock_is_a_settings_conflict() -> None:
+def test_line_delay_is_accepted_on_the_real_clock_too() -> None:
     engine = Engine(P, ClockKind.REAL)
     control = ControlInterpreter(engine.faults, engine.time)
     control.feed(b"FAULT:INJ LINE:DEL,0.1\n")
-    assert _errors(control) == [-221]
+    assert _errors(control) == []
+    assert engine.faults.active() == (LineDelay(0.1),)
 
 
 def test_bytes_in_any_chunks(port) -> None:

@@ -211,9 +211,17 @@ def test_real_clock_control_port(tmp_path: Path) -> None:
             time.sleep(0.05)
             errors = b.host_errors()
         assert errors == [102]
-        b.control.write(b"FAULT:INJ LINE:DEL,0.1\n")
-        assert b.ctl_q("SYST:ERR?") == '-221,"Settings conflict"'
-        assert b.ctl_q("FAULT:LIST?") == '"SENS:NACK,ROT"'
+        b.ctl_w("FAULT:INJ LINE:DEL,0.3")
+        assert b.ctl_q("FAULT:LIST?") == '"SENS:NACK,ROT","LINE:DEL,0.3"'
+        # the reply leaves from the serve loop's tick once 0.3 s of (real) time passed
+        b.host.reset_input_buffer()
+        sent = time.monotonic()
+        b.host.write(b"*IDN?\n")
+        reply = b.host.readline()
+        waited = time.monotonic() - sent
+        assert reply.startswith(b"usmdrive,")
+        assert 0.25 <= waited < 3.0, f"reply after {waited:.3f} s"
+        b.ctl_w("FAULT:CLE LINE:DEL")
     finally:
         code, _ = b.close()
     assert code == 0

@@ -320,11 +320,11 @@ def test_switch_fidelity_refuses_what_it_does_not_model() -> None:
     assert engine.faults.active() == (SensorNack(Vibrator.STAT),)
 
 
-def test_line_delay_needs_the_virtual_clock() -> None:
+def test_line_delay_runs_on_the_real_clock_too() -> None:
+    # the serve loop releases the held replies from its tick (test_control_port_live)
     engine = Engine(P, ClockKind.REAL)
-    with pytest.raises(FaultConflictError):
-        engine.faults.inject(LineDelay(0.01))
-    assert engine.faults.active() == ()
+    engine.faults.inject(LineDelay(0.01))
+    assert engine.faults.active() == (LineDelay(0.01),)
 
 
 def test_no_frozen_check_when_disabled() -> None:

@@ -16,6 +16,7 @@ from usmdrive.telemetry import TelemetryLog
 
 if TYPE_CHECKING:
     from usmdrive.bench.can import CanBench
+    from usmdrive.faults.line import FaultyLine
     from usmdrive.transport import PtyServer
 
 HELP = "serve the emulated drive controller on a pty (port path on stdout's first line)"
@@ -62,6 +63,21 @@ def _attach_can(spec: str, engine: Engine) -> tuple[CanBench, PtyServer | None]:
 def _stop_steps_with(engine: Engine, server: PtyServer) -> None:
     """A SIGTERM or Ctrl-C during a long ``SYST:STEP`` ends the step, then the server."""
     engine.interrupted = lambda: server.stopping
+
+
+def _releasing_delayed_replies(tick: Callable[[], float], line: FaultyLine,
+                               host_port: list[PtyServer]) -> Callable[[], float]:
+    """Real clock: replies a LINE:DEL fault holds leave from the tick once they are due
+    (with the virtual clock they leave with the next host bytes after time has passed)."""
+
+    def tick_and_release() -> float:
+        delay = tick()
+        due = line.release()
+        if due and host_port:
+            host_port[0].send(due)
+        return min(delay, 1e-3) if line.held else delay
+
+    return tick_and_release
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -114,9 +130,17 @@ def run(args: argparse.Namespace) -> int:
             control = ControlPort(args.control, engine, interpreter, args.seed)
             # announced ports first: the CAN adapter's path stays on stdout's second line
             companions.append(control.companion)
+        host_port: list[PtyServer] = []
+
+        def on_server(server: PtyServer) -> None:
+            _stop_steps_with(engine, server)
+            host_port.append(server)
+
+        if control is not None and tick is not None:
+            tick = _releasing_delayed_replies(tick, control.handler, host_port)
         stats = serve_pty(control.handler if control else interpreter, tick=tick, link=args.link,
                           baud_timing=args.baud_timing, companions=companions,
-                          on_server=lambda server: _stop_steps_with(engine, server))
+                          on_server=on_server)
     finally:
         if control is not None:
             control.close()

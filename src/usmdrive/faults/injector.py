@@ -105,9 +105,6 @@ class FaultInjector:
         if fault.kind in ENVELOPE_ONLY and engine._switch is not None:
             raise FaultConflictError(f"{fault.kind.value} is not modelled in the switch-exact "
                                      "fidelity")
-        if isinstance(fault, LineDelay) and engine.clock is not None:
-            raise FaultConflictError("LINE:DEL holds replies in simulated time: it needs the "
-                                     "virtual clock")
         self._active[fault.key] = (fault, engine.time_s)
         self._apply()
 
