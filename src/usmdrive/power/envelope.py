@@ -44,6 +44,8 @@ DIODE_PASSES = 6
 DIODE_SETTLED = 1e-9
 #: harmonic orders of the bridge output whose currents shape the dead-time diode decisions
 ORDERS = tuple(range(1, 16))
+#: counts above the dead time up to which step() decides the diodes quasi-statically
+QUASI_STATIC_MARGIN = 3
 #: spectrum evaluations the feed-forward may spend per channel
 FEED_FORWARD_PASSES = 10
 #: bridge layouts kept (four bridges times the register sets of a ramp or a retune)
@@ -321,10 +323,23 @@ class EnvelopeChain:
         i_bus = np.zeros(N_CHANNELS)
         image_phase = cmath.exp(-2j * self.phase)
         for k in range(N_CHANNELS):
-            spec = self._spectrum(k, registers, bus_voltage, self.amplitudes[k, 0],
-                                  np.zeros(len(ORDERS) - 1, complex), self.amplitudes[k, 2])
-            spec = self._spectrum(k, registers, bus_voltage, self.amplitudes[k, 0],
-                                  self._ripple(k, w, spec), self.amplitudes[k, 2])
+            width = registers.channels[k].width_counts(registers.period_counts)
+            if 0 < width <= registers.dead_counts + QUASI_STATIC_MARGIN:
+                # Pulses hardly wider than the dead time are nearly all diode conduction,
+                # decided by how a tiny current meets zero: taken from the state, the
+                # decisions flip between steps and drive a limit cycle of a few volts the
+                # circuit does not have. Decide them against the network's quasi-static
+                # response instead (the drive is nearly zero here).
+                net = self.networks[k]
+                h, z_out = net.thevenin(w, self.loop_resistance)
+                spec, _ = self._resolve_diodes(
+                    k, registers, bus_voltage, w,
+                    lambda v_br, h=h, z=z_out, i=motional[k]: h * v_br - z * i)
+            else:
+                spec = self._spectrum(k, registers, bus_voltage, self.amplitudes[k, 0],
+                                      np.zeros(len(ORDERS) - 1, complex), self.amplitudes[k, 2])
+                spec = self._spectrum(k, registers, bus_voltage, self.amplitudes[k, 0],
+                                      self._ripple(k, w, spec), self.amplitudes[k, 2])
             phi, j_mean, j_image = self._step_maps(k, w, dt)
             y = np.concatenate((self.amplitudes[k], [spec.fundamental, motional[k]]))
             mean = j_mean @ y
