@@ -55,6 +55,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsmdriveError as exc:
         sys.stderr.write(f"usmdrive: error: {exc}\n")
         return 2
+    except OSError as exc:
+        # a file the user named cannot be written or read (a plot, a report directory,
+        # a results or log file): say which and why in one line
+        where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+        sys.stderr.write(f"usmdrive: error:{where}: {exc.strerror or exc}\n")
+        return 2
     except KeyboardInterrupt:
         sys.stderr.write("usmdrive: interrupted\n")
         return 130

@@ -260,5 +260,9 @@ def test_real_clock_broadcasts_without_any_host_command(tmp_path: Path) -> None:
         assert set(ids) == {0x200, 0x210, 0x220, 0x230}
     finally:
         proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=WAIT_S)
+        try:
+            _, err = proc.communicate(timeout=WAIT_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            _, err = proc.communicate()
     assert proc.returncode == 0, err

@@ -179,3 +179,12 @@ def test_error_queue_overflows_like_the_hosts(port) -> None:
     codes = _errors(control)
     assert len(codes) == 16
     assert codes[-1] == -350
+
+
+def test_a_jump_of_both_resonances_clears_with_both(port) -> None:
+    engine, control, _ = port
+    control.feed(b"FAULT:INJ RES:JUMP,100,BOTH\n")
+    assert len(engine.faults.active()) == 1
+    control.feed(b"FAULT:CLE RES:JUMP,BOTH\n")
+    assert _errors(control) == []
+    assert engine.faults.active() == ()

@@ -27,8 +27,13 @@ class Bench:
         self.host_path = self.proc.stdout.readline().strip()
         if not self.host_path:
             raise RuntimeError(f"serve printed no port: {self.proc.stderr.read()}")
-        self.host = serial.Serial(self.host_path, 115200, timeout=10)
-        self.control = serial.Serial(str(self.control_path), 115200, timeout=10)
+        try:
+            self.host = serial.Serial(self.host_path, 115200, timeout=10)
+            self.control = serial.Serial(str(self.control_path), 115200, timeout=10)
+        except BaseException:
+            self.proc.kill()
+            self.proc.communicate()
+            raise
 
     @staticmethod
     def _query(port: serial.Serial, line: str) -> str:
@@ -225,3 +230,28 @@ def test_real_clock_control_port(tmp_path: Path) -> None:
     finally:
         code, _ = b.close()
     assert code == 0
+
+
+def test_a_host_that_hangs_up_leaves_nothing_behind_with_the_control_port(tmp_path: Path) -> None:
+    # The host's line runs through the fault wrapper: a hang-up must still drop the
+    # half line (PROTOCOL.md section 1) and any reply a LINE:DEL fault holds.
+    b = Bench(tmp_path)
+    try:
+        b.ctl_w("FAULT:INJ LINE:DEL,1")
+        b.host.write(b"*IDN?\n")  # its reply is held for a second of simulated time
+        b.host.write(b"*ID")  # and a half line
+        b.host.flush()
+        time.sleep(0.3)
+        b.host.close()
+        time.sleep(0.3)  # the server sees the close
+        b.ctl_w("FAULT:CLE LINE:DEL")
+        b.host = serial.Serial(b.host_path, 115200, timeout=10)
+        time.sleep(0.05)
+        b.host.write(b"N?\n")  # glued to the stale half this would be *IDN?
+        b.host.write(b"SYST:ERR?\n")
+        assert b.host.readline() == b'-113,"Undefined header"\n'
+        assert b.host.in_waiting == 0 or not b.host.read(b.host.in_waiting).startswith(b"usm")
+    finally:
+        code, _ = b.close()
+    assert code == 0
+

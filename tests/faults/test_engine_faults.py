@@ -16,7 +16,6 @@ from usmdrive.faults import (
     Group,
     GroupOpen,
     I2cStuck,
-    LineDelay,
     ResonanceJump,
     RotorJam,
     SensorFrozen,
@@ -26,7 +25,7 @@ from usmdrive.faults import (
 from usmdrive.faults.reaction import RUNNING, reaction_figures, reaction_time, time_until
 from usmdrive.firmware_model.errors import DeviceError
 from usmdrive.protocol import Interpreter, Vibrator
-from usmdrive.sim import ClockKind, Engine, Fidelity
+from usmdrive.sim import Engine, Fidelity
 
 P = params.load()
 PERIOD = P.firmware.control_period_s
@@ -158,9 +157,11 @@ def test_short_on_an_idle_channel_flows_only_when_it_is_driven() -> None:
     engine.faults.inject(BridgeShort(Group.BP))
     interp.feed(b"SYST:STEP 0.1\n")
     assert _errors(interp) == []
-    # (ROT, not DUAL: a trip in DUAL meets a plant divergence at tiny amplitudes)
-    interp.feed(b"MODE ROT;:SYST:STEP 0.3\n")
+    interp.feed(b"MODE DUAL;:SYST:STEP 0.3\n")
     assert _errors(interp) == [101]
+    interp.feed(b"SYST:STEP 0.3\n")  # after the trip the modes ring down cleanly
+    assert _errors(interp) == []
+    assert float(_q(interp, "MEAS:SPE?")) >= 0.0
 
 
 def test_open_group_drops_its_current_and_raises_107() -> None:
@@ -318,13 +319,6 @@ def test_switch_fidelity_refuses_what_it_does_not_model() -> None:
             engine.faults.inject(fault)
     engine.faults.inject(SensorNack(Vibrator.STAT))  # the firmware side works in any fidelity
     assert engine.faults.active() == (SensorNack(Vibrator.STAT),)
-
-
-def test_line_delay_runs_on_the_real_clock_too() -> None:
-    # the serve loop releases the held replies from its tick (test_control_port_live)
-    engine = Engine(P, ClockKind.REAL)
-    engine.faults.inject(LineDelay(0.01))
-    assert engine.faults.active() == (LineDelay(0.01),)
 
 
 def test_no_frozen_check_when_disabled() -> None:

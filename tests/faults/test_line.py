@@ -108,3 +108,19 @@ def test_the_delay_is_what_was_asked(delay: float) -> None:
         engine.step(0.001)
         waited += 0.001
     assert_allclose(waited, delay, atol=1e-9)
+
+
+def test_replies_held_by_a_delay_are_bounded() -> None:
+    from usmdrive.faults.line import HELD_LIMIT
+
+    engine, _, line = _line()
+    engine.faults.inject(LineDelay(10.0))
+    for _ in range(3000):  # ~33 bytes of reply each, never a step to release them
+        line.feed(b"*IDN?\n")
+    assert 0 < line.held <= HELD_LIMIT
+    assert line.dropped_replies > 0
+    engine.step(10.5)
+    out = line.feed(b"")
+    kept = out.splitlines()
+    assert len(kept) + line.dropped_replies == 3000  # none lost but the counted ones
+    assert all(reply.startswith(b"usmdrive,") for reply in kept)  # whole replies only

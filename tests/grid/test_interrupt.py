@@ -39,10 +39,15 @@ def _start(out: Path, log: Path, *extra: str) -> subprocess.Popen:
 
 def _stop_after(proc: subprocess.Popen, out: Path, rows: int, sig: int) -> None:
     deadline = time.monotonic() + 120
-    while len(_rows(out)) < rows:
-        assert proc.poll() is None, f"finished before {rows} rows: {proc.stderr.read()}"
-        assert time.monotonic() < deadline
-        time.sleep(0.01)
+    try:
+        while len(_rows(out)) < rows:
+            assert proc.poll() is None, f"finished before {rows} rows: {proc.stderr.read()}"
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+    except BaseException:
+        proc.kill()  # and its pool workers follow it (they watch their parent)
+        proc.communicate()
+        raise
     proc.send_signal(sig)
 
 

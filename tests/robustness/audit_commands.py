@@ -25,7 +25,7 @@ WATCHED_PREFIXES = ("open", "os.", "exec", "compile", "subprocess.", "socket.", 
                     "glob.", "tempfile.", "urllib.", "http.", "webbrowser.", "sqlite3.")
 
 HOSTILE_ARGUMENTS = (
-    "__import__('os').system('touch /tmp/usm-pwned')",
+    "__import__('os').system('touch usm-pwned')",  # in the run's working directory
     "eval(\"1\")", "exec", "/etc/passwd", "../../../../etc/shadow", "'/tmp/x'",
     '"/dev/mem"', "%s%s%s%n", "{0.__class__.__mro__}", "${HOME}", "$(id)", "`id`",
     "1;:SYST:ERR?", "#H41", "#B1", "1e999", "-1e999", "nan", "inf", "0x41", "A" * 200,

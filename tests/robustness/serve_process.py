@@ -63,7 +63,9 @@ class ServeProcess:
         line = self.proc.stdout.readline().decode("ascii", "replace").strip()
         if not line:
             self.proc.wait(timeout=30)
-            raise RuntimeError(f"serve did not print a port: {self.stderr_text()}")
+            text = self.stderr_text()
+            self._stderr.close()
+            raise RuntimeError(f"serve did not print a port: {text}")
         self.port = line
         self.companions = self._announced_companions()
 

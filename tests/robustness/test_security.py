@@ -106,7 +106,7 @@ def test_no_command_touches_the_filesystem_or_evaluates_input(tmp_path) -> None:
     assert [e for e in handled if e["pass"] == 2] == []
     assert report["lines"] > 1000  # every command, set and query, valid and hostile
     assert report["replies"] > 100  # the valid queries did answer
-    assert not Path("/tmp/usm-pwned").exists()
+    assert not (tmp_path / "usm-pwned").exists()
 
 
 def test_hostile_arguments_on_the_live_port_are_errors_not_actions(virtual_server) -> None:

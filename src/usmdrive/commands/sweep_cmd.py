@@ -52,13 +52,14 @@ def _direction(text: str) -> Direction:
         raise argparse.ArgumentTypeError(f"invalid direction {text!r} (FWD or REV)") from None
 
 
-def _workers(text: str) -> int:
+def _count(text: str) -> int:
+    """A whole number in 1..512 (worker processes, points per task)."""
     try:
         n = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"invalid worker count {text!r}") from None
+        raise argparse.ArgumentTypeError(f"invalid count {text!r}") from None
     if not 1 <= n <= 512:
-        raise argparse.ArgumentTypeError(f"--workers: {n} is outside 1..512")
+        raise argparse.ArgumentTypeError(f"{n} is outside 1..512")
     return n
 
 
@@ -96,11 +97,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     grid.add_argument("--executor", choices=["inproc", "pool", "dask"], default="inproc",
                       help="inproc: serially here (default); pool: local processes; "
                            "dask: a dask.distributed cluster (--scheduler)")
-    grid.add_argument("--workers", type=_workers, default=None,
+    grid.add_argument("--workers", type=_count, default=None,
                       help="pool size (default: every core)")
     grid.add_argument("--scheduler", default=None, metavar="ADDRESS",
                       help="dask scheduler address, e.g. tcp://127.0.0.1:8786")
-    grid.add_argument("--batch", type=_workers, default=1,
+    grid.add_argument("--batch", type=_count, default=1,
                       help="points per task sent to a worker (default 1)")
     grid.add_argument("--log", metavar="FILE", default=None,
                       help="append 'index<TAB>seconds' for every point this run computes")

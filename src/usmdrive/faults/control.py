@@ -327,8 +327,9 @@ class ControlInterpreter:
         if len(tokens) == 2:
             if FAULT_CLASSES[kind].target_field is None:
                 raise _error(ErrorCode.PARAMETER_NOT_ALLOWED, f"{kind.value} has no target")
+            # BOTH (a jump of both resonances, as injected) clears every jump
             target = (_group(tokens[1]) if kind in (FaultKind.BRIDGE_SHORT, FaultKind.GROUP_OPEN)
-                      else _vibrator(tokens[1]))
+                      else _vibrator(tokens[1], both=kind is FaultKind.RESONANCE_JUMP))
         self._faults.clear(kind, target)
         self._changed(f"clear {kind.value}" + (f",{target.value}" if target else ""))
 

@@ -22,6 +22,8 @@ from usmdrive.transport.pty_server import Handler
 if TYPE_CHECKING:
     from usmdrive.faults.injector import FaultInjector
 
+#: most reply bytes a LINE:DEL fault holds (the host port's own output limit)
+HELD_LIMIT = 64 * 1024
 #: bits per byte on the line that can flip (8N1: the data bits)
 DATA_BITS = 8
 
@@ -63,6 +65,8 @@ class FaultyLine:
         self._clock = clock
         self._rng = rng
         self._held: deque[tuple[float, bytes]] = deque()
+        #: whole replies dropped because the held ones exceeded HELD_LIMIT
+        self.dropped_replies = 0
 
     @property
     def held(self) -> int:
@@ -78,8 +82,21 @@ class FaultyLine:
             release = self._clock() + line.delay_s
             if self._held:
                 release = max(release, self._held[-1][0])
+            if self.held + len(reply) > HELD_LIMIT:
+                # a host that floods a delayed line and never lets time pass: the oldest
+                # whole replies go, as the port's own output queue drops them
+                while self._held and self.held + len(reply) > HELD_LIMIT:
+                    self._held.popleft()
+                    self.dropped_replies += 1
             self._held.append((release, reply))
         return self.release()
+
+    def discard_input(self) -> None:
+        """The host hung up: forget its partial line and the replies held for it."""
+        discard = getattr(self._handler, "discard_input", None)
+        if callable(discard):
+            discard()
+        self._held.clear()
 
     def release(self) -> bytes:
         """The held replies that are due now (all of them once no delay is in force)."""

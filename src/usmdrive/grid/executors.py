@@ -13,6 +13,7 @@ import concurrent.futures as cf
 import enum
 import multiprocessing
 import os
+import re
 import signal
 import threading
 import time
@@ -27,6 +28,10 @@ from usmdrive.grid.spec import GridTask
 POLL_S = 0.2
 #: how often a pool worker checks that the sweep that started it is still there, s
 PARENT_CHECK_S = 1.0
+
+
+#: what a dask scheduler address looks like (protocol optional, a port required)
+_SCHEDULER_ADDRESS = re.compile(r"^((tcp|tls)://)?[A-Za-z0-9.\-\[\]:]+:\d+$")
 
 
 class ExecutorKind(enum.Enum):
@@ -135,6 +140,9 @@ def run_dask(tasks: Iterable[GridTask], stop: Callable[[], bool], scheduler: str
         import distributed
     except ImportError as exc:
         raise UsageError("--executor dask needs dask.distributed installed") from exc
+    if not _SCHEDULER_ADDRESS.match(scheduler):
+        # refused before a Client exists: a half-built one lingers for its timeout
+        raise UsageError(f"--scheduler {scheduler!r}: expected tcp://HOST:PORT")
     try:
         client = distributed.Client(scheduler, timeout=10, set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:

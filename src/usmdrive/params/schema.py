@@ -189,15 +189,16 @@ def merge(base: Mapping[str, Any], override: Mapping[str, Any], prefix: str = ""
     return out
 
 
-def read_toml(path: Path) -> dict[str, Any]:
-    """Read a TOML file, turning every failure into a one-line ParameterError."""
+def read_toml(path: Path, kind: str = "parameter file") -> dict[str, Any]:
+    """Read a TOML file, turning every failure into a one-line ParameterError naming
+    ``kind`` (what the file is for: parameter file, scenario file)."""
     try:
         with open(path, "rb") as fh:
             return tomllib.load(fh)
     except FileNotFoundError:
-        raise ParameterError(f"{path}: no such parameter file") from None
+        raise ParameterError(f"{path}: no such {kind}") from None
     except IsADirectoryError:
-        raise ParameterError(f"{path}: is a directory, not a parameter file") from None
+        raise ParameterError(f"{path}: is a directory, not a {kind}") from None
     except PermissionError:
         raise ParameterError(f"{path}: permission denied") from None
     except tomllib.TOMLDecodeError as exc:

@@ -162,7 +162,7 @@ def from_mapping(data: Mapping[str, Any]) -> Scenario:
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file (one-line ParameterError on any problem)."""
-    return from_mapping(read_toml(Path(path)))
+    return from_mapping(read_toml(Path(path), "scenario file"))
 
 
 def write_scenario(path: Path, *, load: Sequence[tuple[float, float]] = (),
