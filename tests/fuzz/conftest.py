@@ -1,4 +1,4 @@
-"""Fixtures of the fuzz tests: a recording instrument and a real virtual-clock engine."""
+"""Fixtures of the fuzz tests: real virtual-clock engines behind interpreters."""
 
 from __future__ import annotations
 
@@ -9,22 +9,8 @@ import pytest
 
 from usmdrive import params
 from usmdrive.params import Params
-from usmdrive.protocol import Command, Interpreter
+from usmdrive.protocol import Interpreter
 from usmdrive.sim import ClockKind, Engine
-
-
-class RecordingInstrument:
-    """Records every command; every query answers 1.5 (an instrument that cannot fail)."""
-
-    def __init__(self) -> None:
-        self.commands: list[Command] = []
-
-    def execute(self, command: Command) -> object | None:
-        self.commands.append(command)
-        return 1.5 if command.query else None
-
-    def device_errors(self) -> list[tuple[int, str]]:
-        return []
 
 
 @pytest.fixture(scope="session")
@@ -32,7 +18,7 @@ def published() -> Params:
     return params.load()
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def engine_interpreter(published: Params) -> Callable[[], tuple[Engine, Interpreter]]:
     """A factory of fresh interpreters, each in front of its own real engine (virtual clock)."""
 

@@ -310,11 +310,13 @@ def valid_commands(specs: Sequence[CommandSpec] = COMMAND_TABLE, *,
     SearchStrategy of ScpiText
         With ``command`` set to what the parser must produce.
     """
-    forms = [(spec, q) for spec in specs if spec.id not in exclude
+    by_id = {spec.id: spec for spec in specs}
+    # Drawn by (id, form) so the strategy's repr stays short.
+    forms = [(spec.id, q) for spec in specs if spec.id not in exclude
              for q in _forms(spec) if query is None or q is query]
     if not forms:
         raise ValueError("no command form left to draw from")
-    return st.sampled_from(forms).flatmap(lambda f: _valid_form(*f))
+    return st.sampled_from(forms).flatmap(lambda f: _valid_form(by_id[f[0]], f[1]))
 
 
 # --------------------------------------------------------- invalid commands
@@ -330,9 +332,11 @@ _LETTERS = st.text(alphabet="ABCDEFGHIJKLMNOPQRSTUVWXYZ", min_size=1, max_size=M
 
 
 def _unknown_header(specs: Sequence[CommandSpec]) -> st.SearchStrategy[ScpiText]:
+    by_id = {spec.id: spec for spec in specs}
+
     @st.composite
     def build(draw: st.DrawFn) -> ScpiText:
-        spec = draw(st.sampled_from(specs))
+        spec = by_id[draw(st.sampled_from(list(by_id)))]
         if spec.header.common:
             words = (draw(_LETTERS),)
             header = "*" + words[0]
@@ -481,19 +485,26 @@ def invalid_commands(specs: Sequence[CommandSpec] = COMMAND_TABLE) -> st.SearchS
         With ``error`` set to the code the unit pushes.
     """
     specs = tuple(specs)
-    with_param = [s for s in specs if s.param is not None]
-    numeric = [s for s in with_param if isinstance(s.param, NumericParam)]
+    by_id = {spec.id: spec for spec in specs}
+
+    def of(ids: list[CommandId], build) -> st.SearchStrategy[ScpiText]:
+        # Drawn by id so the strategy's repr stays short.
+        return st.sampled_from(ids).flatmap(lambda cid: build(by_id[cid]))
+
+    every = [s.id for s in specs]
+    with_param = [s.id for s in specs if s.param is not None]
+    numeric = [s.id for s in specs if isinstance(s.param, NumericParam)]
     options = [
         _unknown_header(specs),
-        st.sampled_from(specs).flatmap(_wrong_form),
-        st.sampled_from(specs).flatmap(_syntax_error),
-        st.sampled_from(specs).flatmap(_invalid_character),
+        of(every, _wrong_form),
+        of(every, _syntax_error),
+        of(every, _invalid_character),
     ]
     if with_param:
-        options.append(st.sampled_from(with_param).flatmap(_bad_keyword))
-        options.append(st.sampled_from(with_param).flatmap(_wrong_type))
+        options.append(of(with_param, _bad_keyword))
+        options.append(of(with_param, _wrong_type))
     if numeric:
-        options.append(st.sampled_from(numeric).flatmap(_out_of_range))
+        options.append(of(numeric, _out_of_range))
     return st.one_of(options)
 
 

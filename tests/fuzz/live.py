@@ -1,0 +1,80 @@
+"""A live ``usmdrive serve --clock virtual`` reached through its pty with pyserial, as a host."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import serial
+
+#: reply timeout; the longest line the fuzz tests send steps a second of simulated time, s
+REPLY_TIMEOUT_S = 30.0
+
+
+class LiveDrive:
+    """A running emulator process and a serial connection to it.
+
+    Parameters
+    ----------
+    cwd : Path
+        Working directory of the process (a temporary directory).
+    """
+
+    def __init__(self, cwd: Path) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd,
+        )
+        assert self.proc.stdout is not None
+        self.port = self.proc.stdout.readline().strip()
+        if not self.port:
+            _, err = self.proc.communicate(timeout=30)
+            raise RuntimeError(f"usmdrive serve did not print a port: {err.strip()}")
+        self.serial = self._open()
+        #: lines sent since start, for the report of a failing example
+        self.sent = 0
+
+    def _open(self) -> serial.Serial:
+        return serial.Serial(self.port, 115200, timeout=REPLY_TIMEOUT_S)
+
+    def reconnect(self) -> None:
+        """Close the port and open it again, as a host restarting would."""
+        self.serial.close()
+        self.serial = self._open()
+
+    def send(self, data: bytes) -> None:
+        """Write raw bytes."""
+        self.serial.write(data)
+        self.sent += 1
+
+    def read_replies(self, count: int) -> list[str]:
+        """Read ``count`` reply lines (LF removed); a missing one fails the test."""
+        lines = []
+        for _ in range(count):
+            raw = self.serial.readline()
+            assert raw.endswith(b"\n"), f"reply {len(lines) + 1} of {count} missing: {raw!r}"
+            lines.append(raw[:-1].decode("ascii"))
+        return lines
+
+    def sync(self) -> None:
+        """``*OPC?`` on a line of its own: every earlier reply must have been read already."""
+        self.send(b"*OPC?\n")
+        reply = self.serial.readline()
+        assert reply == b"1\n", f"unexpected reply before the *OPC? sync: {reply!r}"
+
+    def alive(self) -> bool:
+        """Whether the emulator process still runs."""
+        return self.proc.poll() is None
+
+    def close(self) -> str:
+        """Stop the emulator; returns its stderr."""
+        if not self.serial.closed:
+            self.serial.close()
+        self.proc.terminate()
+        try:
+            _, err = self.proc.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            _, err = self.proc.communicate()
+        return err

@@ -1,0 +1,85 @@
+"""Bugs the fuzzers found, one test each, with the smallest input that showed them.
+
+The bugs outside the protocol layer are marked ``xfail(strict=True)``: they are
+reported to the modules' owners, and the test turns into a failure (an XPASS) the
+day the bug is fixed, so the marker is then removed and the test guards the fix.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from tests.fuzz.live import LiveDrive
+from usmdrive.protocol import Interpreter
+from usmdrive.sim import Engine
+
+
+def _codes(interp: Interpreter) -> list[int]:
+    return [code for code, _ in interp.error_queue.pop_all()]
+
+
+@pytest.mark.xfail(strict=True, reason="engine/plant: DUAL or DIFF with the drive idle and "
+                   "the supply on blows up over multi-period quiet ticks (reported)")
+@pytest.mark.parametrize("mode", ["DUAL", "DIFF"])
+def test_an_idle_dual_drive_survives_a_long_step(
+        engine_interpreter: Callable[[], tuple[Engine, Interpreter]], mode: str) -> None:
+    # Found by the state machine and shrunk in process: *RST defaults (output off),
+    # MODE DUAL, SYST:STEP 1 -> speed 2.8e22 rpm, temperature 1.7e30 degC, error 100,
+    # and SYST:TIME? stops at 0.801 s. *RST does not recover the temperature.
+    _, interp = engine_interpreter()
+    interp.feed(f"MODE {mode}\nSYST:STEP 1\n".encode())
+    speed, temp, elapsed = (float(x) for x in
+                            interp.feed(b"MEAS:SPE?;TEMP?;:SYST:TIME?\n").split())
+    assert _codes(interp) == []
+    assert speed == 0.0
+    assert temp < 30.0
+    assert math.isclose(elapsed, 1.0)
+
+
+@pytest.mark.xfail(strict=True, reason="engine/plant: switching a running STAT drive to DUAL "
+                   "blows up in the first multi-period ramp tick (reported)")
+def test_switching_a_running_drive_to_dual_keeps_the_speed_bounded(
+        engine_interpreter: Callable[[], tuple[Engine, Interpreter]]) -> None:
+    _, interp = engine_interpreter()
+    interp.feed(b"OUTP ON;:SYST:STEP 1\nSYST:STEP 0.5\nMODE DUAL;:SYST:STEP 1\n")
+    speed = float(interp.feed(b"MEAS:SPE?\n"))
+    assert _codes(interp) == []
+    assert 0.0 < speed < 60.0  # the dual-driven no-load speed is 37.5 rpm here
+
+
+@pytest.mark.xfail(strict=True, reason="transport: a partial line pending when the host "
+                   "closes the port is kept, not discarded as PROTOCOL.md section 1 says "
+                   "(reported)")
+def test_a_partial_line_is_discarded_when_the_host_closes_the_port(tmp_path: Path) -> None:
+    live = LiveDrive(tmp_path)
+    try:
+        live.send(b"FREQ 5")
+        time.sleep(0.2)  # the bytes reach the emulator before the port closes
+        live.reconnect()
+        live.send(b"0000\nFREQ?;:SYST:ERR?\n")
+        frequency, error = live.read_replies(2)
+        # "0000" alone is a syntax error; "FREQ 50000" must not have run.
+        assert error.startswith("-102,") or error.startswith("-113,"), error
+        assert float(frequency) != 50000.0
+    finally:
+        live.close()
+
+
+@pytest.mark.xfail(strict=True, reason="engine: after a STAT to ROT switch while turning, the "
+                   "slow ramp-up turns the rotor backwards against FWD (reported)")
+def test_a_mode_switch_never_turns_the_rotor_against_the_direction(
+        engine_interpreter: Callable[[], tuple[Engine, Interpreter]]) -> None:
+    # Found by the state machine: the rotor, run in STAT FWD, then switched to ROT FWD
+    # with a 10 s ramp at 47.2 kHz, turns at -0.17 ... -0.56 rpm while the amplitude is
+    # 4-8 % (no brake set); the steady plant gives 0 rpm there, and single-period ramp
+    # ticks give a different (positive) trace.
+    _, interp = engine_interpreter()
+    interp.feed(b"OUTP ON\nSYST:STEP 0.3679\nMODE ROT\nSYST:STEP 0.104\nOUTP:RAMP 10\n"
+                b"FREQ 47196.4\n")
+    speeds = [float(interp.feed(b"SYST:STEP 0.05;:MEAS:SPE?\n")) for _ in range(8)]
+    assert min(speeds) >= -0.05, speeds

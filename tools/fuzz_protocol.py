@@ -1,0 +1,524 @@
+#!/usr/bin/env python3
+"""Coverage-guided fuzzing of the SCPI protocol layer with atheris (libFuzzer).
+
+Three targets, chosen per input by its first byte (or fixed with ``--target``):
+
+``framer``
+    The bytes framed whole and in pieces (cut where the second byte's generator
+    says): the frames must be the same and the held buffer bounded.
+``parser``
+    The bytes as text through the lexer and parser: no exception, only commands and
+    SCPI errors come out.
+``interpreter``
+    The bytes fed whole and in pieces to two interpreters, each in front of its own
+    real engine (virtual clock): the same replies, the same error queue, replies that
+    are printable ASCII lines, the buffer and the queue within their bounds.
+    ``SYST:STEP`` is capped at :data:`MAX_STEP_S` so one input cannot run for
+    minutes of simulated time (everything else reaches the firmware unchanged).
+
+Any exception or broken property is a crash: libFuzzer stops and writes the input to
+``--crash-dir`` (``crash-<sha1>``; ``timeout-<sha1>`` for an input that runs longer
+than ``--timeout``). A firmware failure the interpreter caught (error 100 on the
+queue) is a *finding*: counted, its input saved as ``firmware-<sha1>``, the run goes
+on (``--strict-firmware`` makes it a crash).
+
+The corpus is seeded with lines drawn from :mod:`usmdrive.testing.strategies`.
+``--coverage`` replays the corpus under coverage.py and prints line and branch
+coverage of ``usmdrive.protocol``. Without atheris (``pip install atheris``; Linux
+wheels) the same targets run under Hypothesis instead, labelled ``hypothesis-fallback``.
+
+Examples::
+
+    tools/fuzz_protocol.py --max-seconds 60 --coverage
+    tools/fuzz_protocol.py --runs 100000 --corpus fuzz/corpus --crash-dir fuzz/crashes
+    tools/fuzz_protocol.py --replay fuzz/crashes/crash-0123abcd   # re-run one input
+
+The summary is one JSON object on stdout; libFuzzer's own log goes to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import itertools
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+#: the longest simulated time one SYST:STEP of a fuzz input may advance, s
+MAX_STEP_S = 0.05
+#: error code of a firmware failure caught by the interpreter
+FIRMWARE_ERROR = 100
+#: the fuzz targets, in the order of the selector byte
+TARGETS = ("framer", "parser", "interpreter")
+#: seed inputs drawn from the Hypothesis strategies
+SEED_COUNT = 200
+#: firmware findings reported on stderr in full (the rest are only counted)
+REPORTED_FINDINGS = 5
+
+
+class BrokenPropertyError(AssertionError):
+    """A broken property: the fuzzer's crash."""
+
+
+class FirmwareFailureError(Exception):
+    """The firmware failed on an input (error 100 on the queue)."""
+
+
+class Harness:
+    """The fuzz targets over one input each, with counters for the summary.
+
+    Parameters
+    ----------
+    target : str or None
+        One of :data:`TARGETS`, or None: the input's first byte chooses.
+    finding_dir : Path or None
+        Where firmware findings are saved (None: not saved).
+    strict_firmware : bool
+        Raise on a firmware finding instead of counting it.
+    """
+
+    def __init__(self, target: str | None, finding_dir: Path | None = None,
+                 strict_firmware: bool = False) -> None:
+        # Imported here so that --coverage can start measuring before they load.
+        from usmdrive import params
+        from usmdrive.protocol import Interpreter
+        from usmdrive.protocol.framer import MAX_LINE, decode_all
+        from usmdrive.protocol.parser import parse_line
+        from usmdrive.sim import ClockKind, Engine
+
+        self._params = params.load()
+        self._interpreter = Interpreter
+        self._engine = Engine
+        self._virtual = ClockKind.VIRTUAL
+        self._decode_all = decode_all
+        self._parse_line = parse_line
+        self._max_line = MAX_LINE
+        self.target = target
+        self.finding_dir = finding_dir
+        self.strict_firmware = strict_firmware
+        self.runs = 0
+        self.findings = 0
+
+    # ------------------------------------------------------------ inputs
+    def __call__(self, data: bytes) -> None:
+        """Run one input (the libFuzzer entry point)."""
+        self.runs += 1
+        if self.target is None:
+            if not data:
+                return
+            name, body = TARGETS[data[0] % len(TARGETS)], data[1:]
+        else:
+            name, body = self.target, data
+        try:
+            getattr(self, f"_{name}")(body)
+        except FirmwareFailureError:
+            self.findings += 1
+            self._save_finding(data)
+            if self.strict_firmware:
+                raise
+
+    @staticmethod
+    def _pieces(body: bytes) -> tuple[bytes, list[bytes]]:
+        """Split off the chunking byte; cut the rest where its generator says."""
+        import numpy as np
+
+        if not body:
+            return b"", []
+        rng = np.random.default_rng(body[0])
+        data = body[1:]
+        cuts = sorted(int(c) for c in rng.integers(0, len(data) + 1, size=rng.integers(0, 12)))
+        edges = [0, *cuts, len(data)]
+        return data, [data[a:b] for a, b in itertools.pairwise(edges)]
+
+    # ------------------------------------------------------------ targets
+    def _framer(self, body: bytes) -> None:
+        data, pieces = self._pieces(body)
+
+        def frames(parts: Iterable[bytes]) -> list:
+            buf = bytearray()
+            out = []
+            for part in parts:
+                buf += part
+                used, got = self._decode_all(buf)
+                del buf[:used]
+                if len(buf) > self._max_line + 2 and b"\n" in buf:
+                    raise BrokenPropertyError(f"framer left a complete line in {len(buf)} bytes")
+                out.extend(got)
+            return out
+
+        if frames(pieces) != frames([data]):
+            raise BrokenPropertyError("framing depends on the chunking")
+
+    def _parser(self, body: bytes) -> None:
+        from usmdrive.protocol import Command, ScpiError
+
+        text = body.decode("latin-1")
+        for item in self._parse_line(text):
+            if not isinstance(item, Command | ScpiError):
+                raise BrokenPropertyError(f"parser returned {item!r}")
+
+    def _interpreter_run(self, pieces: list[bytes]) -> tuple[bytes, list, int, int]:
+        from usmdrive.protocol import Command, CommandId
+
+        engine = self._engine(self._params, self._virtual)
+        firmware = engine.firmware
+
+        class Capped:
+            """The firmware, with SYST:STEP capped at MAX_STEP_S."""
+
+            def execute(self, command: Command) -> object | None:
+                if command.id is CommandId.SYST_STEP and float(command.args[0]) > MAX_STEP_S:
+                    command = Command(command.id, command.query, (MAX_STEP_S,))
+                return firmware.execute(command)
+
+            def device_errors(self) -> list[tuple[int, str]]:
+                return firmware.device_errors()
+
+        interp = self._interpreter(Capped())
+        replies = bytearray()
+        for piece in pieces:
+            replies += interp.feed(piece)
+            if interp.buffered > self._max_line + 2:
+                raise BrokenPropertyError(f"interpreter holds {interp.buffered} bytes")
+        errors = interp.error_queue.pop_all()
+        return bytes(replies), errors, interp.status.esr, len(errors)
+
+    def _interpreter(self, body: bytes) -> None:
+        import warnings
+
+        data, pieces = self._pieces(body)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            whole = self._interpreter_run([data])
+            chunked = self._interpreter_run(pieces)
+        if whole != chunked:
+            raise BrokenPropertyError("the interpreter's result depends on the chunking")
+        replies, errors, _, count = whole
+        if replies and not replies.endswith(b"\n"):
+            raise BrokenPropertyError("a reply is not ended by LF")
+        if replies.replace(b"\n", b"").translate(None, bytes(range(0x20, 0x7F))):
+            raise BrokenPropertyError(f"a reply is not printable ASCII: {replies[:80]!r}")
+        if count > 16:
+            raise BrokenPropertyError(f"error queue holds {count} entries")
+        if any(code == FIRMWARE_ERROR for code, _ in errors):
+            raise FirmwareFailureError(data)
+
+    def _save_finding(self, data: bytes) -> None:
+        if self.findings <= REPORTED_FINDINGS:
+            sys.stderr.write(f"fuzz_protocol: firmware finding (error 100) on {data!r}\n")
+        if self.finding_dir is not None:
+            name = "firmware-" + hashlib.sha1(data).hexdigest()
+            (self.finding_dir / name).write_bytes(data)
+
+
+# ------------------------------------------------------------------ seeds
+def seed_inputs(count: int) -> list[bytes]:
+    """Inputs for every target, drawn from the protocol's Hypothesis strategies."""
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    from usmdrive.testing import strategies as usm
+
+    lines = st.lists(st.one_of(usm.valid_commands(), usm.invalid_commands()), min_size=1,
+                     max_size=5).map(lambda us: usm.join_units([u.text for u in us]).encode()
+                                     + b"\n")
+    stream = st.lists(st.one_of(lines, usm.garbage_line(max_size=60)), min_size=1,
+                      max_size=4).map(b"".join)
+    seeds: list[bytes] = []
+
+    @settings(max_examples=count, database=None, deadline=None,
+              suppress_health_check=list(HealthCheck))
+    @given(selector=st.integers(0, len(TARGETS) - 1), cut=st.integers(0, 255), data=stream)
+    def draw(selector: int, cut: int, data: bytes) -> None:
+        seeds.append(bytes([selector, cut]) + data)
+
+    draw()
+    return seeds
+
+
+def write_seeds(corpus: Path, count: int) -> int:
+    """Add seed inputs to ``corpus`` (named by content); returns how many were new."""
+    corpus.mkdir(parents=True, exist_ok=True)
+    new = 0
+    for data in seed_inputs(count):
+        path = corpus / ("seed-" + hashlib.sha1(data).hexdigest())
+        if not path.exists():
+            path.write_bytes(data)
+            new += 1
+    return new
+
+
+# --------------------------------------------------------------- fuzzing
+def atheris_available() -> bool:
+    """Whether atheris imports here."""
+    try:
+        import atheris  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def run_child(args: argparse.Namespace) -> None:
+    """The atheris process: instrument the package, hand the harness to libFuzzer."""
+    import atheris
+
+    with atheris.instrument_imports(include=["usmdrive"]):
+        import usmdrive.protocol
+        import usmdrive.sim  # noqa: F401
+    harness = Harness(args.target, Path(args.crash_dir), args.strict_firmware)
+    argv = [sys.argv[0], str(args.corpus), f"-artifact_prefix={args.crash_dir}/",
+            f"-timeout={args.timeout}", f"-seed={args.seed}", "-rss_limit_mb=4096",
+            f"-max_len={args.max_len}", "-print_final_stats=1"]
+    if args.runs is not None:
+        argv.append(f"-runs={args.runs}")
+    if args.max_seconds is not None:
+        argv.append(f"-max_total_time={args.max_seconds}")
+
+    def one(data: bytes) -> None:
+        harness(data)
+
+    atheris.Setup(argv, one)
+    atheris.Fuzz()  # libFuzzer exits the process when it is done
+
+
+_DONE = re.compile(r"Done (\d+) runs in (\d+) second")
+
+
+def run_atheris(args: argparse.Namespace) -> dict[str, object]:
+    """Fuzz in a child process (libFuzzer exits when done); the figures from its log."""
+    cmd = [sys.executable, os.path.abspath(__file__), "--child", "--corpus", str(args.corpus),
+           "--crash-dir", str(args.crash_dir), "--timeout", str(args.timeout),
+           "--seed", str(args.seed), "--max-len", str(args.max_len)]
+    if args.target:
+        cmd += ["--target", args.target]
+    if args.runs is not None:
+        cmd += ["--runs", str(args.runs)]
+    if args.max_seconds is not None:
+        cmd += ["--max-seconds", str(args.max_seconds)]
+    if args.strict_firmware:
+        cmd.append("--strict-firmware")
+    start = time.monotonic()
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    elapsed = time.monotonic() - start
+    log = proc.stderr
+    if args.log is not None:
+        Path(args.log).write_text(log, encoding="utf-8")
+    sys.stderr.write(log[-4000:])
+    done = _DONE.search(log)
+    return {
+        "fuzzer": "atheris",
+        "exit_status": proc.returncode,
+        # libFuzzer's count; a run that stopped at a crash has none
+        "runs": int(done.group(1)) if done else None,
+        "seconds": round(elapsed, 1),
+        "firmware_findings": sum(1 for p in Path(args.crash_dir).glob("firmware-*")),
+    }
+
+
+def run_hypothesis(args: argparse.Namespace) -> dict[str, object]:
+    """The fallback without atheris: the same harness on Hypothesis-drawn bytes."""
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    from usmdrive.testing import strategies as usm
+
+    harness = Harness(args.target, Path(args.crash_dir), args.strict_firmware)
+    limit = args.max_seconds if args.max_seconds is not None else float("inf")
+    runs = args.runs if args.runs is not None else 10**9
+    start = time.monotonic()
+    seeds = [p.read_bytes() for p in sorted(Path(args.corpus).iterdir())]
+    data = st.one_of(st.sampled_from(seeds), st.binary(max_size=args.max_len),
+                     st.tuples(st.integers(0, 255), st.integers(0, 255),
+                               usm.garbage_bytes(max_size=args.max_len)).map(
+                                   lambda t: bytes(t[:2]) + t[2]))
+
+    crash: list[bytes] = []
+
+    @settings(max_examples=runs, database=None, deadline=None,
+              suppress_health_check=list(HealthCheck))
+    @given(data=data)
+    def one(data: bytes) -> None:
+        if time.monotonic() - start > limit:
+            return
+        try:
+            harness(data)
+        except Exception:
+            crash.append(data)
+            raise
+
+    status = 0
+    try:
+        one()
+    except Exception as exc:  # a crash: saved like libFuzzer's artifacts
+        status = 1
+        if crash:
+            name = "crash-" + hashlib.sha1(crash[-1]).hexdigest()
+            (Path(args.crash_dir) / name).write_bytes(crash[-1])
+        sys.stderr.write(f"fuzz_protocol: crash: {type(exc).__name__}: {exc}\n")
+    return {
+        "fuzzer": "hypothesis-fallback",
+        "exit_status": status,
+        "runs": harness.runs,
+        "seconds": round(time.monotonic() - start, 1),
+        "firmware_findings": harness.findings,
+    }
+
+
+# --------------------------------------------------------------- coverage
+def replay(paths: Iterable[Path], target: str | None) -> Harness:
+    """Run each input once (exceptions reported, not raised)."""
+    harness = Harness(target)
+    for path in paths:
+        try:
+            harness(path.read_bytes())
+        except Exception as exc:
+            sys.stderr.write(f"fuzz_protocol: {path.name}: {type(exc).__name__}: {exc}\n")
+    return harness
+
+
+def measure_coverage(paths: list[Path], target: str | None) -> dict[str, object]:
+    """Line and branch coverage of ``usmdrive.protocol`` from replaying ``paths``."""
+    import coverage
+
+    loaded = [name for name in sys.modules if name.startswith("usmdrive")]
+    if loaded:
+        raise RuntimeError(f"usmdrive is imported before coverage starts: {loaded[:3]}")
+    cov = coverage.Coverage(branch=True, source=["usmdrive.protocol"], data_file=None)
+    cov.start()
+    try:
+        replay(paths, target)
+    finally:
+        cov.stop()
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "coverage.json"
+        cov.json_report(outfile=str(out))
+        totals = json.loads(out.read_text())["totals"]
+    return {
+        "inputs_replayed": len(paths),
+        "line_percent": round(100.0 * totals["covered_lines"] / max(totals["num_statements"], 1),
+                              1),
+        "branch_percent": round(100.0 * totals["covered_branches"]
+                                / max(totals["num_branches"], 1), 1),
+        "lines": f"{totals['covered_lines']}/{totals['num_statements']}",
+        "branches": f"{totals['covered_branches']}/{totals['num_branches']}",
+    }
+
+
+# ------------------------------------------------------------------ main
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=None, help="stop after N inputs")
+    parser.add_argument("--max-seconds", type=int, default=None,
+                        help="stop after S seconds (neither: 10 s)")
+    parser.add_argument("--target", choices=TARGETS, default=None,
+                        help="fuzz one target only (default: the first byte chooses)")
+    parser.add_argument("--corpus", type=Path, default=None,
+                        help="corpus directory, kept and grown (default: a temporary one)")
+    parser.add_argument("--crash-dir", type=Path, default=None,
+                        help="where crash-, timeout- and firmware- inputs land "
+                             "(default: a temporary one, printed)")
+    parser.add_argument("--coverage", action="store_true",
+                        help="replay the corpus under coverage.py; print line/branch %%")
+    parser.add_argument("--replay", type=Path, nargs="+", default=None, metavar="INPUT",
+                        help="run these inputs (files or directories) once and stop")
+    parser.add_argument("--seed", type=int, default=1, help="libFuzzer's seed")
+    parser.add_argument("--timeout", type=int, default=20,
+                        help="seconds one input may take before it counts as a hang")
+    parser.add_argument("--max-len", type=int, default=1024, help="longest input, bytes")
+    parser.add_argument("--seeds", type=int, default=SEED_COUNT,
+                        help="seed inputs drawn from the Hypothesis strategies")
+    parser.add_argument("--fallback", action="store_true",
+                        help="use the Hypothesis fallback even where atheris imports")
+    parser.add_argument("--strict-firmware", action="store_true",
+                        help="a firmware failure (error 100) is a crash, not a finding")
+    parser.add_argument("--log", type=Path, default=None, help="write libFuzzer's log here")
+    parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    return parser
+
+
+def _inputs(paths: Iterable[Path]) -> list[Path]:
+    out: list[Path] = []
+    for path in paths:
+        out.extend(sorted(p for p in path.iterdir() if p.is_file()) if path.is_dir() else [path])
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.child:
+        run_child(args)
+        return 0
+    if args.replay is not None:
+        paths = _inputs(args.replay)
+        harness = replay(paths, args.target)
+        print(json.dumps({"replayed": len(paths), "firmware_findings": harness.findings}))
+        return 0
+    if args.runs is None and args.max_seconds is None:
+        args.max_seconds = 10
+    with tempfile.TemporaryDirectory(prefix="fuzz-protocol-") as tmp:
+        args.corpus = args.corpus or Path(tmp) / "corpus"
+        args.crash_dir = args.crash_dir or Path(tmp) / "crashes"
+        args.crash_dir.mkdir(parents=True, exist_ok=True)
+        seeded = _seed_in_child(args)
+        use_atheris = atheris_available() and not args.fallback
+        summary = run_atheris(args) if use_atheris else run_hypothesis(args)
+        artifacts = sorted(p.name for p in args.crash_dir.iterdir())
+        summary.update({
+            "target": args.target or "all",
+            "seed_inputs_added": seeded,
+            "corpus_size": sum(1 for _ in args.corpus.iterdir()),
+            "crashes": [a for a in artifacts if a.startswith("crash-")],
+            "hangs": [a for a in artifacts if a.startswith(("timeout-", "oom-"))],
+            "firmware_finding_files": [a for a in artifacts if a.startswith("firmware-")],
+            "crash_dir": str(args.crash_dir) if args.crash_dir.parent != Path(tmp) else None,
+        })
+        if args.coverage:
+            summary["coverage_usmdrive_protocol"] = _coverage_in_child(args)
+        print(json.dumps(summary, indent=2))
+        failed = summary["crashes"] or summary["hangs"] or summary["exit_status"] not in (0,)
+        return 1 if failed else 0
+
+
+def _seed_in_child(args: argparse.Namespace) -> int:
+    """Write the seeds from a fresh process (this one must not import usmdrive yet)."""
+    return int(_python_child(["--write-seeds", str(args.corpus), str(args.seeds)]))
+
+
+def _coverage_in_child(args: argparse.Namespace) -> dict[str, object]:
+    """Measure in a fresh process, so coverage starts before usmdrive is imported."""
+    paths = [str(args.corpus), str(args.crash_dir)]
+    return json.loads(_python_child(["--measure", args.target or "", *paths]))
+
+
+def _python_child(command: list[str]) -> str:
+    proc = subprocess.run([sys.executable, os.path.abspath(__file__), *command],
+                          capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        raise SystemExit(f"fuzz_protocol: {command[0]} failed:\n{proc.stderr[-2000:]}")
+    return proc.stdout
+
+
+def _helper(argv: list[str]) -> Callable[[], None] | None:
+    if argv[:1] == ["--write-seeds"]:
+        return lambda: print(write_seeds(Path(argv[1]), int(argv[2])))
+
+    if argv[:1] == ["--measure"]:
+        target = argv[1] or None
+        return lambda: print(json.dumps(measure_coverage(_inputs(Path(p) for p in argv[2:]),
+                                                         target)))
+    return None
+
+
+if __name__ == "__main__":
+    helper = _helper(sys.argv[1:])
+    if helper is not None:
+        helper()
+        sys.exit(0)
+    sys.exit(main())
