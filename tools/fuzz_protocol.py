@@ -59,6 +59,8 @@ FIRMWARE_ERROR = 100
 TARGETS = ("framer", "parser", "interpreter")
 #: seed inputs drawn from the Hypothesis strategies
 SEED_COUNT = 200
+#: inputs of the Hypothesis fallback kept in the corpus at most
+FALLBACK_CORPUS_LIMIT = 20000
 #: firmware findings reported on stderr in full (the rest are only counted)
 REPORTED_FINDINGS = 5
 
@@ -333,7 +335,8 @@ def run_hypothesis(args: argparse.Namespace) -> dict[str, object]:
     limit = args.max_seconds if args.max_seconds is not None else float("inf")
     runs = args.runs if args.runs is not None else 10**9
     start = time.monotonic()
-    seeds = [p.read_bytes() for p in sorted(Path(args.corpus).iterdir())]
+    corpus = Path(args.corpus)
+    seeds = [p.read_bytes() for p in sorted(corpus.iterdir())]
     data = st.one_of(st.sampled_from(seeds), st.binary(max_size=args.max_len),
                      st.tuples(st.integers(0, 255), st.integers(0, 255),
                                usm.garbage_bytes(max_size=args.max_len)).map(
@@ -347,6 +350,9 @@ def run_hypothesis(args: argparse.Namespace) -> dict[str, object]:
     def one(data: bytes) -> None:
         if time.monotonic() - start > limit:
             return
+        if harness.runs < FALLBACK_CORPUS_LIMIT:
+            # Kept like libFuzzer's corpus, so --coverage measures what was run.
+            (corpus / ("input-" + hashlib.sha1(data).hexdigest())).write_bytes(data)
         try:
             harness(data)
         except Exception:

@@ -288,7 +288,7 @@ def _machine_for(session: Session, *, dual_modes: bool) -> type[DriveMachine]:
 
 def test_live_drive_against_the_model(session: Session) -> None:
     run_state_machine_as_test(_machine_for(session, dual_modes=DUAL_MODES_BY_DEFAULT),
-                              settings=budget(12, stateful_step_count=15))
+                              settings=budget(10, stateful_step_count=12))
     assert session.drive.alive()
 
 

@@ -41,15 +41,23 @@ def test_an_idle_dual_drive_survives_a_long_step(
     assert math.isclose(elapsed, 1.0)
 
 
-@pytest.mark.xfail(strict=True, reason="engine/plant: switching a running STAT drive to DUAL "
-                   "blows up in the first multi-period ramp tick (reported)")
-def test_switching_a_running_drive_to_dual_keeps_the_speed_bounded(
-        engine_interpreter: Callable[[], tuple[Engine, Interpreter]]) -> None:
+@pytest.mark.xfail(strict=True, reason="engine/plant: switching a running STAT drive to another "
+                   "mode blows up in the ramp ticks that follow (reported)")
+@pytest.mark.parametrize(("lines", "top_rpm"), [
+    # MODE DUAL after 1.5 s of STAT: 5497 rpm, then OverflowError in exp_foh (error 100)
+    (b"OUTP ON;:SYST:STEP 1\nSYST:STEP 0.5\nMODE DUAL;:SYST:STEP 1\n", 60.0),
+    # MODE ROT against a 2 N*m brake: 2305 rpm, 2.7e7 degC, SYST:TIME? stops at 0.742 s
+    (b"OUTP ON\nSYST:STEP 0.3679\nSYST:STEP 0.274\n"
+     b"PHAS 2.5E+0rad;:LOAD:TORQ 2;:MODE ROT\nSYST:STEP 0.3\n", 25.0),
+], ids=["to-dual", "to-rot-braked"])
+def test_switching_a_running_drive_keeps_the_speed_bounded(
+        engine_interpreter: Callable[[], tuple[Engine, Interpreter]], lines: bytes,
+        top_rpm: float) -> None:
     _, interp = engine_interpreter()
-    interp.feed(b"OUTP ON;:SYST:STEP 1\nSYST:STEP 0.5\nMODE DUAL;:SYST:STEP 1\n")
+    interp.feed(lines)
     speed = float(interp.feed(b"MEAS:SPE?\n"))
     assert _codes(interp) == []
-    assert 0.0 < speed < 60.0  # the dual-driven no-load speed is 37.5 rpm here
+    assert 0.0 <= speed < top_rpm  # the no-load speeds: 37.5 rpm dual, 12.3 rpm rotor
 
 
 @pytest.mark.xfail(strict=True, reason="transport: a partial line pending when the host "

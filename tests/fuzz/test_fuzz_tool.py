@@ -1,0 +1,57 @@
+"""Short runs of tools/fuzz_protocol.py: atheris where it imports, else the Hypothesis fallback."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+TOOL = Path(__file__).resolve().parents[2] / "tools" / "fuzz_protocol.py"
+#: seconds of the short atheris run in the default suite
+CI_SECONDS = 3
+
+
+def _run(tmp_path: Path, *args: str) -> dict:
+    proc = subprocess.run([sys.executable, str(TOOL), "--crash-dir", str(tmp_path / "crashes"),
+                           "--corpus", str(tmp_path / "corpus"), "--seeds", "40", *args],
+                          capture_output=True, text=True, timeout=240, check=False)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("atheris") is None, reason="atheris not installed")
+def test_a_short_atheris_run_finds_no_crash(tmp_path: Path) -> None:
+    summary = _run(tmp_path, "--max-seconds", str(CI_SECONDS))
+    assert summary["fuzzer"] == "atheris"
+    assert summary["runs"] > 100
+    assert summary["crashes"] == [] and summary["hangs"] == []
+    assert summary["corpus_size"] >= summary["seed_inputs_added"] > 0
+
+
+def test_the_hypothesis_fallback_runs_the_same_targets_and_replays(tmp_path: Path) -> None:
+    summary = _run(tmp_path, "--fallback", "--runs", "80", "--coverage")
+    assert summary["fuzzer"] == "hypothesis-fallback"
+    assert summary["runs"] == 80
+    assert summary["crashes"] == []
+    cov = summary["coverage_usmdrive_protocol"]
+    # Seeds of every command, valid and invalid, plus what was run: over half the layer.
+    assert cov["line_percent"] > 50.0 and cov["branch_percent"] > 15.0, cov
+    # A saved input (a crash file, say) runs again on its own.
+    crash = tmp_path / "crash-example"
+    crash.write_bytes(b"\x02\x07FREQ 47.5kHz;:MEAS:SPE?\n\xff\n")
+    proc = subprocess.run([sys.executable, str(TOOL), "--replay", str(crash)],
+                          capture_output=True, text=True, timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout) == {"replayed": 1, "firmware_findings": 0}
+
+
+@pytest.mark.fuzz
+@pytest.mark.skipif(importlib.util.find_spec("atheris") is None, reason="atheris not installed")
+def test_a_minute_of_atheris_with_coverage(tmp_path: Path) -> None:
+    summary = _run(tmp_path, "--max-seconds", "60", "--coverage")
+    assert summary["crashes"] == [] and summary["hangs"] == []
+    assert summary["coverage_usmdrive_protocol"]["line_percent"] > 70.0
