@@ -96,7 +96,7 @@ class Harness:
         from usmdrive.sim import ClockKind, Engine
 
         self._params = params.load()
-        self._interpreter = Interpreter
+        self._interpreter_type = Interpreter
         self._engine = Engine
         self._virtual = ClockKind.VIRTUAL
         self._decode_all = decode_all
@@ -107,6 +107,10 @@ class Harness:
         self.strict_firmware = strict_firmware
         self.runs = 0
         self.findings = 0
+        #: the replies of the last interpreter input (for --replay and tests)
+        self.last_replies = b""
+        self._targets: dict[str, Callable[[bytes], None]] = {
+            "framer": self._framer, "parser": self._parser, "interpreter": self._interpreter}
 
     # ------------------------------------------------------------ inputs
     def __call__(self, data: bytes) -> None:
@@ -119,7 +123,7 @@ class Harness:
         else:
             name, body = self.target, data
         try:
-            getattr(self, f"_{name}")(body)
+            self._targets[name](body)
         except FirmwareFailureError:
             self.findings += 1
             self._save_finding(data)
@@ -183,7 +187,7 @@ class Harness:
             def device_errors(self) -> list[tuple[int, str]]:
                 return firmware.device_errors()
 
-        interp = self._interpreter(Capped())
+        interp = self._interpreter_type(Capped())
         replies = bytearray()
         for piece in pieces:
             replies += interp.feed(piece)
@@ -203,6 +207,7 @@ class Harness:
         if whole != chunked:
             raise BrokenPropertyError("the interpreter's result depends on the chunking")
         replies, errors, _, count = whole
+        self.last_replies = replies
         if replies and not replies.endswith(b"\n"):
             raise BrokenPropertyError("a reply is not ended by LF")
         if replies.replace(b"\n", b"").translate(None, bytes(range(0x20, 0x7F))):

@@ -63,6 +63,15 @@ class LiveDrive:
         reply = self.serial.readline()
         assert reply == b"1\n", f"unexpected reply before the *OPC? sync: {reply!r}"
 
+    def resync(self) -> None:
+        """Skip whatever replies are still unread (an example that failed mid-line)."""
+        self.send(b"\n*OPC?;:SYST:VERS?;*OPC?\n")
+        last: list[bytes] = []
+        while last[-3:] != [b"1\n", b"1999.0\n", b"1\n"]:
+            raw = self.serial.readline()
+            assert raw.endswith(b"\n"), f"no reply while resynchronising: {raw!r}"
+            last.append(raw)
+
     def alive(self) -> bool:
         """Whether the emulator process still runs."""
         return self.proc.poll() is None

@@ -15,6 +15,25 @@ TOOL = Path(__file__).resolve().parents[2] / "tools" / "fuzz_protocol.py"
 CI_SECONDS = 3
 
 
+def _load_tool():
+    spec = importlib.util.spec_from_file_location("fuzz_protocol", TOOL)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_each_target_runs_what_its_selector_byte_names() -> None:
+    tool = _load_tool()
+    harness = tool.Harness(None)
+    harness(b"\x02\x05*IDN?;:FREQ?\n")  # 2: interpreter, 5: the chunking
+    assert harness.last_replies.startswith(b"usmdrive,")
+    assert harness.last_replies.endswith(b"\n47505.93824228029\n")
+    harness(b"\x00\x01" + b"X" * 400 + b"\n")  # framer
+    harness(b"\x01FREQ?*IDN?")  # parser
+    assert harness.runs == 3 and harness.findings == 0
+
+
 def _run(tmp_path: Path, *args: str) -> dict:
     proc = subprocess.run([sys.executable, str(TOOL), "--crash-dir", str(tmp_path / "crashes"),
                            "--corpus", str(tmp_path / "corpus"), "--seeds", "40", *args],
@@ -39,7 +58,7 @@ def test_the_hypothesis_fallback_runs_the_same_targets_and_replays(tmp_path: Pat
     assert summary["crashes"] == []
     cov = summary["coverage_usmdrive_protocol"]
     # Seeds of every command, valid and invalid, plus what was run: over half the layer.
-    assert cov["line_percent"] > 50.0 and cov["branch_percent"] > 15.0, cov
+    assert cov["line_percent"] > 70.0 and cov["branch_percent"] > 50.0, cov
     # A saved input (a crash file, say) runs again on its own.
     crash = tmp_path / "crash-example"
     crash.write_bytes(b"\x02\x07FREQ 47.5kHz;:MEAS:SPE?\n\xff\n")

@@ -29,7 +29,7 @@ from hypothesis.stateful import (
 )
 
 from tests.fuzz.bounds import NoLoadSpeeds
-from tests.fuzz.drive_model import DriveModel
+from tests.fuzz.drive_model import DriveModel, parse_errors
 from tests.fuzz.live import LiveDrive
 from tests.fuzz.profiles import budget
 from usmdrive import params
@@ -48,6 +48,8 @@ DRAIN_ENTRIES = 4
 #: ... or this much simulated time has passed since the last (device errors arrive on
 #: their own; draining often keeps them from overflowing the queue unseen), s
 DRAIN_AFTER_S = 0.5
+#: the code of a firmware failure the interpreter caught
+FIRMWARE_ERROR = 100
 #: warming above ambient after which the next example gets a fresh emulator, K
 WARM_K = 3.0
 #: DUAL and DIFF, and mode changes while the rotor turns, are left out of the default
@@ -108,14 +110,17 @@ class Session:
         up, would carry into the next example: it would not replay the same, and the
         speed bounds hold at the reference temperature.
         """
-        self.drive.send(b"*RST;*CLS;*ESE 0;*SRE 0\n")
-        self.drive.send(b"MEAS:TEMP? STAT;:MEAS:TEMP? ROT;:SYST:ERR:COUN?\n")
-        stat, rot, errors = (float(x) for x in self.drive.read_replies(3))
-        if max(stat, rot) > self.ambient_c + WARM_K or not math.isfinite(stat + rot) or errors:
+        # What the last example left: a firmware failure (error 100) or heat.
+        self.drive.resync()
+        self.drive.send(b"SYST:ERR:ALL?;:MEAS:TEMP? STAT;:MEAS:TEMP? ROT\n")
+        errors, stat, rot = self.drive.read_replies(3)
+        failed = any(code == FIRMWARE_ERROR for code, _ in parse_errors(errors))
+        temps = (float(stat), float(rot))
+        if failed or not all(math.isfinite(t) and t <= self.ambient_c + WARM_K for t in temps):
             self.drive.close()
             self.drive = LiveDrive(self.cwd)
             self.restarts += 1
-            self.drive.send(b"*CLS\n")
+        self.drive.send(b"*RST;*CLS;*ESE 0;*SRE 0\n")
         self.drive.sync()
         return self.drive
 

@@ -14,7 +14,8 @@ soon as it is in the table. A host's own test suite can use them to drive the em
     def test_parser_agrees(unit):
         assert parse_line(unit.text) == (unit.command,)
 
-Spelling variants drawn: short or long mnemonics in any letter case, optional nodes
+The module needs Hypothesis (``pip install 'usmdrive[test]'``); nothing else in the
+package imports it. Spelling variants drawn: short or long mnemonics in any letter case, optional nodes
 present or left out, a leading ``:``, white space (spaces and TABs) between header and
 parameter, numbers plain, signed, with a trailing or leading point or in scientific
 notation, with any accepted suffix (``KHZ``, ``MS``, ``RAD``...) and the ``MIN``,
