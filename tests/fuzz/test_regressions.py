@@ -23,20 +23,25 @@ def _codes(interp: Interpreter) -> list[int]:
     return [code for code, _ in interp.error_queue.pop_all()]
 
 
-@pytest.mark.xfail(strict=True, reason="engine/plant: DUAL or DIFF with the drive idle and "
-                   "the supply on blows up over multi-period quiet ticks (reported)")
-@pytest.mark.parametrize("mode", ["DUAL", "DIFF"])
+@pytest.mark.xfail(strict=True, reason="engine/plant: DUAL or DIFF with the drive idle or "
+                   "nearly so and the supply on blows up over multi-period ticks (reported)")
+@pytest.mark.parametrize("setup", [
+    # *RST defaults (output off), MODE DUAL, SYST:STEP 1: speed 2.8e22 rpm, temperature
+    # 1.7e30 degC, error 100, SYST:TIME? stops at 0.801 s; *RST keeps the temperature.
+    "MODE DUAL",
+    "MODE DIFF",
+    # The live state machine's shrunk case: DIFF at 3 mVpp, output on: -16265 rpm and
+    # error 100 at 0.021 s.
+    "MODE DIFF;:VOLT 3 MV;:OUTP ON",
+], ids=["dual-off", "diff-off", "diff-3mV"])
 def test_an_idle_dual_drive_survives_a_long_step(
-        engine_interpreter: Callable[[], tuple[Engine, Interpreter]], mode: str) -> None:
-    # Found by the state machine and shrunk in process: *RST defaults (output off),
-    # MODE DUAL, SYST:STEP 1 -> speed 2.8e22 rpm, temperature 1.7e30 degC, error 100,
-    # and SYST:TIME? stops at 0.801 s. *RST does not recover the temperature.
+        engine_interpreter: Callable[[], tuple[Engine, Interpreter]], setup: str) -> None:
     _, interp = engine_interpreter()
-    interp.feed(f"MODE {mode}\nSYST:STEP 1\n".encode())
+    interp.feed(f"{setup}\nSYST:STEP 1\n".encode())
     speed, temp, elapsed = (float(x) for x in
                             interp.feed(b"MEAS:SPE?;TEMP?;:SYST:TIME?\n").split())
     assert _codes(interp) == []
-    assert speed == 0.0
+    assert abs(speed) < 1.0
     assert temp < 30.0
     assert math.isclose(elapsed, 1.0)
 
