@@ -262,6 +262,37 @@ def write_seeds(corpus: Path, count: int) -> int:
     return new
 
 
+def dictionary_tokens() -> list[str]:
+    """The protocol's words, for libFuzzer's ``-dict``: mutations splice them in."""
+    from usmdrive.protocol import COMMAND_TABLE
+    from usmdrive.protocol.arguments import ChoiceParam, NumericParam
+
+    tokens = {";", ";:", ":", "?", "*", ",", " ", "\t", "\n", "\r\n", "#H", "#Q", "#B", "'",
+              '"', "ON", "OFF", "MIN", "MAX", "DEF", "MINIMUM", "MAXIMUM", "DEFAULT", "1e400"}
+    for spec in COMMAND_TABLE:
+        tokens.add(spec.header.short_form())
+        tokens.update(node.long for node in spec.header.nodes)
+        tokens.update(node.short for node in spec.header.nodes)
+        for param in (spec.param, spec.query_param):
+            if isinstance(param, ChoiceParam):
+                tokens.update(m.short for m, _ in param.keywords)
+                tokens.update(m.long for m, _ in param.keywords)
+            if isinstance(param, NumericParam) and param.unit is not None:
+                tokens.update(param.unit.suffixes)
+                tokens.update((repr(param.low), repr(param.high)))
+    return sorted(tokens)
+
+
+def write_dictionary(path: Path) -> None:
+    """Write :func:`dictionary_tokens` in libFuzzer's dictionary format."""
+    lines = []
+    for token in dictionary_tokens():
+        escaped = "".join(c if c.isalnum() or c in " :;?*,#.+-_" else f"\\x{ord(c):02x}"
+                          for c in token)
+        lines.append(f'"{escaped}"')
+    path.write_text("\n".join(lines) + "\n", encoding="ascii")
+
+
 # --------------------------------------------------------------- fuzzing
 def atheris_available() -> bool:
     """Whether atheris imports here."""
@@ -281,6 +312,7 @@ def run_child(args: argparse.Namespace) -> None:
         import usmdrive.sim  # noqa: F401
     harness = Harness(args.target, Path(args.crash_dir), args.strict_firmware)
     argv = [sys.argv[0], str(args.corpus), f"-artifact_prefix={args.crash_dir}/",
+            f"-dict={args.dict}",
             f"-timeout={args.timeout}", f"-seed={args.seed}", "-rss_limit_mb=4096",
             f"-max_len={args.max_len}", "-print_final_stats=1"]
     if args.runs is not None:
@@ -302,7 +334,7 @@ def run_atheris(args: argparse.Namespace) -> dict[str, object]:
     """Fuzz in a child process (libFuzzer exits when done); the figures from its log."""
     cmd = [sys.executable, os.path.abspath(__file__), "--child", "--corpus", str(args.corpus),
            "--crash-dir", str(args.crash_dir), "--timeout", str(args.timeout),
-           "--seed", str(args.seed), "--max-len", str(args.max_len)]
+           "--seed", str(args.seed), "--max-len", str(args.max_len), "--dict", str(args.dict)]
     if args.target:
         cmd += ["--target", args.target]
     if args.runs is not None:
@@ -451,6 +483,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="a firmware failure (error 100) is a crash, not a finding")
     parser.add_argument("--log", type=Path, default=None, help="write libFuzzer's log here")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--dict", type=Path, default=None, help=argparse.SUPPRESS)
     return parser
 
 
@@ -479,6 +512,8 @@ def main(argv: list[str] | None = None) -> int:
         args.crash_dir.mkdir(parents=True, exist_ok=True)
         seeded = _seed_in_child(args)
         use_atheris = atheris_available() and not args.fallback
+        args.dict = Path(tmp) / "protocol.dict"
+        write_dictionary(args.dict)
         summary = run_atheris(args) if use_atheris else run_hypothesis(args)
         artifacts = sorted(p.name for p in args.crash_dir.iterdir())
         summary.update({
