@@ -3,7 +3,8 @@
 ``USMDRIVE_FUZZ_PROFILE=deep`` (or running the ``fuzz``-marked tests, which always use
 the deep budget) raises the example counts; the default keeps the whole directory to
 a few seconds. The settings are built per test, never loaded as the global profile,
-so the rest of the suite keeps its own Hypothesis defaults.
+so the rest of the suite keeps its own Hypothesis defaults. The default budget is
+derandomized: a fixed sample of examples, the same on every run.
 """
 
 from __future__ import annotations
@@ -35,6 +36,10 @@ def budget(examples: int, *, deep_run: bool = False, **extra: object) -> setting
     extra
         Further :class:`hypothesis.settings` fields.
     """
-    n = examples * DEEP_FACTOR if (deep_run or deep()) else examples
-    return settings(max_examples=n, deadline=None,
+    deep_budget = deep_run or deep()
+    n = examples * DEEP_FACTOR if deep_budget else examples
+    # The default run is a fixed sample (the same examples on every machine, so CI does
+    # not turn red by chance on a bug only the deep run is meant to hunt); the deep run
+    # explores with fresh randomness and the example database.
+    return settings(max_examples=n, deadline=None, derandomize=not deep_budget,
                     suppress_health_check=[HealthCheck.too_slow], **extra)  # type: ignore[arg-type]

@@ -65,6 +65,19 @@ def test_switching_a_running_drive_keeps_the_speed_bounded(
     assert 0.0 <= speed < top_rpm  # the no-load speeds: 37.5 rpm dual, 12.3 rpm rotor
 
 
+@pytest.mark.xfail(strict=True, reason="engine/plant: a rotor drive switched on with the supply "
+                   "off after an idle stretch blows up in its first period (reported)")
+def test_a_rotor_drive_with_the_supply_off_stays_at_rest(
+        engine_interpreter: Callable[[], tuple[Engine, Interpreter]]) -> None:
+    # Found by the deep profile of test_framing.py: 6054 rpm and an OverflowError in
+    # exp_foh (error 100) at 0.051 s; without the first 50 ms at rest it does not happen.
+    _, interp = engine_interpreter()
+    interp.feed(b"SYST:STEP 0.05\nMODE ROT\nSYST:POW 0\nOUTP ON;:SYST:STEP 0.01\n")
+    speed = float(interp.feed(b"MEAS:SPE?\n"))
+    assert _codes(interp) == []
+    assert speed == 0.0
+
+
 @pytest.mark.xfail(strict=True, reason="transport: a partial line pending when the host "
                    "closes the port is kept, not discarded as PROTOCOL.md section 1 says "
                    "(reported)")
