@@ -240,7 +240,7 @@ def seed_inputs(count: int) -> list[bytes]:
                       max_size=4).map(b"".join)
     seeds: list[bytes] = []
 
-    @settings(max_examples=count, database=None, deadline=None,
+    @settings(max_examples=count, database=None, deadline=None, derandomize=True,
               suppress_health_check=list(HealthCheck))
     @given(selector=st.integers(0, len(TARGETS) - 1), cut=st.integers(0, 255), data=stream)
     def draw(selector: int, cut: int, data: bytes) -> None:
@@ -363,7 +363,7 @@ def run_atheris(args: argparse.Namespace) -> dict[str, object]:
 
 def run_hypothesis(args: argparse.Namespace) -> dict[str, object]:
     """The fallback without atheris: the same harness on Hypothesis-drawn bytes."""
-    from hypothesis import HealthCheck, given, settings
+    from hypothesis import HealthCheck, given, seed, settings
     from hypothesis import strategies as st
 
     from usmdrive.testing import strategies as usm
@@ -381,6 +381,7 @@ def run_hypothesis(args: argparse.Namespace) -> dict[str, object]:
 
     crash: list[bytes] = []
 
+    @seed(args.seed)  # as libFuzzer's -seed: the same run again
     @settings(max_examples=runs, database=None, deadline=None,
               suppress_health_check=list(HealthCheck))
     @given(data=data)

@@ -15,8 +15,38 @@ from pathlib import Path
 import pytest
 
 from tests.fuzz.live import LiveDrive
-from usmdrive.protocol import Interpreter
+from usmdrive.protocol import Command, Interpreter, parse_line
 from usmdrive.sim import Engine
+
+
+@pytest.mark.parametrize(("text", "on"), [
+    ("OUTP 1E+999999999", True), ("OUTP -1e999999999", True), ("SYST:POW 1E-999999999", False),
+])
+def test_a_boolean_with_an_exponent_beyond_the_decimal_context(text: str, on: bool) -> None:
+    # Found by atheris: abs() of Decimal('1E+999999999') raised decimal.Overflow out of
+    # the parser, out of Interpreter.feed, and took the emulator down (one line, one
+    # dead port). A number that does not round to 0 is ON (PROTOCOL.md 4.4).
+    (command,) = parse_line(text)
+    assert command == Command(command.id, False, (on,))
+
+
+def test_the_atheris_crash_input_runs_through_the_interpreter(
+        engine_interpreter: Callable[[], tuple[Engine, Interpreter]]) -> None:
+    _, interp = engine_interpreter()
+    # The crash file's text (its first two bytes chose the target and the chunking).
+    assert interp.feed(b"RA1018.0e 2.5;:outPut 1E+999999999\n\tHN\nOUTP?\n") == b"1\n"
+    assert _codes(interp) == [-102, -113]  # "RA1018.0e": "." after a header; "HN"
+
+
+def test_the_emulator_survives_a_boolean_beyond_the_decimal_context(tmp_path: Path) -> None:
+    live = LiveDrive(tmp_path)
+    try:
+        live.send(b"OUTP 1E+999999999\n*IDN?;:OUTP?\n")
+        identity, output = live.read_replies(2)
+        assert identity.startswith("usmdrive,") and output == "1"
+        assert live.alive()
+    finally:
+        live.close()
 
 
 def _codes(interp: Interpreter) -> list[int]:

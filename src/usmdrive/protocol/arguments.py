@@ -142,7 +142,9 @@ class BooleanParam:
             if token.suffix is not None:
                 raise _error(ErrorCode.DATA_TYPE_ERROR, "a boolean takes no suffix")
             # Compare instead of rounding: a huge exponent must not build a huge int.
-            return abs(token.value) >= Decimal("0.5")
+            # copy_abs, unlike abs(), applies no context: an exponent beyond the
+            # context's limit (1E+999999999) would raise decimal.Overflow.
+            return token.value.copy_abs() >= Decimal("0.5")
         raise _wrong_type(token, "a boolean")
 
     def describe(self) -> str:

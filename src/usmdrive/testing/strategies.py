@@ -15,12 +15,12 @@ soon as it is in the table. A host's own test suite can use them to drive the em
         assert parse_line(unit.text) == (unit.command,)
 
 The module needs Hypothesis (``pip install 'usmdrive[test]'``); nothing else in the
-package imports it. Spelling variants drawn: short or long mnemonics in any letter case, optional nodes
-present or left out, a leading ``:``, white space (spaces and TABs) between header and
-parameter, numbers plain, signed, with a trailing or leading point or in scientific
-notation, with any accepted suffix (``KHZ``, ``MS``, ``RAD``...) and the ``MIN``,
-``MAX``, ``DEF`` keywords, ``#H``/``#Q``/``#B`` integers, booleans as keywords or
-numbers.
+package imports it. Spelling variants drawn: short or long mnemonics in any letter
+case, optional nodes present or left out, a leading ``:``, white space (spaces and
+TABs) between header and parameter, numbers plain, signed, with a trailing or leading
+point or in scientific notation, with any accepted suffix (``KHZ``, ``MS``, ``RAD``...)
+and the ``MIN``, ``MAX``, ``DEF`` keywords, ``#H``/``#Q``/``#B`` integers, booleans as
+keywords or numbers (exponents beyond the decimal context included).
 """
 
 from __future__ import annotations
@@ -251,6 +251,11 @@ def _boolean_value(draw: st.DrawFn) -> tuple[str, object]:
     if kind == "integer":
         on = draw(st.booleans())
         return ("1" if on else "0"), on
+    if draw(st.integers(0, 9)) == 0:
+        # Exponents beyond the decimal context's limits: any nonzero number is ON.
+        exponent = draw(st.sampled_from(("+999999999", "999999999", "-999999999", "+1000000")))
+        sign = draw(st.sampled_from(("", "+", "-")))
+        return f"{sign}1E{exponent}", not exponent.startswith("-")
     mantissa = draw(st.decimals(min_value=-3, max_value=3, places=2))
     return _number_text(draw, mantissa), abs(mantissa) >= Decimal("0.5")
 
