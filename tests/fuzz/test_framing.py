@@ -53,6 +53,28 @@ def test_framer_gives_the_same_frames_in_any_chunking(stream: bytes, data: st.Da
     assert _frames(stream, pieces) == _frames(stream, [stream])
 
 
+def _commands_and_errors(pieces: list[bytes]) -> tuple[list, list, bytes]:
+    instrument = RecordingInstrument()
+    interp = Interpreter(instrument)
+    replies = b"".join(interp.feed(p) for p in pieces)
+    return instrument.commands, interp.error_queue.pop_all(), replies
+
+
+_MIXED = st.lists(st.one_of(
+    usm.garbage_bytes(max_size=120),
+    st.lists(st.one_of(usm.valid_commands(), usm.invalid_commands()), min_size=1, max_size=4)
+    .map(lambda us: usm.join_units([u.text for u in us]).encode("ascii") + b"\n"),
+), max_size=8).map(b"".join)
+
+
+@budget(300)
+@given(stream=_MIXED, data=st.data())
+def test_any_bytes_in_any_chunking_give_the_same_commands_and_errors(
+        stream: bytes, data: st.DataObject) -> None:
+    pieces = data.draw(usm.chunked(stream, max_pieces=30))
+    assert _commands_and_errors(pieces) == _commands_and_errors([stream])
+
+
 @budget(300)
 @given(stream=usm.garbage_bytes(max_size=700))
 def test_framer_holds_at_most_a_line_and_reports_each_bad_line_once(stream: bytes) -> None:
