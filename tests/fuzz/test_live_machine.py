@@ -52,10 +52,9 @@ DRAIN_AFTER_S = 0.5
 FIRMWARE_ERROR = 100
 #: warming above ambient after which the next example gets a fresh emulator, K
 WARM_K = 3.0
-#: DUAL and DIFF, and mode changes while the rotor turns, are left out of the default
-#: run while the engine gets them wrong (tests/fuzz/test_regressions.py); the
-#: ``fuzz``-marked deep run keeps them
-DUAL_MODES_BY_DEFAULT = False
+#: DUAL and DIFF, and mode changes while the rotor turns, in the default run too (they
+#: were left out while the engine blew up on them: tests/fuzz/test_regressions.py)
+DUAL_MODES_BY_DEFAULT = True
 #: the settings read back after every rule
 READ_BACK = ("FREQ?", "PHAS?", "VOLT?", "MODE?", "DIR?", "OUTP?", "OUTP:RAMP?",
              "LOAD:TORQ?", "SYST:POW?", "SYST:TIME?", "MEAS:SPE?", "MEAS:VOLT?",

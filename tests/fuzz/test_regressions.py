@@ -1,8 +1,8 @@
 """Bugs the fuzzers found, one test each, with the smallest input that showed them.
 
-The bugs outside the protocol layer are marked ``xfail(strict=True)``: they are
-reported to the modules' owners, and the test turns into a failure (an XPASS) the
-day the bug is fixed, so the marker is then removed and the test guards the fix.
+The bugs outside the protocol layer (the engine and plant blowing up in DUAL, DIFF and
+ROT at tiny amplitudes, a departed host's half line kept) were fixed after they were
+found; the tests now guard the fixes.
 """
 
 from __future__ import annotations
@@ -53,8 +53,6 @@ def _codes(interp: Interpreter) -> list[int]:
     return [code for code, _ in interp.error_queue.pop_all()]
 
 
-@pytest.mark.xfail(strict=True, reason="engine/plant: DUAL or DIFF with the drive idle or "
-                   "nearly so and the supply on blows up over multi-period ticks (reported)")
 @pytest.mark.parametrize("setup", [
     # *RST defaults (output off), MODE DUAL, SYST:STEP 1: speed 2.8e22 rpm, temperature
     # 1.7e30 degC, error 100, SYST:TIME? stops at 0.801 s; *RST keeps the temperature.
@@ -70,14 +68,15 @@ def test_an_idle_dual_drive_survives_a_long_step(
     interp.feed(f"{setup}\nSYST:STEP 1\n".encode())
     speed, temp, elapsed = (float(x) for x in
                             interp.feed(b"MEAS:SPE?;TEMP?;:SYST:TIME?\n").split())
-    assert _codes(interp) == []
+    # at 3 mVpp with the output on the rotor stands still at full amplitude: the stall
+    # report (104) is the firmware's right answer, a model failure (100) is not
+    stalled = "OUTP ON" in setup
+    assert _codes(interp) == ([104] if stalled else [])
     assert abs(speed) < 1.0
     assert temp < 30.0
     assert math.isclose(elapsed, 1.0)
 
 
-@pytest.mark.xfail(strict=True, reason="engine/plant: switching a running STAT drive to another "
-                   "mode blows up in the ramp ticks that follow (reported)")
 @pytest.mark.parametrize(("lines", "top_rpm"), [
     # MODE DUAL after 1.5 s of STAT: 5497 rpm, then OverflowError in exp_foh (error 100)
     (b"OUTP ON;:SYST:STEP 1\nSYST:STEP 0.5\nMODE DUAL;:SYST:STEP 1\n", 60.0),
@@ -95,8 +94,6 @@ def test_switching_a_running_drive_keeps_the_speed_bounded(
     assert 0.0 <= speed < top_rpm  # the no-load speeds: 37.5 rpm dual, 12.3 rpm rotor
 
 
-@pytest.mark.xfail(strict=True, reason="engine/plant: a rotor drive switched on with the supply "
-                   "off after an idle stretch blows up in its first period (reported)")
 def test_a_rotor_drive_with_the_supply_off_stays_at_rest(
         engine_interpreter: Callable[[], tuple[Engine, Interpreter]]) -> None:
     # Found by the deep profile of test_framing.py: 6054 rpm and an OverflowError in
@@ -108,9 +105,6 @@ def test_a_rotor_drive_with_the_supply_off_stays_at_rest(
     assert speed == 0.0
 
 
-@pytest.mark.xfail(strict=True, reason="transport: a partial line pending when the host "
-                   "closes the port is kept, not discarded as PROTOCOL.md section 1 says "
-                   "(reported)")
 def test_a_partial_line_is_discarded_when_the_host_closes_the_port(tmp_path: Path) -> None:
     live = LiveDrive(tmp_path)
     try:
@@ -126,8 +120,6 @@ def test_a_partial_line_is_discarded_when_the_host_closes_the_port(tmp_path: Pat
         live.close()
 
 
-@pytest.mark.xfail(strict=True, reason="engine: after a STAT to ROT switch while turning, the "
-                   "slow ramp-up turns the rotor backwards against FWD (reported)")
 def test_a_mode_switch_never_turns_the_rotor_against_the_direction(
         engine_interpreter: Callable[[], tuple[Engine, Interpreter]]) -> None:
     # Found by the state machine: the rotor, run in STAT FWD, then switched to ROT FWD

@@ -216,14 +216,17 @@ class Firmware:
     def _watch_groups(self, elapsed: float, level: float, s: DriveSettings,
                       chain: ChainReadings) -> None:
         # At full drive every connected group draws at least about omega*C0 times its
-        # voltage; a group far below that (the bound per volt of the target) is open.
-        # Reported once per outage; re-armed when the current is back or the drive is
-        # no longer full.
+        # voltage; a group far below that (the bound per volt the board's sense reads on
+        # it) is open. A group the bridges give no voltage (a target below the
+        # narrowest pulse) is not judged. Reported once per outage; re-armed when the
+        # current is back or the drive is no longer full.
         full = level >= 1.0 and s.supply_on and s.voltage_vpp > 0.0 and not self.tripped
-        bound = self.params.open_group_admittance_s * 0.5 * s.voltage_vpp
+        y_min = self.params.open_group_admittance_s
         driven = (self.sequencer.mode.drives_stator,) * 2 + (self.sequencer.mode.drives_rotor,) * 2
         for k, watch in enumerate(self._open):
-            low = full and driven[k] and abs(chain.group_currents[k]) < bound
+            sensed = abs(chain.piezo_voltages[k])
+            low = (full and driven[k] and sensed >= self.params.voltage_sense_floor_v
+                   and abs(chain.group_currents[k]) < y_min * sensed)
             if watch.update(elapsed, low):
                 self.raise_device_error(DeviceError.GROUP_OPEN)
 

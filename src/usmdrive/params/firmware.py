@@ -26,8 +26,11 @@ class FirmwareParams:
     undervoltage_s : float
         How long the bus must stay below ``undervoltage_v`` before that happens, s.
     open_group_admittance_s : float
-        At full drive, a piezo group drawing less than this times the target peak
-        voltage counts as disconnected (error 107), S.
+        At full drive, a piezo group drawing less than this times the peak voltage the
+        board senses on it counts as disconnected (error 107), S.
+    voltage_sense_floor_v : float
+        Peak piezo voltage below which the board's voltage sense reads nothing
+        (an open-group judgement needs more), V.
     open_group_s : float
         How long a group must stay below that bound before it is reported, s.
     sensor_frozen_polls : int
@@ -56,6 +59,9 @@ class FirmwareParams:
         "S", "assumed: a fifth of omega*C0 at 40 kHz (2.5 mS); a connected group draws at "
         "least 0.9 omega*C0 |V| over 40-60 kHz", "open piezo group current bound per volt",
         low=0.0, high=1.0)
+    voltage_sense_floor_v: float = param(
+        "V", "assumed: a 10-bit sense of a 400 V range resolves about 0.4 V",
+        "piezo voltage sense floor", low=0.0, high=100.0)
     open_group_s: float = param("s", "design choice: ten control periods",
                                 "open piezo group debounce", low=0.0, high=1.0)
     sensor_frozen_polls: int = param("1", "assumed: 2 LSB rms shunt noise makes 16 equal "
