@@ -172,3 +172,21 @@ def test_hard_stop_in_dual_rings_down_and_stays_down() -> None:
     assert slowest >= 0.0
     assert _q(interp, "SYST:ERR?") == '0,"No error"'
     assert float(_q(interp, "MEAS:SPE?")) == 0.0
+
+
+def test_a_retune_during_a_mode_change_does_not_overshoot() -> None:
+    # Found by the live state machine: STAT running, then MODE ROT with a new FREQ. The
+    # ramp-down's registers were scaled from an anchor taken at the old frequency while
+    # the motor's load moved to the new detuning: 191 V on A and 37 rpm, above the
+    # no-load speed.
+    engine, interp = _drive()
+    interp.feed(b"OUTP ON\nSYST:STEP 0.103475\n")
+    before = float(_q(interp, "MEAS:SPE?"))
+    interp.feed(b"MODE ROT;:FREQ 47654.0;:OUTP ON\n")
+    peak_v, peak_rpm = 0.0, 0.0
+    for _ in range(200):
+        interp.feed(b"SYST:STEP 0.001\n")
+        peak_v = max(peak_v, abs(engine._drive.va), abs(engine._drive.vap))
+        peak_rpm = max(peak_rpm, float(_q(interp, "MEAS:SPE?")))
+    assert peak_v <= 1.03 * 150.0
+    assert peak_rpm <= 1.01 * before

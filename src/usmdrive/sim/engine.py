@@ -61,6 +61,8 @@ RAMP_PERIODS = 10
 MACRO_PERIODS = 100
 #: relative speed change (rad/s floor of 1) one tick of a quiet stretch may span
 QUIET_CHANGE = 1e-4
+#: relative change of the (amplitude-scaled) motional current that ends ramp scaling
+RAMP_MOTIONAL_TOL = 0.1
 #: relative change of the motional currents that triggers a full chain solve
 MOTIONAL_TOL = 1e-2
 #: relative change of the motional currents that redoes the full chain solve (its
@@ -290,7 +292,12 @@ class Engine:
                 return self._registers
             if (ramping and self._anchor is not None
                     and RAMP_WINDOW[0] <= request.amplitude_vpp / self._anchor[1]
-                    <= RAMP_WINDOW[1]):
+                    <= RAMP_WINDOW[1]
+                    # the motor's load as the anchor saw it, scaled with the ramp: after a
+                    # frequency change it moves (its modes settle to the new detuning),
+                    # and scaled registers overshot the ramp by a quarter (191 V, seen)
+                    and _moved(motional_estimate, self._ff_motional * request.amplitude_vpp
+                               / self._anchor[1]) <= RAMP_MOTIONAL_TOL):
                 return self._ramp_registers(request, period_counts)
         targets = target_phasors(request.mode, request.direction, 0.5 * request.amplitude_vpp,
                                  request.phase_deg)
