@@ -150,7 +150,18 @@ class DriveModel:
             horizon = self.time_s + self.settings.ramp_s + SPIN_DOWN_S
             self.history = [(k, max(t, horizon)) for k, t in self.history]
         if after != before:
-            self.history.append((before, self.time_s + self.settings.ramp_s + SPIN_DOWN_S))
+            horizon = self.time_s + self.settings.ramp_s + SPIN_DOWN_S
+            self.history.append((before, horizon))
+            if after is not None:
+                # A mode or direction change ramps the old drive down first, and a
+                # frequency, voltage or phase set meanwhile applies to it as well: the
+                # old mode and direction then run at the new setting for a while.
+                pending = {(k.mode, k.direction) for k, t in self.history
+                           if k is not None and t >= self.time_s}
+                pending.discard((after.mode, after.direction))
+                for mode, direction in pending:
+                    old = dataclasses.replace(after, mode=mode, direction=direction)
+                    self.history.append((old, horizon))
             if after is None:
                 self.idle_since = self.time_s
 
