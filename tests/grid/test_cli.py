@@ -25,7 +25,7 @@ def _error(capsys, argv: list[str]) -> str:
         (["--out", "x.txt"], "must end in .csv"),
         (["--out", "nodir/x.csv"], "no directory"),
         (["--out", "g.csv", "--executor", "dask"], "needs --scheduler"),
-        (["--out", "g.csv", "--workers", "2"], "only for --executor pool"),
+        (["--out", "g.csv", "--executor", "inproc", "--workers", "2"], "only for --executor pool"),
         (["--out", "g.csv", "--param", "contact.preload_n=-5"], "must be > 0.0 N"),
         (["--out", "g.csv", "--preload", "1:5:0"], "step 0 does not lead"),
         (["--out", "g.csv", "--param", "stator.foo=1"], "unknown parameter"),

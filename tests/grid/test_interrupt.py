@@ -104,3 +104,14 @@ def test_ctrl_c_on_a_pool_keeps_every_computed_point(tmp_path) -> None:
     # the points running at Ctrl-C were finished and written, none was lost
     assert sorted(_logged(log)) == sorted(int(r.split(",")[0]) for r in rows)
     assert f"{len(rows)} of {POINTS} points" in err
+
+
+def test_pool_workers_do_not_outlive_a_killed_sweep(tmp_path) -> None:
+    # A parent killed outright stays a zombie until it is reaped, and whoever reaps it
+    # may wait for the pipes its workers inherited: the workers must notice on their own.
+    out = tmp_path / "grid.csv"
+    proc = _start(out, tmp_path / "run.log", "--executor", "pool", "--workers", "2")
+    _stop_after(proc, out, 2, signal.SIGKILL)
+    started = time.monotonic()
+    proc.communicate(timeout=30)  # returns once every holder of its pipes has exited
+    assert time.monotonic() - started < 10.0

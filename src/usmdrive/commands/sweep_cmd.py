@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 from pathlib import Path
@@ -94,9 +95,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     grid.add_argument("--resume", action="store_true",
                       help="skip the points FILE already has (same grid only)")
     grid.add_argument("--force", action="store_true", help="overwrite an existing FILE")
-    grid.add_argument("--executor", choices=["inproc", "pool", "dask"], default="inproc",
-                      help="inproc: serially here (default); pool: local processes; "
-                           "dask: a dask.distributed cluster (--scheduler)")
+    grid.add_argument("--executor", choices=["inproc", "pool", "dask"], default=None,
+                      help="inproc: serially here; pool: local processes (the default "
+                           "where there is more than one core: the plant cannot be "
+                           "vectorised across points); dask: a dask.distributed cluster "
+                           "(--scheduler)")
     grid.add_argument("--workers", type=_count, default=None,
                       help="pool size (default: every core)")
     grid.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -132,13 +135,18 @@ def _rows(points: list[Point], first: str) -> list[dict[str, float]]:
     return rows
 
 
+def _default_executor() -> str:
+    """Every local core: a process pool where there are several, else this process."""
+    return "pool" if (os.cpu_count() or 1) > 1 else "inproc"
+
+
 def _refuse_grid_options(args: argparse.Namespace) -> None:
     given = [f"--{n}" for n in ("preload", "out", "scheduler", "workers", "log")
              if getattr(args, n) is not None]
     given += [f"--{n}" for n in ("resume", "force") if getattr(args, n)]
     if args.param:
         given.append("--param")
-    if args.executor != "inproc":
+    if args.executor is not None:
         given.append("--executor")
     if given:
         raise UsageError(f"{', '.join(given)}: only for 'sweep grid'")
@@ -217,7 +225,7 @@ def _run_grid(args: argparse.Namespace) -> int:
                          "overwrite it")
     if args.resume and args.force:
         raise UsageError("--resume and --force exclude each other")
-    executor = grid.ExecutorKind(args.executor)
+    executor = grid.ExecutorKind(args.executor or _default_executor())
     if executor is grid.ExecutorKind.DASK and not args.scheduler:
         raise UsageError("--executor dask needs --scheduler ADDRESS")
     if args.scheduler and executor is not grid.ExecutorKind.DASK:

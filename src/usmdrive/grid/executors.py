@@ -62,11 +62,12 @@ def run_inproc(tasks: Iterable[GridTask], stop: Callable[[], bool]) -> Iterator[
 
 
 def _watch_parent(pid: int) -> None:
+    # A killed parent is reparented away from at once, while os.kill(pid, 0) still
+    # finds it as a zombie until it is reaped — and a caller reaping it may be waiting
+    # for this worker to close the pipes it inherited.
     while True:
         time.sleep(PARENT_CHECK_S)
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
+        if os.getppid() != pid:
             os._exit(1)  # the sweep was killed: nobody will read this worker's results
 
 
