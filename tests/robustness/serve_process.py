@@ -95,6 +95,17 @@ class ServeProcess:
                     rss = int(line.split()[1])
         return Footprint(fds, rss)
 
+    def settled_footprint(self, fds: int, timeout_s: float = 2.0) -> Footprint:
+        """The footprint once the descriptor count is back to ``fds`` (or after
+        ``timeout_s``): a host's close is handled a moment after it happens, and a
+        leak stays while a transient does not."""
+        deadline = time.monotonic() + timeout_s
+        now = self.footprint()
+        while now.fds != fds and time.monotonic() < deadline:
+            time.sleep(0.05)
+            now = self.footprint()
+        return now
+
     def host(self, timeout: float = REPLY_TIMEOUT_S, path: str | None = None) -> serial.Serial:
         """Open the port (or ``path``) as a host: 115200 8N1, pyserial."""
         return serial.Serial(path or self.port, 115200, timeout=timeout)

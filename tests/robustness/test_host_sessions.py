@@ -41,7 +41,7 @@ def _connect_cycles(server: ServeProcess, cycles: int) -> None:
     with server.host() as host:
         assert float(query(host, "LOAD:TORQ?")) == pytest.approx((cycles - 1) * 1e-3)
         assert errors(host) == [0]
-    after = server.footprint()
+    after = server.settled_footprint(before.fds)
     figures = f"{cycles} cycles: before {before}, after {after}"
     assert after.fds == before.fds, figures
     assert after.rss_kib - before.rss_kib < RSS_SLACK_KIB, figures
@@ -86,7 +86,7 @@ def test_host_vanishing_mid_line_leaves_nothing_for_the_next_host(shared_server)
     _warm_up(shared_server)
     before = shared_server.footprint()
     failures = _vanish_then_reconnect(shared_server, 30, 0.1, np.random.default_rng(6))
-    after = shared_server.footprint()
+    after = shared_server.settled_footprint(before.fds)
     assert not failures, "\n".join(failures[:10])
     assert after.fds == before.fds, f"before {before}, after {after}"
 
@@ -119,7 +119,7 @@ def test_flood_of_10000_commands_loses_and_reorders_no_reply(shared_server) -> N
     _warm_up(shared_server)
     before = shared_server.footprint()
     _flood(shared_server, 10_000)
-    after = shared_server.footprint()
+    after = shared_server.settled_footprint(before.fds)
     figures = f"before {before}, after {after}"
     assert after.fds == before.fds, figures
     assert after.rss_kib - before.rss_kib < RSS_SLACK_KIB, figures
@@ -162,7 +162,7 @@ def test_ten_megabytes_of_random_bytes_then_the_server_still_answers(shared_serv
     _warm_up(shared_server)
     before = shared_server.footprint()
     _babble(shared_server, 10.0, seed=6)
-    after = shared_server.footprint()
+    after = shared_server.settled_footprint(before.fds)
     figures = f"10 MiB: before {before}, after {after}"
     assert after.fds == before.fds, figures
     assert after.rss_kib - before.rss_kib < RSS_SLACK_KIB, figures
