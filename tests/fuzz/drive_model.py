@@ -32,10 +32,10 @@ QUEUE_SIZE = 16
 #: how long a drive setting keeps bounding the speed after it was left, beyond the
 #: ramp (the rotor spins down in milliseconds; this is generous), s
 SPIN_DOWN_S = 1.0
-#: after the drive stops, the piezo groups must read at most this much, Vpp: the
-#: idle network's response (about 10 Vpp is measured with the supply on), well under
-#: the 300 Vpp default
-IDLE_VPP = 15.0
+#: after the drive stops, the piezo groups must read at most this much, Vpp: what the
+#: network still rings with after the ramp-down (the stopped PWM holds both low sides
+#: on; zero-width pulses that kept switching once gave 10 Vpp)
+IDLE_VPP = 1.0
 #: time after the ramp-down before the idle voltage is checked, s
 IDLE_SETTLE_S = 0.02
 #: SCPI numeric response data

@@ -182,6 +182,10 @@ class Contact:
         p1 = self._kn * max(xi, 0.0)
         if p1 <= 0.0:
             return 0.0, self._p_mean, math.pi
+        if self._preload >= math.pi * self._ring * p1:
+            # y >= π: the wave is too small to lift the rotor anywhere (and y itself
+            # would overflow for a wave rung down to nothing)
+            return p1, self._p_mean, math.pi
         y = self._preload / (self._ring * p1)
         if y == self._last_half[0]:
             a = self._last_half[1]
@@ -213,7 +217,11 @@ class Contact:
         # Coulomb limit of the zone's mean pressure it slides for part of the cycle, so
         # the layer's mean conductance is only the elastic part's.
         p_zone = self._preload / (self._ring * a)
-        elastic = (2.0 / math.pi) * math.asin(min(1.0, self._mu * p_zone / (g * dither)))
+        limit = self._mu * p_zone
+        # (a dither too small to reach the limit leaves the layer elastic: ratio 1; the
+        # comparison also keeps a vanishing dither from overflowing the division)
+        ratio = 1.0 if limit >= g * dither else limit / (g * dither)
+        elastic = (2.0 / math.pi) * math.asin(ratio)
         if self.model is ContactModel.POINT:
             st = self._point(speed, v_rotor, g * elastic, a, dither)
         else:
@@ -280,7 +288,9 @@ class Contact:
         delta = g * v_rotor - mu * p0
         cuts = [0.0, a]
         for num, den in ((beta, alpha), (delta, gamma)):
-            if den != 0.0:
+            # only a cut with |c| <= 1 can fall inside the zone (and num/den could
+            # overflow for vanishing waves)
+            if den != 0.0 and abs(num) <= abs(den):
                 c = num / den
                 if ca < c < 1.0:
                     cuts.append(math.acos(c))

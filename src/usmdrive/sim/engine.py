@@ -16,6 +16,7 @@ current, and the vibrators' tuning. The firmware is never told; it measures.
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import enum
 import math
 import time
@@ -271,9 +272,14 @@ class Engine:
     def _registers_for(self, request: BridgeRequest, period_counts: int, bus_v: float,
                        motional_estimate: np.ndarray) -> PwmRegisters:
         if request.amplitude_vpp <= 0.0 or bus_v <= 0.0:
+            # Output off: the PWM stops with both low sides on. Zero-width pulses that
+            # kept switching would still drive the groups through the dead-time diodes
+            # (about 10 Vpp here).
             self._ff_key = None
-            return channel_settings(request.mode, request.direction, 0, request.phase_deg,
+            idle = channel_settings(request.mode, request.direction, 0, request.phase_deg,
                                     period_counts, dead_counts=self._dead)
+            return dataclasses.replace(idle, channels=tuple(
+                dataclasses.replace(c, enabled=False) for c in idle.channels))
         key = (request.mode, request.direction, request.phase_deg, period_counts, bus_v)
         # The FPGA's feed-forward inverts the network for the amplitude and the motional
         # current it expects. It is redone when the request changes, when the amplitude
