@@ -8,7 +8,7 @@ from numpy.testing import assert_allclose
 
 from usmdrive import params
 from usmdrive.modes import Direction, Mode
-from usmdrive.power.bridge import BridgeLayout, bridge_spectrum
+from usmdrive.power.bridge import BridgeLayout
 from usmdrive.power.pwm import LegState, channel_settings, leg_state
 
 N = 2105
@@ -48,7 +48,7 @@ def test_spectrum_equals_the_tick_by_tick_sum(width: int, current: complex) -> N
         return (current * np.exp(1j * theta)).real + 0.1 * np.cos(3 * theta + 0.4)
 
     for channel in regs.channels:
-        got = bridge_spectrum(channel, regs, bridge, 12.0, current_at, ORDERS).voltage
+        got = BridgeLayout.build(channel, regs, bridge, 12.0, ORDERS).spectrum(current_at).voltage
         assert_allclose(got, _tick_sum(channel, regs, bridge, 12.0, current_at), atol=1e-9)
 
 
@@ -60,7 +60,7 @@ def test_one_layout_serves_every_current() -> None:
     for current in (1.0 + 0j, -1j, -0.7 + 0.7j):
         def current_at(theta, current=current):
             return (current * np.exp(1j * theta)).real
-        fresh = bridge_spectrum(channel, regs, bridge, 12.0, current_at, ORDERS)
+        fresh = BridgeLayout.build(channel, regs, bridge, 12.0, ORDERS).spectrum(current_at)
         again = layout.spectrum(current_at)
         assert_allclose(again.voltage, fresh.voltage, rtol=0, atol=0)
         assert again.bus_switching == fresh.bus_switching

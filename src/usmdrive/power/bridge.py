@@ -270,6 +270,7 @@ class BridgeLayout:
                          self.source_pos[p0:p0 + count].tolist(),
                          self.source_neg[p0:p0 + count].tolist()))
             done = p0 + count
+        dead = self.dead_pieces
         i_start = float(current_at(np.zeros(1))[0])
         decided: list[tuple[bool, int]] | None = None
         for _ in range(DEAD_TIME_PASSES):
@@ -295,7 +296,6 @@ class BridgeLayout:
                     share[p0 + t] = (held - lo) / (hi - lo) if hi != lo else 0.0
                     current += kappa * (held - e[t])
                 decisions.append((positive, crossed))
-            dead = self.dead_pieces
             rise[dead] = kappa * (level[dead] - e_int[dead])
             starts = np.concatenate(([0.0], np.cumsum(rise)[:-1]))
             inner = kappa * (0.5 * level * self.length - e_inner)
@@ -306,32 +306,5 @@ class BridgeLayout:
             if decisions == decided:
                 break
             decided = decisions
-        dead = self.dead_pieces
         source[dead] = level[dead]
         bus[dead] = self.bus_pos[dead] + share[dead] * (self.bus_neg[dead] - self.bus_pos[dead])
-
-
-def bridge_spectrum(channel: ChannelRegisters, regs: PwmRegisters, bridge: BridgeParams,
-                    bus_v: float, current_at: CurrentWave,
-                    orders: Sequence[int] = (1,)) -> BridgeSpectrum:
-    """Harmonics of a bridge's piecewise-constant output, given its current waveform.
-
-    The current decides the diodes in each dead segment clock tick by clock tick (as the
-    switch-exact chain does), so the dead-time loss (or gain) of volt-seconds follows the
-    load's power factor and the current's ripple. (A caller that asks for many currents
-    on one register set keeps the :class:`BridgeLayout` instead.)
-
-    Parameters
-    ----------
-    channel, regs : ChannelRegisters, PwmRegisters
-        Active registers.
-    bridge : BridgeParams
-        Diode drop.
-    bus_v : float
-        Bus voltage, V.
-    current_at : callable
-        Bridge (primary) current, A, as a function of the drive phase theta (rad).
-    orders : sequence of int
-        Harmonic orders wanted; the first must be 1.
-    """
-    return BridgeLayout.build(channel, regs, bridge, bus_v, orders).spectrum(current_at)

@@ -48,6 +48,9 @@ ORDERS = tuple(range(1, 16))
 QUASI_STATIC_MARGIN = 3
 #: spectrum evaluations the feed-forward may spend per channel
 FEED_FORWARD_PASSES = 10
+#: pulse width, as a fraction of the period, below which the harmonics miss the current
+#: ripple that decides the dead-time diodes (one period of the highest order resolved)
+NARROW_FRACTION = 1.0 / len(ORDERS)
 #: bridge layouts kept (four bridges times the register sets of a ramp or a retune)
 LAYOUT_CACHE = 64
 
@@ -252,7 +255,7 @@ class EnvelopeChain:
         pulses need not (and run faster).
         """
         n = registers.period_counts
-        return registers.channels[k].width_counts(n) < n / len(ORDERS)
+        return registers.channels[k].width_counts(n) < NARROW_FRACTION * n
 
     def _ripple(self, k: int, omega: float, spec: BridgeSpectrum) -> np.ndarray:
         """Harmonic currents ``V_k / Z_in(k w)`` of bridge k (orders 2 and up), A."""
@@ -430,7 +433,7 @@ class EnvelopeChain:
                 continue
             h, z_out = net.thevenin(w, self.loop_resistance)
             wanted = (targets[k] + z_out * motional[k]) / h
-            if abs(wanted) < full * math.sin(math.pi / len(ORDERS)):
+            if abs(wanted) < full * math.sin(math.pi * NARROW_FRACTION):  # a narrow width
                 # a narrow pulse: the proportional correction below overshoots there
                 current = net.bridge_current(w, self.loop_resistance, wanted, targets[k])
                 widths[k], trims[k], clamped[k] = self._invert_channel(
@@ -509,7 +512,7 @@ class EnvelopeChain:
                 best = (error, width, trim)
             if got != 0:
                 angle += cmath.phase(wanted / got)
-            if abs(trim - bracket_trim) >= 0.5 and width >= n / len(ORDERS):
+            if abs(trim - bracket_trim) >= 0.5 and width >= NARROW_FRACTION * n:
                 # The dead-time diodes follow where the edges fall on the current, so a
                 # width's fundamental depends on the trim too: a bracket found at another
                 # trim no longer holds. (Narrow pulses keep theirs: there the diodes

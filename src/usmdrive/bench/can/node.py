@@ -150,8 +150,8 @@ class CanBench:
 
     # ------------------------------------------------------- per tick
     def on_period(self, engine: Engine) -> None:
-        """Engine observer: take received frames, then send the broadcasts now due."""
-        self.poll()
+        """Engine observer: send the broadcasts now due (received frames are taken
+        before each tick, by :meth:`_poll_before_tick`)."""
         self.broadcast()
 
     def _poll_before_tick(self, engine: Engine) -> None:
