@@ -13,6 +13,8 @@ from pathlib import Path
 import pytest
 import serial
 
+from usmdrive.testing.plugin import stop_process
+
 
 class Bench:
     """A served emulator with its host port and its control port open."""
@@ -64,12 +66,7 @@ class Bench:
         for port in (self.host, self.control):
             if not port.closed:
                 port.close()
-        self.proc.terminate()
-        try:
-            _, err = self.proc.communicate(timeout=20)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            _, err = self.proc.communicate()
+        err = stop_process(self.proc, 20.0)
         return self.proc.returncode, err
 
 

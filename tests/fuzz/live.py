@@ -8,6 +8,8 @@ from pathlib import Path
 
 import serial
 
+from usmdrive.testing.plugin import stop_process
+
 #: reply timeout; the longest line the fuzz tests send steps a second of simulated time, s
 REPLY_TIMEOUT_S = 30.0
 
@@ -80,10 +82,4 @@ class LiveDrive:
         """Stop the emulator; returns its stderr."""
         if not self.serial.closed:
             self.serial.close()
-        self.proc.terminate()
-        try:
-            _, err = self.proc.communicate(timeout=20)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            _, err = self.proc.communicate()
-        return err
+        return stop_process(self.proc, 20.0)

@@ -11,6 +11,8 @@ from pathlib import Path
 import pytest
 import serial
 
+from usmdrive.testing.plugin import stop_process
+
 
 class Served:
     """A running emulator process and a serial connection to it."""
@@ -48,12 +50,7 @@ class Served:
     def close(self) -> tuple[int, str]:
         if not self.serial.closed:
             self.serial.close()
-        self.proc.terminate()
-        try:
-            _, err = self.proc.communicate(timeout=20)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            _, err = self.proc.communicate()
+        err = stop_process(self.proc, 20.0)
         return self.proc.returncode, err
 
 

@@ -60,13 +60,19 @@ class EmulatedDrive:
 
     def stop(self) -> str:
         """Stop the emulator; returns what it wrote to stderr."""
-        self.process.terminate()
-        try:
-            _, err = self.process.communicate(timeout=30)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-            _, err = self.process.communicate()
-        return err
+        return stop_process(self.process)
+
+
+def stop_process(process: subprocess.Popen, timeout_s: float = 30.0) -> str:
+    """SIGTERM an emulator process, SIGKILL it if it has not exited within ``timeout_s``
+    seconds; returns its stderr (``process.returncode`` tells how it ended)."""
+    process.terminate()
+    try:
+        _, err = process.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        _, err = process.communicate()
+    return err
 
 
 @pytest.fixture
