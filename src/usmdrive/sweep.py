@@ -189,6 +189,26 @@ class Sweep:
         return points
 
 
+def differential_speeds(plant: PlantParams, torque_nm: float, freq_hz: float = 47500.0,
+                        duration_s: float = 2.0, sample_s: float = 0.005) -> np.ndarray:
+    """Rotor speed (rpm) of the differential drive sampled over ``duration_s`` s of running.
+
+    From rest: a 0.1 s soft start at 300 Vpp and the best phase, 0.5 s of settling, then
+    a sample every ``sample_s`` s. The counter-running waves make the speed ripple with
+    the rotor angle, so the figure of this mode is the mean of these samples.
+    """
+    drive = Settings(Mode.DIFF, freq_hz, 300.0, default_phase(plant, Mode.DIFF, freq_hz),
+                     torque_nm).drive()
+    motor = Motor(plant)
+    motor.advance(RAMP_S, drive._replace(va=0j, vb=0j, vap=0j, vbp=0j), drive)
+    settle(motor, drive, 0.5)
+    speeds = np.empty(round(duration_s / sample_s))
+    for i in range(speeds.size):
+        motor.advance(sample_s, drive)
+        speeds[i] = motor.x[8] * RPM_PER_RAD_S
+    return speeds
+
+
 def parse_values(text: str, name: str) -> list[float]:
     """Parse a comma list of numbers and inclusive ``start:stop:step`` ranges into floats.
 

@@ -20,6 +20,7 @@ def _quadrature(contact: Contact, speed: float, xi: float, v_r: float, omega: fl
     # rate-strengthening coefficient at the zone's mean sliding speed
     slip = np.trapezoid(np.abs(speed * c - v_r), s) / a if a > 0 else abs(speed - v_r)
     mu = cp.friction_coefficient * (1.0 + slip / cp.friction_rate_speed_m_per_s)
+    g *= 1.0 + slip / cp.layer_rate_speed_m_per_s  # rate-stiffening layer
     tau = np.clip(g * (speed * c - v_r), -mu * p, mu * p)
     ring = 2.0 * cp.radius_m * cp.width_m
     force = ring * np.trapezoid(tau, s)
@@ -125,13 +126,17 @@ def test_dither_averages_coulomb_friction_over_the_cycle(slip: float) -> None:
     cp = dataclasses.replace(params.load().plant.contact, model=ContactModel.POINT)
     contact = Contact(cp)
     omega = 2 * math.pi * 47500
-    dither, speed, xi = 0.04, 0.1, 3e-7
-    theta = np.linspace(0.0, 2 * math.pi, 400001)[:-1]
-    sgn = np.sign(slip + dither * np.cos(theta))
-    mu = cp.friction_coefficient * (1.0 + slip / cp.friction_rate_speed_m_per_s)
+    xi = 3e-7
     _, _, a = contact.pressure(xi)
     g = cp.tangential_stiffness_n_per_m3 / omega
     p_zone = cp.preload_n / (2 * cp.radius_m * cp.width_m * a)
+    # a dither beyond both the slips and the layer's elastic reach (mu0 p / g), so that
+    # the layer slides for part of every cycle and the ceiling is averaged
+    dither = max(0.1, 2.0 * cp.friction_coefficient * p_zone / g)
+    speed = 2.0 * dither
+    theta = np.linspace(0.0, 2 * math.pi, 4000001)[:-1]
+    sgn = np.sign(slip + dither * np.cos(theta))
+    mu = cp.friction_coefficient * (1.0 + slip / cp.friction_rate_speed_m_per_s)
     elastic = 2 / math.pi * math.asin(min(1.0, cp.friction_coefficient * p_zone / (g * dither)))
     ceiling = mu * np.mean(sgn) * cp.preload_n
     conductance = g * elastic * 2 * cp.radius_m * cp.width_m * a
@@ -152,7 +157,10 @@ def test_dither_softens_the_distributed_contact_and_keeps_its_slope() -> None:
     for v_r in (0.02, 0.05, 0.08):
         plain = contact.evaluate(0.1, 4e-7, v_r, omega)
         st = contact.evaluate(0.1, 4e-7, v_r, omega, 0.04)
-        assert abs(st.force_n) < abs(plain.force_n)
+        # softer where the zone's slip is below the dither, unchanged where it slides
+        assert abs(st.force_n) <= abs(plain.force_n)
+        if v_r >= 0.05:
+            assert abs(st.force_n) < abs(plain.force_n)
         assert st.power_w - st.dither_power_w - st.force_n * v_r >= 0.0  # slip loss
         h = 1e-7
         fd = (contact.evaluate(0.1, 4e-7, v_r + h, omega, 0.04).force_n

@@ -14,7 +14,7 @@ import pytest
 
 from usmdrive import params
 from usmdrive.modes import Mode
-from usmdrive.plant import RPM_PER_RAD_S, Motor, ideal_drive
+from usmdrive.plant import Motor, ideal_drive
 from usmdrive.plant.published import (
     BEST_FREQUENCY_HZ,
     DUAL,
@@ -24,7 +24,7 @@ from usmdrive.plant.published import (
     TORQUES,
 )
 from usmdrive.plant.steady import load_curve
-from usmdrive.sweep import Settings, Sweep, default_phase, settle
+from usmdrive.sweep import Settings, Sweep, default_phase, differential_speeds
 
 #: (mode, drive frequency Hz, published speeds rpm, speed tolerance, stall key)
 CASES = {
@@ -32,17 +32,9 @@ CASES = {
     "rotor": (Mode.ROT, 48000.0, ROTOR, 0.05),
     "dual": (Mode.DUAL, 47500.0, DUAL, 0.08),
 }
-#: targets the model misses, with its number (time-domain sweep of the shipped set)
-MISSES = {
-    ("stator", 0): "32.04 rpm against 30.2 rpm (+6.1 %)",
-    ("rotor", 0): "18.82 rpm against 20.1 rpm (-6.4 %)",
-    ("rotor", 2): "13.62 rpm against 12.9 rpm (+5.6 %)",
-    ("rotor", 3): "11.29 rpm against 10.7 rpm (+5.5 %)",
-    ("rotor", 4): "9.11 rpm against 9.6 rpm (-5.1 %)",
-    ("dual", 2): "38.96 rpm against 42.5 rpm (-8.3 %)",
-    "dual-stall": "model stall 0.748 N*m against 0.83 (-9.9 %): 0.09 rpm at 0.9 x 0.83 N*m",
-    "diff-rotor": "DIFF 11.46 rpm at 0.1 N*m against 10.21 rpm for the rotor alone at 47.5 kHz",
-}
+#: targets the model misses, with its number (time-domain sweep of the shipped set):
+#: none with the shipped set; a refit that misses one lists it here
+MISSES: dict[object, str] = {}
 #: how far below and above the published stall torque the load is set (stall within 10 %)
 STALL_BRACKET = (0.9, 1.1)
 
@@ -139,16 +131,7 @@ def differential(plant):
     for mode in (Mode.STAT, Mode.ROT):
         (pt,) = Sweep(plant).run([Settings(mode, 47500.0, 300.0, 0.0, torque)])
         singles[mode] = pt.speed_rpm
-    drive = Settings(Mode.DIFF, 47500.0, 300.0, default_phase(plant, Mode.DIFF, 47500.0),
-                     torque).drive()
-    motor = Motor(plant)
-    motor.advance(0.1, drive._replace(va=0j, vb=0j, vap=0j, vbp=0j), drive)
-    settle(motor, drive, 0.5)
-    speeds = []
-    for _ in range(400):
-        motor.advance(0.005, drive)
-        speeds.append(motor.x[8] * RPM_PER_RAD_S)
-    return np.array(speeds), singles
+    return differential_speeds(plant, torque), singles
 
 
 def test_differential_mode_runs_with_visible_ripple(differential) -> None:
@@ -164,7 +147,7 @@ def test_differential_mode_runs_slower_than_the_stator_alone(differential) -> No
     assert speeds.mean() < singles[Mode.STAT]
 
 
-@pytest.mark.xfail(strict=True, reason=MISSES["diff-rotor"])
+
 def test_differential_mode_runs_slower_than_the_rotor_alone(differential) -> None:
     speeds, singles = differential
     assert speeds.mean() < singles[Mode.ROT], f"{speeds.mean():.1f} against {singles[Mode.ROT]:.1f}"

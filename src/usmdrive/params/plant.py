@@ -21,7 +21,7 @@ MODAL_MASS = (
     "(a 60 mm class steel vibrator ring with comb teeth weighs 0.2-0.3 kg; a travelling "
     "mode carries a large part of it). At resonance the load curves fix only the damping "
     "c = m w/Q, so the mass sets Q: 0.02 kg gave an unphysical Q of 6-14, these give "
-    "Q of about 50; the rotor's mass also sets how fast its response falls 0.5 kHz off "
+    "Q of 34-49 (fit); the rotor's mass also sets how fast its response falls 0.5 kHz off "
     "its resonance (the dual drive at 47.5 kHz)"
 )
 
@@ -127,6 +127,9 @@ class ContactParams:
     friction_rate_speed_m_per_s : float
         Sliding speed at which the friction coefficient has doubled (rate
         strengthening ``mu = mu0 (1 + |v_slip| / v_mu)``), m/s.
+    layer_rate_speed_m_per_s : float
+        Sliding speed at which the layer's shear stiffness has doubled (a viscoelastic
+        layer stiffens with its shear rate: ``k_t (1 + |v_slip| / v_g)``), m/s.
     """
 
     model: ContactModel = param("", "design choice", "contact model")
@@ -149,6 +152,9 @@ class ContactParams:
     friction_rate_speed_m_per_s: float = param(
         "m/s", FIT, "sliding speed that doubles the friction coefficient (rate strengthening)",
         low=0.0, low_open=True, high=100.0)
+    layer_rate_speed_m_per_s: float = param(
+        "m/s", FIT, "sliding speed that doubles the layer's shear stiffness (rate stiffening)",
+        low=0.0, low_open=True, high=1e6)
 
 
 @dataclass(frozen=True)

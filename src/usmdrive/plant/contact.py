@@ -23,6 +23,11 @@ slides at about the crest speed the sagging vibration still sustains, so the Cou
 ceiling ``mu F_N`` grows with that vibration: this is what makes the stall torques of
 the stator, the rotor and the dual drive differ.
 
+Rate-stiffening layer: the shear stiffness rises with the same zone-mean sliding
+speed, ``k_t (1 + v_slip / v_g)`` (a viscoelastic polymer layer is stiffer the faster
+it is sheared). It bends the load curves: steep at light load, where the zone still
+sticks over much of its length, flatter as it slides.
+
 Dither (counter-running waves, DIFF): in the frame of the stronger wave the weaker one
 adds a tangential oscillation of amplitude ``dither`` (its crest speed) at 2ω to the
 slip. Averaged over the cycle, Coulomb friction under it is ``(2/π) arcsin(u/dither)``
@@ -163,6 +168,7 @@ class Contact:
         self._v_mu = params.friction_rate_speed_m_per_s
         self._kn = params.normal_stiffness_n_per_m3
         self._kt = params.tangential_stiffness_n_per_m3
+        self._v_g = params.layer_rate_speed_m_per_s
         # The contact ring unrolled: n wavelengths of 2π electrical radians each; an
         # electrical angle ds spans R ds of ring length, so ∫ over the ring = 2 R w ∫_0^a.
         self._ring = 2.0 * params.radius_m * params.width_m
@@ -280,6 +286,10 @@ class Contact:
         slip, dslip_dv = _mean_slip(speed, v_rotor, a)
         mu, dmu_dv = self._coefficient(slip, dither)
         dmu_dv *= dslip_dv
+        # rate-stiffening layer: shear stiffness grows with the zone's mean sliding speed
+        stiffening = 1.0 + slip / self._v_g
+        dg_dv = -g / self._v_g * dslip_dv
+        g *= stiffening
         ca = math.cos(a)
         # Regime boundaries in c = cos s, where the elastic stress meets ±mu p.
         alpha = g * speed - mu * p1
@@ -302,6 +312,9 @@ class Contact:
         # the parts carried at the Coulomb limit, per unit mu (for the mu(v_r) slope)
         slip_force = 0.0
         slip_power = 0.0
+        # the parts carried elastically, per unit g (for the g(v_r) slope)
+        elastic_force = 0.0
+        elastic_power = 0.0
         prev = _primitive(cuts[0])
         for s1, s2 in itertools.pairwise(cuts):
             cur = _primitive(s2)
@@ -323,6 +336,8 @@ class Contact:
             if linear:
                 slope -= g * i0
                 pslope -= g * i1
+                elastic_force += speed * i1 - v_rotor * i0
+                elastic_power += speed * i2 - v_rotor * i1
             else:
                 # per unit mu; mu itself may be 0 (no slip under a dither)
                 slip_force += sign * (p1 * i1 + p0 * i0)
@@ -330,8 +345,8 @@ class Contact:
             prev = cur
         # The stress is continuous across the cuts, so moving them costs nothing to first
         # order: dF/dv_r = ∂F/∂v_r + (F_slip / mu) dmu/dv_r.
-        slope += slip_force * dmu_dv
-        pslope += slip_power * dmu_dv
+        slope += slip_force * dmu_dv + elastic_force * dg_dv
+        pslope += slip_power * dmu_dv + elastic_power * dg_dv
         ring = self._ring
         return ContactState(ring * force, ring * speed * power, ring * slope, a,
                             ring * speed * pslope)
