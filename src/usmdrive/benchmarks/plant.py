@@ -2,9 +2,16 @@
 
 Scenario (10 s simulated): stator drive at 47.5 kHz, 300 Vpp, soft start over 0.1 s,
 then load steps 0 → 0.1 → 0.2 → 0.3 → 0.4 N·m every 2 s. The same scenario is
-integrated by :meth:`Motor.advance` (the emulator's integrator) and by scipy's LSODA
+integrated by :meth:`Motor.advance` (the emulator's integrator) and by scipy's Radau
 at rtol 1e-8 on :meth:`Motor.rhs` (the reference); the rotor speed is compared every
 10 ms.
+
+Radau rather than LSODA: the right-hand side is only piecewise smooth (the contact's
+regimes, the set-valued bearing friction), and multistep methods carry their history
+across those corners. With the shipped set the fast integrator is 0.07 % from Radau,
+0.14 % from LSODA and 0.82 % from BDF; with a trial set of the fit, 0.03 % from Radau
+and 0.64 % from LSODA. Radau (one-step, implicit, L-stable, order 5) is the reference
+that stays put.
 """
 
 from __future__ import annotations
@@ -59,7 +66,7 @@ def run(plant: PlantParams) -> dict[str, float]:
         lambda t, x: ref_motor.rhs(t, x, _drive_at(t, rest, full)),
         (0.0, DURATION_S),
         np.zeros(N_STATE),
-        method="LSODA",
+        method="Radau",
         t_eval=times[1:],
         rtol=1e-8,
         atol=1e-13,

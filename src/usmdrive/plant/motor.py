@@ -178,12 +178,12 @@ class Motor:
         self.x = np.zeros(N_STATE)
         #: largest adaptive step, s (the Gauss–Seidel coupling is stable well beyond it; in
         #: steady running the modes are exact and the rotor implicit, so 50 ms changes the
-        #: plant benchmark's error against LSODA by less than 0.001 %)
+        #: plant benchmark's error against its reference, then LSODA, by less than 0.001 %)
         self.max_step = 5e-2
         #: smallest adaptive step, s
         self.min_step = 2e-5
         #: largest relative change of speed or amplitude allowed in one adaptive step
-        #: (8e-3 keeps the benchmark within 0.05 % of the LSODA reference)
+        #: (8e-3 kept the benchmark within 0.05 % of its reference, then LSODA)
         self.step_tolerance = 8e-3
         self._h = self.min_step
         self._last_drive: Drive | None = None
