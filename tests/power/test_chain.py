@@ -11,7 +11,7 @@ from usmdrive.modes import Direction, Mode
 from usmdrive.power import bench
 from usmdrive.power.bridge import BridgeTopology
 from usmdrive.power.envelope import EnvelopeChain
-from usmdrive.power.pwm import channel_settings, period_counts_for
+from usmdrive.power.pwm import period_counts_for
 from usmdrive.power.switch_exact import N_AUG, SwitchChain
 from usmdrive.power.vcd_export import write_gates_vcd
 
@@ -116,38 +116,24 @@ def test_fidelities_agree_in_steady_state(published) -> None:
     assert out["bus_err_pct"] <= 3.0
 
 
-def test_fidelities_agree_through_a_soft_start(published) -> None:
-    _, env, ff = _driven(published)
-    n = ff.registers.period_counts
-    bus_v = published.power.bridge.bus_voltage_v
-    ramp_periods, hold = 190, 150  # a 4 ms linear amplitude ramp, registers every 2 periods
-    v_sw, v_env, b_sw, b_env = [], [], [], []
-    chain = SwitchChain(published)  # from rest, all bridges off
-    for k in range(0, ramp_periods + hold, 2):
-        frac = min(1.0, (k + 2) / ramp_periods)
-        widths = [round(n / math.pi * math.asin(frac * math.sin(math.pi * w / n)))
-                  for w in ff.width_counts]
-        regs = channel_settings(Mode.DUAL, Direction.FWD, widths, 30.0, n,
-                                dead_counts=ff.registers.dead_counts, trim_counts=ff.trim_counts)
-        chain.write(regs)
-        rec = chain.advance(2)
-        for j in range(2):
-            state = env.step(rec.period_s[j], regs, bus_v, rec.i_motional[j])
-            v_sw.append(rec.v_piezo[j])
-            v_env.append(state.v_piezo)
-            b_sw.append(rec.bus_current[j])
-            b_env.append(state.bus_current)
-    v_sw, v_env = np.array(v_sw), np.array(v_env)
-    b_sw, b_env = np.array(b_sw), np.array(b_env)
-    during = np.abs(v_env - v_sw).max() / 150.0
-    end = np.abs(v_env[-20:] - v_sw[-20:]).max() / 150.0
-    bus_end = np.abs(b_env[-20:] / b_sw[-20:] - 1).max()
-    print(f"soft start: worst deviation {100 * during:.2f} % of 150 V during the ramp, "
-          f"{100 * end:.3f} % after; bus current {100 * bus_end:.2f} % after")
-    assert during <= 0.02
-    assert end <= 0.01
-    assert bus_end <= 0.03
-    np.testing.assert_allclose(np.abs(v_sw[-1]), 150.0, rtol=0.03)
+@pytest.mark.parametrize("ramp_s", [0.004, 0.04])
+@pytest.mark.parametrize("mode", [Mode.DUAL, Mode.STAT])
+def test_fidelities_agree_through_a_soft_start(published, mode, ramp_s) -> None:
+    # From rest, registers rewritten every 2 periods on a linear ramp; per period the
+    # switch-exact chain's fundamental over the period against the envelope's over the
+    # same period (bench.fidelity_soft_start). What remains is the switch-exact chain's
+    # own tick-by-tick diode chatter where a small current meets zero: a tick's
+    # difference rings the network by about 0.15 V for milliseconds.
+    out = bench.fidelity_soft_start(published, mode, ramp_s,
+                                    phase_deg=30.0 if mode is Mode.DUAL else 0.0,
+                                    phase_floor=0.05, relative_floor=0.15)
+    print(out)
+    assert out["worst_pct_of_full_scale"] <= 0.15  # measured 0.11 (4 ms), 0.14 (40 ms)
+    assert out["worst_phase_deg"] <= 0.7  # above 5 % of full scale; measured <= 0.60
+    assert out["worst_relative_pct"] <= 0.75  # above 15 % of full scale; measured <= 0.64
+    assert out["end_pct_of_full_scale"] <= 0.05  # measured 0.02
+    assert out["bus_end_pct"] <= 0.5  # measured 0.24
+    assert out["end_amplitude_v"] == pytest.approx(150.0, rel=0.03)
 
 
 def test_power_balance(published) -> None:

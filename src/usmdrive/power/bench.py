@@ -146,3 +146,104 @@ def fidelity_amplitude_sweep(params: Params | None = None, frequency_hz: float =
                      "err_pct": float((err / np.abs(v_sw)).max() * 100),
                      "err_pct_of_150v": float(err.max() / 1.5)})
     return {"rows": rows, "worst_pct_of_full_scale": max(r["err_pct_of_150v"] for r in rows)}
+
+
+def fidelity_soft_start(params: Params | None = None, mode: Mode = Mode.DUAL,
+                        ramp_s: float = 0.004, hold_s: float = 0.003,
+                        rewrite_periods: int = 2, frequency_hz: float = 47500.0,
+                        phase_deg: float = 30.0, volt_pp: float = 300.0,
+                        phase_floor: float = 0.05,
+                        relative_floor: float = 0.2) -> dict[str, Any]:
+    """Agreement of the envelope and switch-exact chains through a soft start from rest.
+
+    The switch-exact chain starts from rest with every bridge off; the registers are
+    rewritten every ``rewrite_periods`` periods with pulse widths whose ideal
+    fundamental ``sin(π w / N)`` rises linearly to the full-amplitude feed-forward's
+    over ``ramp_s`` (trims kept), then held for ``hold_s``. The envelope chain is
+    stepped one PWM period at a time with the same registers and the switch-exact
+    chain's motional currents of that period (as the plant would supply them).
+
+    Compared per period and driven channel: the switch-exact chain's fundamental phasor
+    of the piezo voltage over the period, ``(2/T) ∫ v(t) e^{-jθ} dt`` with θ from 0 at
+    the period start (the exact integral of its piecewise solution), against the
+    envelope's demodulation over the same period (its amplitudes' mean plus the image
+    of their fast part).
+
+    Parameters
+    ----------
+    mode : Mode
+        Drive mode (channels not driven are not compared).
+    ramp_s, hold_s : float
+        Ramp time and the hold after it, s.
+    rewrite_periods : int
+        Periods between register writes.
+    frequency_hz, phase_deg, volt_pp : float
+        Drive frequency (Hz), phi (degrees) and the amplitude ramped to (V peak to peak).
+    phase_floor : float
+        Phase errors count where the amplitude is at least this fraction of full scale.
+    relative_floor : float
+        Errors relative to the instantaneous amplitude count above this fraction.
+
+    Returns
+    -------
+    dict
+        ``worst_pct_of_full_scale`` (largest ``|v_env - v_sw|`` in % of ``volt_pp / 2``)
+        and ``at_ramp_fraction`` where it occurs (time over ``ramp_s``);
+        ``worst_phase_deg`` / ``phase_at_ramp_fraction`` above ``phase_floor``;
+        ``worst_relative_pct`` / ``relative_at_ramp_fraction`` above ``relative_floor``;
+        after the ramp (its last 20 periods) ``end_pct_of_full_scale`` and
+        ``bus_end_pct`` (bus current, relative).
+    """
+    params = load() if params is None else params
+    bus_v = params.power.bridge.bus_voltage_v
+    envelope = EnvelopeChain.from_params(params)
+    n = period_counts_for(frequency_hz, params.power.pwm.clock_hz)
+    ff = envelope.linear_feed_forward(mode, Direction.FWD, volt_pp / 2.0, phase_deg, n, bus_v)
+    chain = SwitchChain(params)  # from rest, all bridges off
+    period_s = n * chain.tick_s
+    ramp_periods = round(ramp_s / period_s)
+    total = ramp_periods + round(hold_s / period_s)
+    v_sw, v_env, b_sw, b_env, time_frac = [], [], [], [], []
+    for k in range(0, total, rewrite_periods):
+        frac = min(1.0, (k + rewrite_periods) / ramp_periods)
+        widths = [round(n / np.pi * np.arcsin(frac * np.sin(np.pi * w / n)))
+                  for w in ff.width_counts]
+        regs = channel_settings(mode, Direction.FWD, widths, phase_deg, n,
+                                dead_counts=ff.registers.dead_counts, trim_counts=ff.trim_counts)
+        chain.write(regs)
+        rec = chain.advance(rewrite_periods)
+        for j in range(rewrite_periods):
+            state = envelope.step(rec.period_s[j], regs, bus_v, rec.i_motional[j])
+            v_sw.append(rec.v_piezo[j])
+            v_env.append(state.v_piezo)
+            b_sw.append(rec.bus_current[j])
+            b_env.append(state.bus_current)
+            time_frac.append((k + j + 1) / ramp_periods)
+    driven = np.array([mode.drives_stator] * 2 + [mode.drives_rotor] * 2)
+    sw, env = np.array(v_sw)[:, driven], np.array(v_env)[:, driven]
+    frac_t = np.array(time_frac)
+    full = volt_pp / 2.0
+    err = np.abs(env - sw)
+    amp = np.abs(sw)
+    ramp = frac_t <= 1.0
+
+    def worst(values: np.ndarray, mask: np.ndarray) -> tuple[float, float]:
+        masked = np.where(mask, values, -np.inf)
+        i = int(np.argmax(masked.max(axis=1)))
+        return float(masked[i].max()), float(frac_t[i])
+
+    big = amp > 0.0
+    phase = np.degrees(np.abs(np.angle(np.where(big, env, 1.0) / np.where(big, sw, 1.0))))
+    abs_worst, abs_at = worst(err / full, np.ones_like(err, bool))
+    ph_worst, ph_at = worst(phase, amp >= phase_floor * full)
+    rel_worst, rel_at = worst(err / np.where(big, amp, 1.0), amp >= relative_floor * full)
+    end = slice(-20, None)
+    bus_sw, bus_env = np.array(b_sw)[end][:, driven], np.array(b_env)[end][:, driven]
+    return {"mode": mode.value, "ramp_s": ramp_s,
+            "worst_pct_of_full_scale": 100.0 * abs_worst, "at_ramp_fraction": abs_at,
+            "worst_phase_deg": ph_worst, "phase_at_ramp_fraction": ph_at,
+            "worst_relative_pct": 100.0 * rel_worst, "relative_at_ramp_fraction": rel_at,
+            "during_ramp_pct_of_full_scale": float(100.0 * err[ramp].max() / full),
+            "end_pct_of_full_scale": float(100.0 * err[end].max() / full),
+            "bus_end_pct": float(100.0 * np.abs(bus_env / bus_sw - 1.0).max()),
+            "end_amplitude_v": float(amp[-1].min())}

@@ -95,11 +95,18 @@ class BridgeSpectrum:
         Phasors of the bridge output's harmonics (ideal levels, diodes by current sign), V.
     bus_switching : complex
         Phasor of the fundamental of the bus-connection function ``s_bus(t)``, 1.
+    levels : ndarray of float, optional
+        The bridge's level over each piece of its layout, diodes decided, V (the
+        waveform itself, for the network's response to more than its harmonics).
+    layout : BridgeLayout, optional
+        The pieces ``levels`` belongs to.
     """
 
     orders: np.ndarray
     voltage: np.ndarray
     bus_switching: complex
+    levels: np.ndarray | None = field(default=None, compare=False)
+    layout: BridgeLayout | None = field(default=None, compare=False)
 
     @property
     def fundamental(self) -> complex:
@@ -147,6 +154,8 @@ class BridgeLayout:
         Each piece's length, clock ticks.
     turn_start, turn_end : ndarray of complex
         ``e^{jθ}`` at each piece's start and end.
+    start : ndarray of float
+        Each piece's first clock tick within the period.
     """
 
     orders: np.ndarray
@@ -161,6 +170,7 @@ class BridgeLayout:
     length: np.ndarray = field(default_factory=lambda: np.zeros(0))
     turn_start: np.ndarray = field(default_factory=lambda: np.zeros(0, complex))
     turn_end: np.ndarray = field(default_factory=lambda: np.zeros(0, complex))
+    start: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @classmethod
     def build(cls, channel: ChannelRegisters, regs: PwmRegisters, bridge: BridgeParams,
@@ -202,7 +212,8 @@ class BridgeLayout:
         dead_pieces = np.array(dead, int)
         return cls(ks, weight, np.array(source_pos), np.array(source_neg), np.array(bus_pos),
                    np.array(bus_neg), dead_pieces, a[dead_pieces], tuple(runs),
-                   np.array(length, float), np.exp(1j * a), np.exp(1j * b))
+                   np.array(length, float), np.exp(1j * a), np.exp(1j * b),
+                   np.array(start, float))
 
     def spectrum(self, current_at: CurrentWave, back_emf: complex | None = None,
                  amps_per_volt_tick: float = 0.0) -> BridgeSpectrum:
@@ -235,7 +246,12 @@ class BridgeLayout:
             else:
                 self._dead_time_current(source, bus, current_at, back_emf, amps_per_volt_tick)
         volts = source @ self.weight
-        return BridgeSpectrum(self.orders, volts, complex(bus @ self.weight[:, 0]))
+        return BridgeSpectrum(self.orders, volts, complex(bus @ self.weight[:, 0]), source, self)
+
+    def spectrum_of(self, levels: np.ndarray, bus: np.ndarray) -> BridgeSpectrum:
+        """The spectrum of given levels (V) and bus signs per piece (diodes decided)."""
+        return BridgeSpectrum(self.orders, levels @ self.weight, complex(bus @ self.weight[:, 0]),
+                              levels, self)
 
     def _dead_time_current(self, source: np.ndarray, bus: np.ndarray, current_at: CurrentWave,
                            back_emf: complex, amps_per_volt_tick: float) -> None:

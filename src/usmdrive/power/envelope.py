@@ -7,10 +7,13 @@ current from the fundamental current and the bus-connection pattern
 ``I_bus = Re(I_bridge conj(S_1)) / 2``.
 
 :meth:`EnvelopeChain.solve` is quasi-static (the network in its sinusoidal steady state).
-:meth:`EnvelopeChain.step` carries the network's own slowly varying amplitudes
-``Z = (I_L, I_m, V_c)`` through ``dZ/dt = (A - j w) Z + B (V_bridge, I_motional)`` (the
-rotating-frame model; counter-rotating terms dropped), stepped exactly with held inputs,
-for transients faster than the network's settling (a few ms): soft starts, steps.
+:meth:`EnvelopeChain.step` carries the network's amplitudes ``Z = (I_L, I_m, V_c)``
+through ``dZ/dt = (A - j w) Z + B (V_bridge, I_motional)``, stepped exactly with held
+inputs, for transients faster than the network's settling (a few ms): soft starts,
+steps. The network is linear, so the rotating frame drops nothing but what the bridge
+waveform has beyond its fundamental; that part's periodic response is carried beside
+``Z`` (:mod:`usmdrive.power.residual`), and the real state ``Re(Z e^{jθ})`` plus it
+decides the dead-time diodes of each step (:mod:`usmdrive.power.diode_walk`).
 """
 
 from __future__ import annotations
@@ -27,6 +30,8 @@ from usmdrive.modes import Direction, Mode
 from usmdrive.params import Params
 from usmdrive.params.power import PowerParams
 from usmdrive.power.bridge import BridgeLayout, BridgeSpectrum
+from usmdrive.power.diode_walk import DiodeWalk
+from usmdrive.power.modal import ModalNetwork
 from usmdrive.power.network import IL, IM, VC, Bvd, MatchingNetwork
 from usmdrive.power.pwm import (
     N_CHANNELS,
@@ -37,6 +42,7 @@ from usmdrive.power.pwm import (
     dead_counts_for,
     produced_frequency,
 )
+from usmdrive.power.residual import WaveformResidual
 
 #: fixed-point passes resolving the dead-time diodes against the bridge current
 DIODE_PASSES = 6
@@ -44,8 +50,6 @@ DIODE_PASSES = 6
 DIODE_SETTLED = 1e-9
 #: harmonic orders of the bridge output whose currents shape the dead-time diode decisions
 ORDERS = tuple(range(1, 16))
-#: counts above the dead time up to which step() decides the diodes quasi-statically
-QUASI_STATIC_MARGIN = 3
 #: spectrum evaluations the feed-forward may spend per channel
 FEED_FORWARD_PASSES = 10
 #: pulse width, as a fraction of the period, below which the harmonics miss the current
@@ -158,6 +162,12 @@ class EnvelopeChain:
         self._admittance_cache: dict[tuple[int, float], np.ndarray] = {}
         #: bridge layouts of the register sets in use (a solve asks several currents of one)
         self._layouts: dict[tuple[ChannelRegisters, int, int, float], BridgeLayout] = {}
+        tick_s = 1.0 / power.pwm.clock_hz
+        modal = [ModalNetwork.build(net, self.loop_resistance, tick_s) for net in self.networks]
+        self._residuals = tuple(WaveformResidual(m) for m in modal)
+        self._walks = tuple(DiodeWalk(m) for m in modal)
+        #: waveform each channel's amplitudes were last stepped with (None: bridge at rest)
+        self._waves: list[tuple[BridgeLayout, np.ndarray, float] | None] = [None] * N_CHANNELS
 
     @classmethod
     def from_params(cls, params: Params) -> EnvelopeChain:
@@ -181,11 +191,17 @@ class EnvelopeChain:
         motional : sequence of 4 complex
             Motional current phasors of A, B, A', B' from the plant, A.
         """
+        return self._solve(registers, bus_voltage, motional)[0]
+
+    def _solve(self, registers: PwmRegisters, bus_voltage: float,
+               motional: Sequence[complex]) -> tuple[EnvelopeState, list[BridgeSpectrum]]:
+        """:meth:`solve`, and the bridge spectra it settled on."""
         w = self.omega(registers.period_counts)
         v_p = np.zeros(N_CHANNELS, complex)
         i_b = np.zeros(N_CHANNELS, complex)
         v_b = np.zeros(N_CHANNELS, complex)
         i_bus = np.zeros(N_CHANNELS)
+        specs = []
         for k, net in enumerate(self.networks):
             h, z_out = net.thevenin(w, self.loop_resistance)
             i_mot = motional[k]
@@ -195,7 +211,8 @@ class EnvelopeChain:
             i_b[k] = net.bridge_current(w, self.loop_resistance, spec.fundamental, v_p[k])
             v_b[k] = spec.fundamental
             i_bus[k] = 0.5 * (i_b[k] * spec.bus_switching.conjugate()).real
-        return EnvelopeState(v_p, i_b, v_b, i_bus)
+            specs.append(spec)
+        return EnvelopeState(v_p, i_b, v_b, i_bus), specs
 
     def _resolve_diodes(self, k: int, registers: PwmRegisters, bus_voltage: float, w: float,
                         piezo_of) -> tuple[BridgeSpectrum, complex]:
@@ -229,6 +246,16 @@ class EnvelopeChain:
             wave = (current * np.exp(1j * theta)).real
             return wave + (ripple[None, :] * np.exp(1j * np.outer(theta, orders))).real.sum(axis=1)
 
+        layout = self._layout(k, registers, bus_voltage)
+        if v_piezo is None or not self._narrow(registers, k):
+            return layout.spectrum(current_at)
+        net = self.networks[k].network
+        tick_s = 1.0 / self.power.pwm.clock_hz
+        return layout.spectrum(current_at, v_piezo / net.turns_ratio,
+                               tick_s / self.networks[k].inductance_h)
+
+    def _layout(self, k: int, registers: PwmRegisters, bus_voltage: float) -> BridgeLayout:
+        """Bridge k's layout for its registers and the bus voltage (cached)."""
         # keyed by what the layout depends on: a retune often moves some channels only
         key = (registers.channels[k], registers.period_counts, registers.dead_counts,
                bus_voltage)
@@ -239,12 +266,7 @@ class EnvelopeChain:
             layout = BridgeLayout.build(registers.channels[k], registers, self.power.bridge,
                                         bus_voltage, ORDERS)
             self._layouts[key] = layout
-        if v_piezo is None or not self._narrow(registers, k):
-            return layout.spectrum(current_at)
-        net = self.networks[k].network
-        tick_s = 1.0 / self.power.pwm.clock_hz
-        return layout.spectrum(current_at, v_piezo / net.turns_ratio,
-                               tick_s / self.networks[k].inductance_h)
+        return layout
 
     @staticmethod
     def _narrow(registers: PwmRegisters, k: int) -> bool:
@@ -318,6 +340,14 @@ class EnvelopeChain:
             The fundamental phasors a demodulation over the step would report (for ``dt``
             of one period exactly what the switch-exact chain reports per period: the
             mean of the amplitudes plus the image of their fast part), and bus currents.
+
+        Notes
+        -----
+        The dead-time diodes are decided once per step by walking one period from the
+        real state at its start (:class:`~usmdrive.power.diode_walk.DiodeWalk`), as the
+        switch-exact chain does tick by tick; a step of several periods holds them. A
+        waveform unlike the last one moves ``Z`` by the difference of their residuals,
+        which keeps the real state continuous (see :mod:`usmdrive.power.residual`).
         """
         w = self.omega(registers.period_counts)
         v_p = np.zeros(N_CHANNELS, complex)
@@ -325,24 +355,23 @@ class EnvelopeChain:
         v_b = np.zeros(N_CHANNELS, complex)
         i_bus = np.zeros(N_CHANNELS)
         image_phase = cmath.exp(-2j * self.phase)
+        turn = cmath.exp(1j * self.phase)
         for k in range(N_CHANNELS):
-            width = registers.channels[k].width_counts(registers.period_counts)
-            if 0 < width <= registers.dead_counts + QUASI_STATIC_MARGIN:
-                # Pulses hardly wider than the dead time are nearly all diode conduction,
-                # decided by how a tiny current meets zero: taken from the state, the
-                # decisions flip between steps and drive a limit cycle of a few volts the
-                # circuit does not have. Decide them against the network's quasi-static
-                # response instead (the drive is nearly zero here).
-                net = self.networks[k]
-                h, z_out = net.thevenin(w, self.loop_resistance)
-                spec, _ = self._resolve_diodes(
-                    k, registers, bus_voltage, w,
-                    lambda v_br, h=h, z=z_out, i=motional[k]: h * v_br - z * i)
-            else:
-                spec = self._spectrum(k, registers, bus_voltage, self.amplitudes[k, 0],
-                                      np.zeros(len(ORDERS) - 1, complex), self.amplitudes[k, 2])
-                spec = self._spectrum(k, registers, bus_voltage, self.amplitudes[k, 0],
-                                      self._ripple(k, w, spec), self.amplitudes[k, 2])
+            # the real state now: amplitudes plus the residual of the waveform they ran on
+            old = self._waves[k]
+            residual = self._residuals[k]
+            r_old = residual.at(*old, self.phase) if old is not None else np.zeros(3)
+            state = (self.amplitudes[k] * turn).real + r_old
+            layout = self._layout(k, registers, bus_voltage)
+            levels, bus = self._walks[k].decide(layout, state, complex(motional[k]), w,
+                                                self.phase)
+            spec = layout.spectrum_of(levels, bus)
+            if old is None or old[0] is not layout or old[2] != w or \
+                    not np.array_equal(old[1], levels):
+                # a new waveform, a new residual: the real state stays where it is
+                r_new = residual.at(layout, levels, w, self.phase)
+                self.amplitudes[k] += (r_old - r_new) * turn.conjugate()
+                self._waves[k] = (layout, levels, w)
             phi, j_mean, j_image = self._step_maps(k, w, dt)
             y = np.concatenate((self.amplitudes[k], [spec.fundamental, motional[k]]))
             mean = j_mean @ y
@@ -356,12 +385,14 @@ class EnvelopeChain:
     def settle(self, registers: PwmRegisters, bus_voltage: float,
                motional: Sequence[complex]) -> EnvelopeState:
         """Set the amplitudes of :meth:`step` to the quasi-static solution."""
-        state = self.solve(registers, bus_voltage, motional)
+        state, specs = self._solve(registers, bus_voltage, motional)
         w = self.omega(registers.period_counts)
         for k, net in enumerate(self.networks):
             i_m = state.v_piezo[k] / (net.network.turns_ratio * 1j * w *
                                       net.network.magnetizing_inductance_h)
             self.amplitudes[k] = (state.i_bridge[k], i_m, state.v_piezo[k])
+            # the periodic state with this waveform: its residual is already in place
+            self._waves[k] = (specs[k].layout, specs[k].levels, w)
         return state
 
     def solve_load(self, registers: PwmRegisters, bus_voltage: float,

@@ -1,0 +1,202 @@
+"""Dead-time diodes decided from the network's real state, walking one period.
+
+While a leg is dead its body diodes follow the sign of the primary current. The
+switch-exact chain decides that tick by tick from its state. :meth:`EnvelopeChain.solve`
+has no state (it looks for the periodic solution) and decides from a current waveform;
+:meth:`EnvelopeChain.step` does have one: the real state at the step's start,
+``x = Re(Z e^{jθ}) + r(θ)`` (amplitudes plus the waveform's residual, see
+:mod:`usmdrive.power.residual`). :class:`DiodeWalk` carries that state through the
+period in closed form between the dead segments (modal coordinates, the motional current
+a sinusoid), and through each dead segment tick by tick with the switch-exact chain's
+rule: the conducting diode follows the current's sign at the tick's start. A current
+that a diode drives through zero then alternates between the diodes tick by tick, as it
+does in the switch-exact chain.
+
+So a transient (a soft start, a step of the width) sets the diodes by the current the
+circuit has then, not by the periodic current a steady state would have; a period
+decided from a periodic current after a width step put the diodes of whole dead segments
+on the wrong side, and the network rang with it for milliseconds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from usmdrive.power.bridge import BridgeLayout
+from usmdrive.power.modal import ROW_IL, ROW_VC, ModalNetwork
+
+#: walks kept per channel (a soft start visits a few hundred register sets)
+WALK_CACHE = 512
+
+
+@dataclass(frozen=True)
+class _Stretch:
+    """Consecutive pieces of the period walked as one step of the modal state.
+
+    Attributes
+    ----------
+    decay : ndarray of complex (3,)
+        ``e^{λ τ}`` over the stretch.
+    drive : ndarray of complex (3,) or (ticks, 3)
+        Fixed stretch: the modal state its levels add. Dead stretch: the modal state each
+        tick's level adds per volt.
+    motional_pos, motional_neg : ndarray of complex (3,)
+        Modal state added per ampere of the motional phasor ``I`` and of ``conj(I)``.
+    pieces : ndarray of int
+        Dead stretch: the layout pieces (single ticks) in time order; empty when fixed.
+    turn : complex
+        ``e^{jθ}`` at the stretch's start.
+    """
+
+    decay: np.ndarray
+    drive: np.ndarray
+    motional_pos: np.ndarray
+    motional_neg: np.ndarray
+    pieces: np.ndarray
+    turn: complex
+
+
+class DiodeWalk:
+    """Diode decisions of one channel's bridge from its network's state.
+
+    Parameters
+    ----------
+    modal : ModalNetwork
+        The channel's envelope network in its eigenbasis.
+    """
+
+    def __init__(self, modal: ModalNetwork) -> None:
+        self.modal = modal
+        # keyed by the layout's id, which stays unique while the entry holds the layout
+        self._walks: dict[tuple[int, float, int], tuple[BridgeLayout, list[_Stretch]]] = {}
+
+    def decide(self, layout: BridgeLayout, state: np.ndarray, motional: complex,
+               omega: float, theta: float) -> tuple[np.ndarray, np.ndarray]:
+        """Levels and bus signs of every piece for a period entered in ``state``.
+
+        Parameters
+        ----------
+        layout : BridgeLayout
+            The bridge's pieces for its registers and bus voltage.
+        state : ndarray of float (3,)
+            Real ``(i_L, i_m, v_c)`` at the walk's start, A, A, V.
+        motional : complex
+            Motional current phasor, held over the period, A.
+        omega : float
+            Angular frequency, rad/s.
+        theta : float
+            Drive phase at the start, rad (the walk starts at the nearest clock tick).
+
+        Returns
+        -------
+        (levels, bus)
+            Bridge level (V) and bus connection sign of each piece of ``layout``.
+        """
+        m = self.modal
+        levels = layout.source_pos.copy()
+        bus = layout.bus_pos.copy()
+        if not len(layout.dead_pieces):
+            return levels, bus
+        kappa = m.tick_s / m.inductance_h  # A per volt and tick
+        damping = m.loop_resistance * kappa
+        to_vc = m.vec[ROW_VC] / m.turns_ratio
+        # the primary's voltage moves by volts per tick over a dead segment (300 Vpp at
+        # 47.5 kHz: 1 V in 10 ticks, 0.7 mA through the inductance): taken linear there
+        slope_vc = m.a[ROW_VC] * m.tick_s / m.turns_ratio
+        slope_i1 = m.b_1[ROW_VC] * m.tick_s / m.turns_ratio
+        conj_i = motional.conjugate()
+        xi = m.to_modes(state).astype(complex)
+        for stretch in self._stretches(layout, omega, theta):
+            pieces = stretch.pieces
+            if len(pieces):
+                x = m.to_state(xi)
+                current = float(x[ROW_IL])
+                back = float((to_vc @ xi).real)
+                i_1 = (motional * stretch.turn).real
+                slope = float(slope_vc @ x + slope_i1 * i_1)
+                pos = layout.source_pos[pieces].tolist()
+                neg = layout.source_neg[pieces].tolist()
+                held = []
+                signs = []
+                for t in range(len(pieces)):
+                    positive = current >= 0.0
+                    level = pos[t] if positive else neg[t]
+                    held.append(level)
+                    signs.append(positive)
+                    # the back voltage at the tick's middle
+                    current += kappa * (level - back - slope * (t + 0.5)) - damping * current
+                run = np.array(held)
+                levels[pieces] = run
+                negative = pieces[~np.array(signs)]
+                bus[negative] = layout.bus_neg[negative]
+                xi = stretch.decay * xi + run @ stretch.drive
+            else:
+                xi = stretch.decay * xi + stretch.drive
+            xi = xi + motional * stretch.motional_pos + conj_i * stretch.motional_neg
+        return levels, bus
+
+    def _stretches(self, layout: BridgeLayout, omega: float, theta: float) -> list[_Stretch]:
+        """The period from the tick nearest ``theta`` on, as fixed and dead stretches."""
+        ticks = round(float(layout.length.sum()))
+        first = round((theta % (2.0 * math.pi)) / (2.0 * math.pi) * ticks) % ticks
+        key = (id(layout), omega, first)
+        hit = self._walks.get(key)
+        if hit is not None:
+            return hit[1]
+        # the pieces in time order from `first`, the one it falls inside cut in two
+        atoms: list[tuple[int, int, int]] = []  # (start tick, length, piece)
+        starts = layout.start.astype(int)
+        lengths = layout.length.astype(int)
+        inside = int(np.searchsorted(starts, first, side="right")) - 1
+        order = [*range(inside, len(starts)), *range(0, inside + 1)]
+        for j, p in enumerate(order):
+            s, n = int(starts[p]), int(lengths[p])
+            if j == 0:
+                atoms.append((first, s + n - first, p))
+            elif j == len(order) - 1:
+                if first > s:
+                    atoms.append((s, first - s, p))
+            else:
+                atoms.append((s, n, p))
+        dead = np.zeros(len(starts), bool)
+        dead[layout.dead_pieces] = True
+        stretches: list[_Stretch] = []
+        k = 0
+        while k < len(atoms):
+            j = k
+            while j < len(atoms) and dead[atoms[j][2]] == dead[atoms[k][2]]:
+                j += 1
+            stretches.append(self._stretch(layout, atoms[k:j], bool(dead[atoms[k][2]]),
+                                           omega, ticks))
+            k = j
+        if len(self._walks) >= WALK_CACHE:
+            self._walks.clear()
+        self._walks[key] = (layout, stretches)
+        return stretches
+
+    def _stretch(self, layout: BridgeLayout, atoms: list[tuple[int, int, int]], dead: bool,
+                 omega: float, ticks: int) -> _Stretch:
+        m = self.modal
+        lam = m.lam
+        begin = atoms[0][0]
+        # atoms may wrap past the period end: time in ticks from the stretch's start
+        offsets = np.array([(s - begin) % ticks for s, _, _ in atoms], float)
+        lengths = np.array([n for _, n, _ in atoms], float)
+        total = float(offsets[-1] + lengths[-1])
+        ends = offsets + lengths
+        # modal state at the stretch's end per volt held over each atom
+        per_volt = (np.exp(np.outer(total - ends, lam)) * np.expm1(np.outer(lengths, lam))
+                    / lam) * m.beta_u
+        pieces = np.array([p for _, _, p in atoms], int)
+        drive = per_volt if dead else layout.source_pos[pieces] @ per_volt
+        w_tick = omega * m.tick_s
+        turn = complex(math.cos(2.0 * math.pi * begin / ticks),
+                       math.sin(2.0 * math.pi * begin / ticks))
+        decay = np.exp(lam * total)
+        up = 0.5 * m.beta_1 * turn * (np.exp(1j * w_tick * total) - decay) / (1j * w_tick - lam)
+        down = 0.5 * m.beta_1 * turn.conjugate() * (np.exp(-1j * w_tick * total) - decay) / \
+            (-1j * w_tick - lam)
+        return _Stretch(decay, drive, up, down, pieces if dead else np.zeros(0, int), turn)
