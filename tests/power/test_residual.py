@@ -70,7 +70,7 @@ def test_residual_has_no_fundamental(published) -> None:
     theta = 2 * np.pi * (np.arange(n) + 0.5) / n
     r = np.array([residual.at(layout, levels, env.omega(n), t) for t in theta])
     fundamental = 2 * (r * np.exp(-1j * theta)[:, None]).mean(axis=0)
-    # the ripple is a few hundred mA and tens of mV; its fundamental is rounding only
+    # the ripple is about 0.1 A and 2.5 V on the piezo; its fundamental is rounding only
     assert np.abs(r).max(axis=0)[0] > 0.05
     assert np.all(np.abs(fundamental) <= 1e-5 * np.abs(r).max(axis=0))
 

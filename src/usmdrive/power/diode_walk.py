@@ -102,7 +102,6 @@ class DiodeWalk:
             return levels, bus
         kappa = m.tick_s / m.inductance_h  # A per volt and tick
         damping = m.loop_resistance * kappa
-        to_vc = m.vec[ROW_VC] / m.turns_ratio
         # the primary's voltage moves by volts per tick over a dead segment (300 Vpp at
         # 47.5 kHz: 1 V in 10 ticks, 0.7 mA through the inductance): taken linear there
         slope_vc = m.a[ROW_VC] * m.tick_s / m.turns_ratio
@@ -114,7 +113,7 @@ class DiodeWalk:
             if len(pieces):
                 x = m.to_state(xi)
                 current = float(x[ROW_IL])
-                back = float((to_vc @ xi).real)
+                back = float(x[ROW_VC]) / m.turns_ratio  # the primary's voltage
                 i_1 = (motional * stretch.turn).real
                 slope = float(slope_vc @ x + slope_i1 * i_1)
                 pos = layout.source_pos[pieces].tolist()
@@ -179,6 +178,7 @@ class DiodeWalk:
 
     def _stretch(self, layout: BridgeLayout, atoms: list[tuple[int, int, int]], dead: bool,
                  omega: float, ticks: int) -> _Stretch:
+        """One stretch's maps: atoms ``(start tick, length, piece)`` in time order."""
         m = self.modal
         lam = m.lam
         begin = atoms[0][0]

@@ -3,14 +3,15 @@
 The envelope carries each network as rotating-frame amplitudes ``Z`` driven by the
 bridge output's fundamental. The real state is ``x(t) = Re(Z e^{jθ}) + r(θ)``, where
 ``r`` is the periodic steady response of the network to the rest of the waveform (its
-harmonics and any mean): the triangular ripple of the primary current, a few volts of
-harmonics on the piezo. ``r`` has no fundamental, so it adds nothing to a period's
-demodulated phasor while the waveform stays the same. When the waveform changes (a new
-pulse width, other dead-time diodes, the bus switched), the real state is continuous but
-``r`` jumps; the difference goes into ``Z``, where the network rings it out at its own
-resonance, close to the drive frequency. Dropping it is the envelope's slowly-varying
-assumption: through a soft start, where the width moves every few periods, it put the
-piezo phasor 0.4 % of full scale and up to 2° off the switch-exact chain's.
+harmonics and any mean): the triangular ripple of the primary current (about 0.1 A) and
+up to a few volts of harmonics on the piezo. ``r`` has no fundamental, so it adds
+nothing to a period's demodulated phasor while the waveform stays the same. When the
+waveform changes (a new pulse width, other dead-time diodes, the bus switched), the real
+state is continuous but ``r`` jumps; the difference goes into ``Z``, where the network
+rings it out at its own resonance, close to the drive frequency. Dropping it is the
+envelope's slowly-varying assumption: through a soft start, where the width moves every
+few periods, it put the piezo phasor 0.4 % of full scale and up to 2° off the
+switch-exact chain's.
 
 :class:`WaveformResidual` evaluates ``r(θ)`` exactly for the piecewise-constant bridge
 levels of a :class:`~usmdrive.power.bridge.BridgeLayout`, in the network's eigenbasis
@@ -103,6 +104,7 @@ class WaveformResidual:
         return xi
 
     def _fundamental_response(self, omega: float) -> np.ndarray:
+        """The states' phasors per volt of bridge fundamental at ``omega`` (cached)."""
         hit = self._fundamental.get(omega)
         if hit is None:
             hit = self.modal.fundamental_response(omega)
