@@ -130,7 +130,8 @@ def differential_excess(p: params.Params, torque: float = 0.1) -> float:
     from usmdrive.sweep import Settings, Sweep, differential_speeds
 
     (rotor,) = Sweep(p.plant).run([Settings(Mode.ROT, 47500.0, 300.0, 0.0, torque)])
-    ratio = float(differential_speeds(p.plant, torque).mean()) / max(rotor.speed_rpm, 1e-6)
+    # magnitudes: a differential drive the rotor's wave turns backwards is no slower
+    ratio = abs(float(differential_speeds(p.plant, torque).mean())) / max(rotor.speed_rpm, 1e-6)
     return max(0.0, ratio - DIFF_RATIO)
 
 
