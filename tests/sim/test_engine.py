@@ -190,3 +190,54 @@ def test_a_retune_during_a_mode_change_does_not_overshoot() -> None:
         peak_rpm = max(peak_rpm, float(_q(interp, "MEAS:SPE?")))
     assert peak_v <= 1.03 * 150.0
     assert peak_rpm <= 1.01 * before
+
+
+def _running_on_the_flank() -> tuple[Engine, Interpreter]:
+    # 0.2 N*m, 200 Hz above resonance: where the speed tracker holds 23 rpm
+    engine, interp = _drive()
+    interp.feed(b"LOAD:TORQ 0.2\nFREQ 47700\nOUTP ON\nSYST:STEP 3\n")
+    return engine, interp
+
+
+def test_piezo_amplitude_is_held_while_the_motor_warms() -> None:
+    # As the stator warms its resonance falls and the motor draws less current: at fixed
+    # registers the piezo voltage rose by 1.2 % before the feed-forward was redone, then
+    # jumped back (1.5 % of speed); 71 % of the ticks were more than 0.3 % off. The
+    # amplitude loop holds it within about a count (0.26 % here). What is left are
+    # single ticks of the chain's coupling to the plant ringing after a solve (0.5 %).
+    engine, interp = _running_on_the_flank()
+    target = 0.5 * engine.firmware.settings.voltage_vpp
+    errors: list[float] = []
+    engine.observers.append(
+        lambda e: errors.append(max(abs(e._drive.va), abs(e._drive.vb)) / target - 1.0))
+    cold = float(_q(interp, "MEAS:TEMP?"))
+    interp.feed(b"SYST:STEP 60\n")
+    assert float(_q(interp, "MEAS:TEMP?")) - cold > 3.0  # the load did drift
+    off = [e for e in errors if abs(e) > 0.003]
+    assert len(off) < 0.01 * len(errors)
+    assert max(abs(e) for e in errors) < 0.006
+
+
+def test_a_frequency_step_runs_single_periods_and_settles_on_the_target() -> None:
+    # A long first tick after FREQ ran the chain on the load of the old frequency for up
+    # to 100 ms; the feed-forward is redone once, not on a current still settling.
+    engine, interp = _running_on_the_flank()
+    produced = float(_q(interp, "FREQ?"))
+    counts = round(engine.params.power.pwm.clock_hz / produced)
+    feed_forwards = []
+    original = engine.chain.feed_forward
+
+    def counted(*args, **kwargs):
+        feed_forwards.append(engine.time_s)
+        return original(*args, **kwargs)
+
+    engine.chain.feed_forward = counted  # type: ignore[method-assign]
+    spans: list[tuple[int, float]] = []
+    engine.observers.append(lambda e: spans.append((e.ticks, abs(e._drive.va))))
+    start = engine.ticks
+    interp.feed(f"FREQ {engine.params.power.pwm.clock_hz / (counts + 1)!r}\n".encode())
+    interp.feed(b"SYST:STEP 0.1\n")
+    assert spans[0][0] == start + 1
+    settled = [v for ticks, v in spans if ticks - start >= 30]
+    assert settled and all(abs(v / 150.0 - 1.0) < 0.005 for v in settled)
+    assert len(feed_forwards) == 1

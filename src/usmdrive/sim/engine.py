@@ -16,6 +16,7 @@ current, and the vibrators' tuning. The firmware is never told; it measures.
 from __future__ import annotations
 
 import bisect
+import cmath
 import dataclasses
 import enum
 import math
@@ -33,11 +34,17 @@ from usmdrive.params import Params
 from usmdrive.plant import Drive, Motor, Outputs
 from usmdrive.plant.thermal import ThermalNetwork, drifted, heat_sources
 from usmdrive.plant.vibrator import Vibrator
-from usmdrive.power.envelope import EnvelopeChain, FeedForward, target_phasors
+from usmdrive.power.envelope import (
+    NARROW_FRACTION,
+    EnvelopeChain,
+    FeedForward,
+    target_phasors,
+)
 from usmdrive.power.i2c import I2cBus
 from usmdrive.power.ina226 import sensor_calibration, vibrator_sensors
 from usmdrive.power.pwm import (
     PwmRegisters,
+    channel_centres,
     channel_settings,
     dead_counts_for,
     period_counts_for,
@@ -69,12 +76,38 @@ MOTIONAL_TOL = 1e-2
 #: relative change of the motional currents that redoes the full chain solve (its
 #: dead-time diodes follow the current; a coarser tolerance shows as small jumps)
 SOLVE_TOL = 3e-3
+#: pulse-width error, in counts of the ideal bridge's law, past which the amplitude loop
+#: corrects a channel: above half a count, so a corrected width does not toggle with its
+#: neighbour (the band also grows to over half of what one count was seen to do)
+LOOP_HYSTERESIS_COUNTS = 0.75
+#: largest relative amplitude correction the loop may make against the full
+#: feed-forward (it trims the feed-forward's drift; it does not replace it)
+LOOP_AUTHORITY = 0.05
+#: time the registers must have been held before the loop acts, s: several envelope
+#: time constants of the modes, so it acts on a settled voltage (acting each period on
+#: a voltage still settling from the last change made a limit cycle after a load step)
+LOOP_SETTLE_S = 0.02
+#: relative amplitude error of a group's settled voltage past which the feed-forward is
+#: redone rather than trimmed
+LOOP_REDO = 0.02
+#: phase error of a group's voltage, degrees, past which the feed-forward is redone (the
+#: loop trims widths only; the feed-forward's trims set the phases)
+LOOP_PHASE_DEG = 1.0
+LOOP_PHASE_RAD = math.radians(LOOP_PHASE_DEG)
+LOOP_PHASE_SIN = math.sin(LOOP_PHASE_RAD)
+#: range of believable effects of one count, in counts of the ideal bridge's law
+LOOP_GAIN_RANGE = (0.25, 4.0)
+#: sensed amplitude, relative to the target, below which the loop does not act (a
+#: group with nothing sensed yet, or a fault the supervision handles)
+LOOP_SENSE_FLOOR = 0.5
 
 
 def _moved(new: np.ndarray, old: np.ndarray) -> float:
     """Largest change between two sets of phasors, relative to the larger of the two."""
-    scale = max(float(np.max(np.abs(new))), float(np.max(np.abs(old))), 1e-12)
-    return float(np.max(np.abs(new - old))) / scale
+    # four elements, several times a tick: plain floats are five times faster here
+    a, b = new.tolist(), old.tolist()
+    scale = max(max(map(abs, a)), max(map(abs, b)), 1e-12)
+    return max(abs(x - y) for x, y in zip(a, b, strict=True)) / scale
 
 
 class Fidelity(enum.Enum):
@@ -180,6 +213,27 @@ class Engine:
         self._registers: PwmRegisters | None = None
         self._last_amplitude = 0.0
         self._anchor: tuple[FeedForward, float] | None = None
+        #: target phasors of the last full feed-forward, V, and the widths (counts) it chose
+        self._ff_targets = np.zeros(4, complex)
+        #: simulated time at which the registers last changed, s
+        self._registers_since = 0.0
+        #: the last full feed-forward was for a new request (not a change of the load)
+        self._new_request = False
+        #: _drive_key() as the last tick ran
+        self._last_drive_key: tuple = ()
+        #: the firmware's motional-current estimate once the drive had settled on the
+        #: present registers, A (None until it has)
+        self._settled_motional: np.ndarray | None = None
+        #: what one count of width did to each group's voltage, in counts of the ideal
+        #: bridge's law (learned by the amplitude loop), and the loop's last correction
+        #: per channel (|V| before, V; counts moved) to learn it from
+        self._loop_effect = np.ones(4)
+        self._loop_probe: list[tuple[float, int] | None] = [None] * 4
+        #: registers the loop last found in band, and per group (channel, target V,
+        #: lowest and highest |V / target| that needs nothing)
+        self._loop_bands: tuple[PwmRegisters, list[tuple[int, complex, float, float]]] | None
+        self._loop_bands = None
+        self._ff_widths: tuple[int, ...] = (0, 0, 0, 0)
         self._scaled: tuple[PwmRegisters, np.ndarray] | None = None
         self._anchor_open = np.zeros(4, complex)
         self._anchor_supply = (0.0, 0.0)
@@ -221,17 +275,35 @@ class Engine:
         single periods.
         """
         limit = self._periods_to_breakpoint()
+        if self._drive_key() != self._last_drive_key:
+            # A command changed what the bridges make (FREQ, VOLT, PHAS, SYST:POW): the
+            # chain's response is taken once per tick, so a long first tick would run
+            # it on the motor's load at the old setting (after a 23 Hz step, 3 % off
+            # for the 54 ms the tick lasted).
+            return 1
         if self.firmware.only_ramping() and self._ramp_started:
             # The ramp is linear and the plant's voltages are interpolated linearly
             # across a tick, so a few periods per tick trace the same ramp.
             return min(RAMP_PERIODS, limit)
         if not (self._registers_held and self.firmware.quiescent()):
             return 1
+        if self._settled_motional is None and self._new_request:
+            # After a new setting the feed-forward could only estimate the load the
+            # motor settles to: the loop's first look at the settled drive is due, no
+            # later. (After a trim or a change of load it is close already.)
+            unsettled = self._registers_since + LOOP_SETTLE_S - self.time_s
+            limit = min(limit, max(1, math.ceil(unsettled / self.dt - 1e-9)))
         # Grow the tick as the motor settles: at most QUIET_CHANGE of relative speed
         # change per tick, judged by the last tick's rate of change.
         rate = self._speed_rate
         quiet = MACRO_PERIODS if rate <= 0.0 else int(QUIET_CHANGE / rate)
         return max(1, min(MACRO_PERIODS, quiet, limit))
+
+    def _drive_key(self) -> tuple:
+        """The settings that decide the registers: period count, phase, amplitude, supply."""
+        s = self.firmware.settings
+        return (period_counts_for(s.frequency_hz, self._clk_hz), s.phase_deg, s.voltage_vpp,
+                s.supply_on)
 
     def _periods_to_breakpoint(self) -> int:
         """Periods until the scenario's next breakpoint (a tick must not step over one)."""
@@ -283,20 +355,24 @@ class Engine:
         key = (request.mode, request.direction, request.phase_deg, period_counts, bus_v)
         # The FPGA's feed-forward inverts the network for the amplitude and the motional
         # current it expects. It is redone when the request changes, when the amplitude
-        # has moved by AMPLITUDE_TOL (a ramp advances in such steps), when the expected
-        # motional current has moved by MOTIONAL_TOL: the pulse width is an integer
-        # count, and chasing every tick's estimate would only toggle it between
-        # neighbours.
+        # has moved by AMPLITUDE_TOL (a ramp advances in such steps), and when the load
+        # has moved (see _steady); between, the amplitude loop trims the widths. The
+        # pulse width is an integer count: chasing every tick's estimate would only
+        # toggle it between neighbours.
         ramping = request.amplitude_vpp != self._last_amplitude
         self._last_amplitude = request.amplitude_vpp
         if key == self._ff_key and self._registers is not None:
             scaled = self._scaled is not None and self._registers is self._scaled[0]
-            if (not (scaled and not ramping)
-                    and abs(request.amplitude_vpp - self._ff_amplitude)
-                    <= AMPLITUDE_TOL * request.amplitude_vpp
+            close = (abs(request.amplitude_vpp - self._ff_amplitude)
+                     <= AMPLITUDE_TOL * request.amplitude_vpp)
+            if close and not (ramping or scaled):
+                held = self._steady(request, period_counts, motional_estimate)
+                if held is not None:
+                    return held
+            elif (close and not (scaled and not ramping)
                     and _moved(motional_estimate, self._ff_motional) <= MOTIONAL_TOL):
                 return self._registers
-            if (ramping and self._anchor is not None
+            elif (ramping and self._anchor is not None
                     and RAMP_WINDOW[0] <= request.amplitude_vpp / self._anchor[1]
                     <= RAMP_WINDOW[1]
                     # the motor's load as the anchor saw it, scaled with the ramp: after a
@@ -312,17 +388,167 @@ class Engine:
         # ramping, last period's current belongs to a smaller voltage.
         volts = np.array(self._chain_readings.piezo_voltages, complex)
         known = np.abs(volts) > 1.0
-        expected = np.where(known, motional_estimate / np.where(known, volts, 1.0) * targets,
-                            motional_estimate)
+        admittance = motional_estimate / np.where(known, volts, 1.0)
+        omega, omega_seen = self.chain.omega(period_counts), self._drive.omega
+        if omega != omega_seen:
+            # A frequency step: the admittance was measured at the old frequency. The
+            # step moves the motional branch's reactance (by the datasheet L1 and C1,
+            # whose difference hardly depends on where the resonance has drifted); its
+            # loss, the contact's included, stays. Taken as it was, the feed-forward
+            # missed by 3.5 % after a 23 Hz step on the flank under 0.2 N*m.
+            for k, net in enumerate(self.chain.networks):
+                if known[k] and admittance[k] != 0:
+                    shift = net.motional_impedance(omega) - net.motional_impedance(omega_seen)
+                    admittance[k] = 1.0 / (1.0 / admittance[k] + shift)
+        expected = np.where(known, admittance * targets, motional_estimate)
         ff = self.chain.feed_forward(request.mode, request.direction, targets,
                                      expected, request.phase_deg, period_counts, bus_v)
+        self._new_request = key != self._ff_key
         self._ff_key = key
         self._ff_amplitude = request.amplitude_vpp
         self._ff_motional = motional_estimate.copy()
+        self._ff_targets = targets
+        self._ff_widths = ff.width_counts
+        self._loop_probe = [None] * 4  # the feed-forward moved the widths itself
         self._registers = ff.registers
         self._anchor = (ff, request.amplitude_vpp)
         self._scaled = None
         return ff.registers
+
+    def _steady(self, request: BridgeRequest, period_counts: int,
+                motional_estimate: np.ndarray) -> PwmRegisters | None:
+        """Registers for a steady request, or None where a full feed-forward is due.
+
+        After any change of the registers the drive is left to settle for
+        LOOP_SETTLE_S (several envelope time constants of the modes). The motional
+        current it then settles to is the baseline: a move of MOTIONAL_TOL from it is a
+        change of the load, and the feed-forward is redone. In between, the amplitude
+        loop holds the voltage. A feed-forward redone on a current still settling from
+        the last change chased its own transient: near resonance, where the pulse width
+        moves the voltage up to three times what the bridge's law says, one such
+        feed-forward missed by 2 % and the next ones, a period apart, toggled 6 V
+        around the target for seconds.
+        """
+        held = self._registers
+        assert held is not None
+        if self.time_s - self._registers_since < LOOP_SETTLE_S - 1e-9:
+            return held
+        if self._settled_motional is None:
+            self._settled_motional = motional_estimate.copy()
+        registers: PwmRegisters | None = None
+        if _moved(motional_estimate, self._settled_motional) <= MOTIONAL_TOL:
+            registers = self._amplitude_loop(request, period_counts)
+        return registers
+
+    def _amplitude_loop(self, request: BridgeRequest,
+                        period_counts: int) -> PwmRegisters | None:
+        """Registers held, or trimmed toward the target by the sensed piezo voltages.
+
+        Between full feed-forwards the motor's load drifts (a warming stator detunes),
+        and the piezo voltage with it: up to about 1 % before the feed-forward was
+        redone, then a jump back. Like a drive's amplitude control, this loop compares
+        each group's settled voltage with its target and moves the pulse width by the
+        counts the amplitude still misses.
+
+        What one count does is the ideal bridge's law (the fundamental follows
+        ``sin(π w / N)``) until the loop has seen it: the voltage does not follow the
+        law in proportion, because the motor's motional current is not linear in its
+        voltage and the dead-time diodes' share moves with the width (one count moved
+        the voltage 1.6 times what the law says under 0.3 N·m, and a loop trusting the
+        law toggled between two widths). So the effect of its own last correction is
+        what it uses. It acts only when the amplitude is off by more than
+        LOOP_HYSTERESIS_COUNTS of the law and more than half of what one count does: a
+        corrected width then does not toggle with its neighbour, the registers stay
+        held and quiet stretches long. It stays within LOOP_AUTHORITY of the
+        feed-forward and leaves narrow pulses alone (there the law fails; the
+        feed-forward searches them). New registers get a full chain solve, as any do.
+
+        Parameters
+        ----------
+        request : BridgeRequest
+            The steady request the last full feed-forward was made for.
+        period_counts : int
+            Period counter N.
+
+        Returns
+        -------
+        PwmRegisters or None
+            The registers held (the same object) or the trimmed ones; None where a
+            full feed-forward is due instead: a group's phase is LOOP_PHASE_DEG off its
+            target (the pulse centres are the feed-forward's to set) or its amplitude
+            LOOP_REDO off (the feed-forward missed by more than a trim).
+        """
+        old = self._registers
+        assert old is not None and self._anchor is not None
+        volts = self._chain_readings.piezo_voltages
+        bands = self._loop_bands
+        if bands is not None and bands[0] is old:
+            # the usual case: every group inside its band, nothing to do
+            for k, target, lo, hi in bands[1]:
+                ratio = volts[k] / target
+                size = abs(ratio)
+                if not (lo <= size <= hi and abs(ratio.imag) <= size * LOOP_PHASE_SIN
+                        and ratio.real > 0.0):
+                    break
+            else:
+                return old
+        n = period_counts
+        narrow = NARROW_FRACTION * n
+        widths = [ch.width_counts(n) for ch in old.channels]
+        changed = False
+        inside = []
+        for k, target in enumerate(self._ff_targets.tolist()):
+            w, w_ff = widths[k], self._ff_widths[k]
+            v = complex(volts[k])
+            probe, self._loop_probe[k] = self._loop_probe[k], None
+            if target == 0 or abs(v) < LOOP_SENSE_FLOOR * abs(target):
+                continue
+            ratio = v / target
+            if abs(cmath.phase(ratio)) > LOOP_PHASE_RAD or abs(abs(ratio) - 1.0) > LOOP_REDO:
+                # The phase drifted (the feed-forward sets the pulse centres), or the
+                # feed-forward missed by more than a trim: after a frequency step it
+                # expects the load the motor had at the old frequency. On the settled
+                # drive it is redone with the load as it now is.
+                return None
+            if min(w, w_ff) < narrow or w >= n // 2:
+                inside.append((k, target, 1.0 - LOOP_REDO, 1.0 + LOOP_REDO))
+                continue
+            amplitude = abs(target)
+            law = math.pi / n / math.tan(math.pi * w / n)  # relative change per count
+            if probe is not None:
+                v_before, counts = probe
+                seen = (abs(v) - v_before) / amplitude / counts / law
+                if LOOP_GAIN_RANGE[0] <= seen <= LOOP_GAIN_RANGE[1]:
+                    self._loop_effect[k] = seen
+            per_count = self._loop_effect[k] * law
+            band = max(LOOP_HYSTERESIS_COUNTS * law, 0.55 * per_count)  # relative
+            missing = (amplitude - abs(v)) / amplitude  # relative
+            s_ff = math.sin(math.pi * w_ff / n)
+            lo = math.ceil(n / math.pi * math.asin(s_ff * (1.0 - LOOP_AUTHORITY)))
+            hi = math.floor(n / math.pi * math.asin(min(1.0, s_ff * (1.0 + LOOP_AUTHORITY))))
+            w_new = min(hi, max(lo, narrow, w + round(missing / per_count)))
+            if abs(missing) > band and w_new != w:
+                self._loop_probe[k] = (abs(v), w_new - w)
+                widths[k] = int(w_new)
+                changed = True
+            else:
+                inside.append((k, target, 1.0 - band, 1.0 + band))
+        if not changed:
+            self._loop_bands = (old, inside)
+            return old
+        centres = channel_centres(request.mode, request.direction, request.phase_deg, n)
+        # the pulse centres as the counts realise them (the trims are rounded into them)
+        trims = [((ch.rise_a + ch.width_counts(n) / 2.0 - c + n / 2.0) % n) - n / 2.0
+                 for ch, c in zip(old.channels, centres, strict=True)]
+        registers = channel_settings(request.mode, request.direction, widths,
+                                     request.phase_deg, n, dead_counts=self._dead,
+                                     trim_counts=trims)
+        self._registers = registers
+        # a soft stop from here scales these widths, not the feed-forward's
+        ff, amplitude = self._anchor
+        self._anchor = (dataclasses.replace(ff, registers=registers, width_counts=tuple(widths),
+                                            trim_counts=tuple(trims)), amplitude)
+        return registers
 
     def _ramp_registers(self, request: BridgeRequest, period_counts: int) -> PwmRegisters:
         """Registers for a ramp step, scaled from the last full feed-forward (the anchor).
@@ -421,6 +647,9 @@ class Engine:
         estimate = np.array([i - 1j * omega * c0 * v for i, v, c0 in
                              zip(cr.group_currents, cr.piezo_voltages, self._c0, strict=True)])
         registers = self._registers_for(request, n, bus_v, estimate)
+        if registers is not ff_before:
+            self._registers_since = self.time_s
+            self._settled_motional = None
         # The plant's outputs at the end of the last period are its state now.
         if self._outputs is None:
             self._outputs = self.motor.outputs(self._drive)
@@ -465,6 +694,7 @@ class Engine:
         self._registers_held = self._registers is ff_before
         self._ramp_started = self.firmware.only_ramping()
         self._speed_rate = abs(w_after - w_before) / (abs(w_after) + 1.0) / periods
+        self._last_drive_key = self._drive_key()
         for observer in self.observers:
             observer(self)
 
