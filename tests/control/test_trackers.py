@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import subprocess
 import sys
@@ -12,6 +13,79 @@ from usmdrive import params
 from usmdrive.control import PhaseTracker, SpeedTracker, motional_phase_deg
 
 C0 = params.load().plant.stator.clamped_capacitance_f
+
+
+class _Flank:
+    """A drive on a resonance flank, in memory: speed linear in the produced frequency.
+
+    The PWM makes ``f_clk / N``; the speed falls by ``slope`` %/Hz above ``f0`` and drifts
+    down by ``drift`` %/s (a warming stator); the motional phase sits far from the edge.
+    """
+
+    clock_hz = 100e6
+
+    def __init__(self, target: float, slope: float, drift: float) -> None:
+        self.target, self.slope, self.drift = target, slope, drift
+        self.t = 0.0
+        self.n = round(self.clock_hz / 47500.0)
+
+    def produced(self) -> float:
+        return self.clock_hz / self.n
+
+    def frequency(self) -> float:
+        return self.produced()
+
+    def set_frequency(self, hz: float) -> None:
+        self.n = round(self.clock_hz / hz)
+
+    def step(self, seconds: float) -> None:
+        self.t += seconds
+
+    def time(self) -> float:
+        return self.t
+
+    def measure_frequency(self) -> float:
+        return self.produced()
+
+    def measure_speed(self) -> float:
+        # on target at 47.7 kHz at t = 0, then falling as the resonance drifts away
+        pct = -self.slope * (self.produced() - 47700.0) - self.drift * self.t
+        return self.target * (1.0 + pct / 100.0)
+
+    def measure_voltage(self) -> float:
+        return 300.0
+
+    def measure_ac_current(self) -> float:
+        return 0.1
+
+    def measure_phase(self) -> float:
+        return -30.0  # with c0 = 0 this is the motional phase: far above the edge
+
+
+@pytest.mark.parametrize("step_pct", [1.5, 2.5, 3.5])
+def test_speed_tracker_keeps_the_count_nearest_the_set_point(step_pct: float) -> None:
+    # One counter step (f^2 / f_clk, 22.6 Hz here) moves the speed by step_pct: the best
+    # count is never more than half a step's effect off, and the tracker finds it.
+    drive = _Flank(target=23.0, slope=step_pct / 22.6, drift=0.01)
+    tracker = SpeedTracker(drive, c0_f=0.0, target_rpm=23.0, period_s=0.1)  # type: ignore[arg-type]
+    result = tracker.run(300.0)
+    assert result.lock_time_s is not None and result.lock_time_s < 10.0
+    settled = [s for s in result.samples if s["elapsed_s"] > 20.0]
+    worst = max(abs(s["speed_rpm"] / 23.0 - 1.0) * 100.0 for s in settled)
+    assert worst < 0.5 * step_pct + tracker.margin_pct + 0.05
+    steps = sum(a["freq_hz"] != b["freq_hz"] for a, b in itertools.pairwise(settled))
+    assert steps <= 300.0 * 0.01 / step_pct + 2  # one step per step's worth of drift
+
+
+def test_counter_step_lands_on_the_neighbouring_count() -> None:
+    drive = _Flank(target=23.0, slope=0.1, drift=0.0)
+    tracker = SpeedTracker(drive, c0_f=0.0, target_rpm=23.0)  # type: ignore[arg-type]
+    produced = 100e6 / 2105
+    for counts in (-2, -1, 1, 2):
+        assert round(100e6 / tracker.counter_step(produced, counts)) == 2105 - counts
+    # a drive with a 20 % faster clock still moves by one count
+    faster = 120e6 / 2526
+    assert round(120e6 / tracker.counter_step(faster, -1)) == 2527
 
 
 def test_motional_phase_removes_the_clamped_capacitance() -> None:

@@ -40,16 +40,14 @@ def test_speed_tracker_holds_its_set_point_for_ten_minutes(usm_drive) -> None:
     target = 23.0
     result = SpeedTracker(usm_drive, c0_f=C0, target_rpm=target, period_s=0.1).run(MINUTES_10)
     print(result.summary())
+    # Locked from the first sample inside the band; the error is the worst sample after
+    # it, every counter step and amplitude trim of the ten minutes included.
     errors = [100.0 * (s["speed_rpm"] - target) / target for s in result.samples]
     first = next(i for i, e in enumerate(errors) if abs(e) < 2.0)
-    worst = max(abs(e) for e in errors[first:])
-    print(f"first within 2 %: {result.samples[first]['elapsed_s']:.1f} s, worst: {worst:.2f} %")
-    # The PWM's 23 Hz counter steps move the speed by 1.5-3.5 % on this flank and the
-    # feed-forward's integer pulse widths add small jumps, so single samples leave the
-    # 2 % band briefly (the issue's +-2 % is not met; this is the bound that holds).
-    assert result.samples[first]["elapsed_s"] < 10.0
-    assert worst < 3.0
-    assert result.speed_error_pct_max < 2.0  # from the last excursion on
+    assert result.lock_time_s == result.samples[first]["elapsed_s"]
+    assert result.speed_error_pct_max == max(abs(e) for e in errors[first:])
+    assert result.lock_time_s < 10.0
+    assert result.speed_error_pct_max < 2.0
     assert not result.pulled_out
     assert usm_drive.measure_temperature() > 40.0
 
@@ -60,6 +58,7 @@ def test_phase_tracker_stays_locked_for_ten_minutes(usm_drive) -> None:
     result = PhaseTracker(usm_drive, c0_f=C0, period_s=0.1).run(MINUTES_10)
     print(result.summary())
     assert result.lock_time_s is not None and result.lock_time_s < 5.0
-    assert result.phase_error_deg_max < 5.0
+    assert result.phase_error_deg_max < 5.0  # the worst sample after the first in the band
+    assert not result.pulled_out
     # it followed the resonance down as the stator warmed
     assert result.freq_final_hz < params.load().plant.stator.resonance_hz - 100.0

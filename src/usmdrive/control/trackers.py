@@ -24,6 +24,9 @@ from dataclasses import asdict, dataclass, field
 from usmdrive.errors import UsageError
 from usmdrive.host import DriveClient
 
+#: the PWM clock the drive's period counter divides, Hz (PROTOCOL.md 6.4)
+PWM_CLOCK_HZ = 100e6
+
 
 def motional_phase_deg(voltage_vpp: float, current_a: float, phase_deg: float,
                        frequency_hz: float, c0_f: float) -> float:
@@ -51,7 +54,32 @@ def motional_phase_deg(voltage_vpp: float, current_a: float, phase_deg: float,
 
 @dataclass
 class TrackResult:
-    """Metrics of one tracking run (``usmdrive track --json`` prints these)."""
+    """Metrics of one tracking run (``usmdrive track --json`` prints these).
+
+    Attributes
+    ----------
+    method : str
+        ``"phase"`` or ``"speed"``.
+    duration_s : float
+        How long it tracked, s.
+    lock_time_s : float or None
+        Time of the first sample inside the lock band (speed within ``lock_pct`` of
+        the set point, or motional phase within ``lock_deg``), s; None if none was.
+    speed_error_pct_max : float or None
+        Speed tracker: the worst |speed error| of any sample from the lock on, % of the
+        set point (excursions after the lock count).
+    phase_error_deg_max : float or None
+        The worst |motional phase| of any sample from the lock on, °.
+    freq_final_hz, speed_final_rpm : float
+        The last sample's produced frequency, Hz, and speed, rpm.
+    pulled_out : bool
+        Speed tracker: the speed fell below half the set point after the lock, or ended
+        below it. Phase tracker: never locked, or the rotor lost half the speed it had
+        at the lock.
+    samples : list of dict
+        Every sample: ``t``, ``elapsed_s`` (s), ``freq_hz``, ``speed_rpm``,
+        ``voltage_vpp``, ``motional_phase_deg``.
+    """
 
     method: str
     duration_s: float
@@ -76,16 +104,44 @@ class _Tracker:
 
     def __init__(self, drive: DriveClient, *, c0_f: float, period_s: float = 0.02,
                  virtual: bool = True, f_min: float = 40000.0, f_max: float = 60000.0,
+                 clock_hz: float = PWM_CLOCK_HZ,
                  sleep: Callable[[float], None] = time.sleep) -> None:
         if not 0.0 < period_s <= 1.0:
             raise UsageError(f"tracker period must be in (0, 1] s, got {period_s}")
+        if not clock_hz > f_max:
+            raise UsageError(f"PWM clock must be above {f_max:g} Hz, got {clock_hz:g}")
         self.drive = drive
         self.c0_f = c0_f
         self.period_s = period_s
         self.virtual = virtual
         self.f_min, self.f_max = f_min, f_max
+        self.clock_hz = clock_hz
         self._sleep = sleep
         self.frequency = drive.frequency()
+
+    def counter_step(self, produced_hz: float, counts: int) -> float:
+        """The frequency ``counts`` steps of the PWM's period counter above a produced one.
+
+        The drive makes ``f_clk / N`` (PROTOCOL.md 6.4), so the neighbours of a produced
+        frequency are known: ``f_clk / (N - counts)``. A request for exactly that is
+        rounded by the drive to that count. It is computed as ``f N / (N - counts)``,
+        the produced frequency scaled, so a drive whose clock is within ±50 % of
+        ``clock_hz`` still moves by one step for ``counts = ±1``.
+
+        Parameters
+        ----------
+        produced_hz : float
+            A frequency the drive produces (``MEAS:FREQ?``), Hz.
+        counts : int
+            Steps of the counter; positive is up in frequency (a shorter period).
+
+        Returns
+        -------
+        float
+            The frequency to request, Hz.
+        """
+        n = round(self.clock_hz / produced_hz)
+        return produced_hz * n / (n - counts)
 
     def _wait(self) -> None:
         if self.virtual:
@@ -100,12 +156,14 @@ class _Tracker:
     def _measure(self) -> dict[str, float]:
         d = self.drive
         f = d.measure_frequency()
+        volts = d.measure_voltage()
         sample = {
             "t": d.time() if self.virtual else time.monotonic(),
             "freq_hz": f,
             "speed_rpm": d.measure_speed(),
+            "voltage_vpp": volts,
             "motional_phase_deg": motional_phase_deg(
-                d.measure_voltage(), d.measure_ac_current(), d.measure_phase(), f, self.c0_f),
+                volts, d.measure_ac_current(), d.measure_phase(), f, self.c0_f),
         }
         return sample
 
@@ -134,7 +192,8 @@ class PhaseTracker(_Tracker):
     """Locks the motional admittance's phase at 0° (the mode's resonance).
 
     Corrections are proportional to the phase, start from the produced frequency, are
-    at least ``min_step_hz`` (one counter step) and are not made inside ``hold_deg``.
+    at least one step of the PWM's period counter and are not made inside ``hold_deg``
+    (one step moves the phase by a few degrees: inside it a step would only toggle).
 
     Parameters
     ----------
@@ -144,37 +203,41 @@ class PhaseTracker(_Tracker):
         Largest correction per iteration, Hz.
     lock_deg : float
         |phase| within which the tracker counts as locked, °.
+    hold_deg : float
+        |phase| within which no correction is made, °.
     """
 
     method = "phase"
 
     def __init__(self, drive: DriveClient, *, gain_hz_per_deg: float = 3.0,
                  max_step_hz: float = 150.0, lock_deg: float = 5.0, hold_deg: float = 2.0,
-                 min_step_hz: float = 25.0, **kw) -> None:
+                 **kw) -> None:
         super().__init__(drive, **kw)
         self.gain = gain_hz_per_deg
         self.max_step = max_step_hz
         self.lock_deg = lock_deg
         self.hold_deg = hold_deg
-        self.min_step = min_step_hz
 
     def update(self, sample: dict[str, float]) -> float:
         # Positive motional phase: capacitive, below resonance: raise the frequency.
         phase = sample["motional_phase_deg"]
         if abs(phase) <= self.hold_deg:
-            # One step of the PWM's period counter (~23 Hz) moves the phase by a few
-            # degrees: inside this band a correction would only toggle it.
             return self.frequency
-        step = self.gain * phase
-        step = math.copysign(max(abs(step), self.min_step), step)
-        return sample["freq_hz"] + max(-self.max_step, min(self.max_step, step))
+        produced = sample["freq_hz"]
+        step = max(-self.max_step, min(self.max_step, self.gain * phase))
+        if step > 0.0:
+            return max(self.counter_step(produced, 1), produced + step)
+        return min(self.counter_step(produced, -1), produced + step)
 
     def _result(self, samples, duration_s) -> TrackResult:
         phases = [s["motional_phase_deg"] for s in samples]
-        lock = next((i for i in range(len(phases))
-                     if all(abs(p) < self.lock_deg for p in phases[i:])), None)
+        # Locked from the first sample inside the band; the error is the worst after it.
+        lock = next((i for i, p in enumerate(phases) if abs(p) < self.lock_deg), None)
         after = phases[lock:] if lock is not None else []
         last = samples[-1]
+        # pulled out: never locked, or the rotor lost half the speed it had at lock
+        dropped = lock is None or min(s["speed_rpm"] for s in samples[lock:]) < (
+            0.5 * samples[lock]["speed_rpm"])
         return TrackResult(
             method=self.method,
             duration_s=duration_s,
@@ -183,7 +246,7 @@ class PhaseTracker(_Tracker):
             phase_error_deg_max=max((abs(p) for p in after), default=None),
             freq_final_hz=last["freq_hz"],
             speed_final_rpm=last["speed_rpm"],
-            pulled_out=lock is None,
+            pulled_out=dropped,
             samples=samples,
         )
 
@@ -191,12 +254,17 @@ class PhaseTracker(_Tracker):
 class SpeedTracker(_Tracker):
     """Holds a speed set point by frequency, always from above resonance.
 
-    It starts ``start_above_hz`` above the present frequency, sweeps down while the
-    motor is slow, then corrects proportionally to the speed error, by at least
-    ``min_step_hz`` (one step of the PWM's period counter), and not at all while the
-    error is within ``hold_pct`` or half of what one counter step was seen to change
-    the speed (a step would then not bring the speed closer). It never goes below the
-    resonance: when the motional phase shows the drive is within ``edge_deg`` of it
+    It starts ``start_above_hz`` above the present frequency and sweeps down while the
+    motor is slow. Far from the set point it corrects in proportion to the speed error
+    (at least one counter step). Near it, it treats the frequency as what the PWM makes
+    of it: a count of its period counter, whose neighbours are ``f²/f_clk`` (about
+    23 Hz) away and move the speed by a few per cent on the flank. Of the present count
+    and its two neighbours it keeps the one whose speed is predicted nearest the set
+    point, from what one step was seen to do here (learned at every single step it
+    takes), and moves only when that gains more than ``margin_pct``. The speed is then
+    held within about half a step's effect; after a step its seen effect is what the
+    prediction uses, so a step that did what was expected is not undone. It never goes below
+    the resonance: when the motional phase shows the drive is within ``edge_deg`` of it
     (the pull-out edge of a loaded motor), it may only move up.
 
     Parameters
@@ -204,14 +272,28 @@ class SpeedTracker(_Tracker):
     target_rpm : float
         Speed set point, rpm.
     gain_hz_per_rpm : float
-        Frequency correction per rpm of speed error, Hz/rpm.
+        Frequency correction per rpm of speed error far from the set point, Hz/rpm.
+    start_above_hz : float
+        Where the sweep starts above the present frequency, Hz.
+    sweep_hz : float
+        Frequency step of the initial sweep, Hz.
+    edge_deg : float
+        Motional phase above which the drive counts as at the pull-out edge, °.
+    lock_pct : float
+        |speed error| within which the tracker counts as locked, % of the set point.
+    margin_pct : float
+        Least predicted improvement of |speed error| for a counter step, % of the set
+        point (keeps the tracker still where two counts are about equally good).
+    step_effect_pct : float
+        What one counter step is assumed to do to the speed before one was seen, % of
+        the set point.
     """
 
     method = "speed"
 
     def __init__(self, drive: DriveClient, *, target_rpm: float, start_above_hz: float = 1500.0,
                  gain_hz_per_rpm: float = 15.0, sweep_hz: float = 50.0, edge_deg: float = -8.0,
-                 lock_pct: float = 2.0, hold_pct: float = 1.2, min_step_hz: float = 25.0,
+                 lock_pct: float = 2.0, margin_pct: float = 0.1, step_effect_pct: float = 3.0,
                  **kw) -> None:
         super().__init__(drive, **kw)
         if target_rpm <= 0.0:
@@ -221,25 +303,33 @@ class SpeedTracker(_Tracker):
         self.sweep = sweep_hz
         self.edge_deg = edge_deg
         self.lock_pct = lock_pct
-        self.hold_pct = hold_pct
-        self.min_step = min_step_hz
+        self.margin_pct = margin_pct
         self._set(self.frequency + start_above_hz)
         self.sweeping = True
-        #: speed change of one counter step here, % of target (learned as it goes)
-        self.step_effect_pct = 2.5 * hold_pct
+        #: speed change per Hz of frequency here, % of target per Hz (learned as it goes;
+        #: positive: the speed rises as the frequency falls toward resonance)
+        self.slope_pct_per_hz = step_effect_pct / (self.frequency ** 2 / self.clock_hz)
         self._last: dict[str, float] | None = None
 
+    def _error_pct(self, sample: dict[str, float]) -> float:
+        return 100.0 * (sample["speed_rpm"] - self.target) / self.target
+
     def _learn(self, sample: dict[str, float]) -> None:
-        """Learn what one step of the period counter does to the speed here."""
+        """Learn what one step of the period counter did to the speed here."""
         last = self._last
         self._last = sample
         if last is None or self.sweeping:
             return
-        df = abs(sample["freq_hz"] - last["freq_hz"])
-        if 0.0 < df < 1.5 * self.min_step:  # exactly one counter step was taken
-            moved = 100.0 * abs(sample["speed_rpm"] - last["speed_rpm"]) / self.target
-            # quick to believe a bigger step, slow to forget it
-            self.step_effect_pct = max(moved, 0.97 * self.step_effect_pct)
+        f0, f1 = last["freq_hz"], sample["freq_hz"]
+        if f0 == f1 or abs(f1 - f0) > 1.5 * f0 * f0 / self.clock_hz:
+            return  # no step, or more than one: a coarse correction
+        moved = self._error_pct(sample) - self._error_pct(last)
+        slope = -moved / (f1 - f0)
+        if slope > 0.0:  # above resonance the speed rises as the frequency falls
+            # believed at once, but at most twice or half the last belief: a sample
+            # caught in a transient must not park the tracker a step off the set point
+            old = self.slope_pct_per_hz
+            self.slope_pct_per_hz = min(2.0 * old, max(0.5 * old, slope))
 
     def update(self, sample: dict[str, float]) -> float:
         self._learn(sample)
@@ -250,25 +340,31 @@ class SpeedTracker(_Tracker):
                 self.sweeping = False
             else:
                 return sample["freq_hz"] - self.sweep
-        # Corrections start from the frequency the PWM produces, so the smallest one
-        # moves the period counter by exactly one step.
+        # Corrections start from the frequency the PWM produces, a count of its counter.
         produced = sample["freq_hz"]
+        down, up = self.counter_step(produced, -1), self.counter_step(produced, 1)
         if at_edge:
             # never further down at the edge of pull-out: back off
-            return produced + max(-self.gain * error, 0.0) + self.min_step
-        hold = max(self.hold_pct, 0.55 * self.step_effect_pct)
-        if abs(error) <= 0.01 * hold * self.target:
-            # The PWM makes f_clk/N: about 23 Hz steps near 47.5 kHz. Inside half a
-            # step's effect on the speed, a step would not bring the speed closer.
-            return self.frequency
-        step = -self.gain * error
-        step = math.copysign(max(abs(step), self.min_step), step)
-        return produced + max(-4 * self.sweep, min(4 * self.sweep, step))
+            return max(up, produced + max(-self.gain * error, 0.0))
+        e = self._error_pct(sample)
+        down_effect = self.slope_pct_per_hz * (produced - down)  # % the speed rises
+        if abs(e) > 1.5 * down_effect:
+            # more than a step away: in proportion, at least one step
+            step = -self.gain * error
+            step = max(-4 * self.sweep, min(4 * self.sweep, step))
+            return min(down, produced + step) if step < 0 else max(up, produced + step)
+        # Near the set point: the count whose predicted speed is nearest it.
+        options = ((abs(e + down_effect), down),
+                   (abs(e - self.slope_pct_per_hz * (up - produced)), up))
+        best, frequency = min(options)
+        if best < abs(e) - self.margin_pct:
+            return frequency
+        return self.frequency
 
     def _result(self, samples, duration_s) -> TrackResult:
-        errors = [100.0 * (s["speed_rpm"] - self.target) / self.target for s in samples]
-        lock = next((i for i in range(len(errors))
-                     if all(abs(e) < self.lock_pct for e in errors[i:])), None)
+        errors = [self._error_pct(s) for s in samples]
+        # Locked from the first sample inside the band; the error is the worst after it.
+        lock = next((i for i, e in enumerate(errors) if abs(e) < self.lock_pct), None)
         after = errors[lock:] if lock is not None else []
         phases = [s["motional_phase_deg"] for s in samples[lock:]] if lock is not None else []
         last = samples[-1]
