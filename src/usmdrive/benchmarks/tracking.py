@@ -2,7 +2,8 @@
 
 A virtual-clock emulator in a subprocess, cold start at 0.2 N·m, the reference speed
 tracker holding 23 rpm through the pty while the motor warms by about 20 K; the wall
-time of the ten minutes, and the tracker's figures.
+time of the ten minutes, and the tracker's figures: the lock time (the first sample
+within 2 % of the set point) and the worst speed error of any sample after it.
 """
 
 from __future__ import annotations
