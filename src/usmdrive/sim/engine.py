@@ -1,8 +1,10 @@
 """The engine: firmware, power chain and plant stepped together in simulated time.
 
 Each control period (``firmware.control_period_s``) the firmware decides what the
-bridges produce, its feed-forward turns that into PWM registers, the power chain turns
-the registers into the four piezo voltages (given the plant's motional currents), and
+bridges produce, its feed-forward turns that into PWM registers (and, once the drive
+has settled, its amplitude control trims the pulse widths against the sensed voltages),
+the power chain turns the registers into the four piezo voltages (given the plant's
+motional currents), and
 the plant advances with those voltages, ramped linearly across the period. The bench
 instruments and the current sensors then read the new state. Simulated time is the
 only time the models know; the clock decides when it advances.
