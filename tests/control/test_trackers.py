@@ -59,7 +59,10 @@ class _Flank:
         return 0.1
 
     def measure_phase(self) -> float:
-        return -30.0  # with c0 = 0 this is the motional phase: far above the edge
+        # with c0 = 0 this is the motional phase: far above the edge, 0.09 deg/Hz
+        return self.phase0 - 0.09 * (self.produced() - 47700.0)
+
+    phase0 = -30.0  #: motional phase at 47.7 kHz, deg
 
 
 @pytest.mark.parametrize("step_pct", [1.5, 2.5, 3.5])
@@ -75,6 +78,20 @@ def test_speed_tracker_keeps_the_count_nearest_the_set_point(step_pct: float) ->
     assert worst < 0.5 * step_pct + tracker.margin_pct + 0.05
     steps = sum(a["freq_hz"] != b["freq_hz"] for a, b in itertools.pairwise(settled))
     assert steps <= 300.0 * 0.01 / step_pct + 2  # one step per step's worth of drift
+
+
+def test_speed_tracker_holds_an_unreachable_set_point_at_the_pull_out_edge() -> None:
+    # The set point is 10 % above the speed at 47.7 kHz, and one count below that the
+    # motional phase is past the edge (-8 deg): the tracker parks on the last count before
+    # the edge (it stepped across and was sent back at every other sample before).
+    drive = _Flank(target=23.0 / 1.1, slope=2.5 / 22.6, drift=0.0)
+    drive.phase0 = -9.0
+    tracker = SpeedTracker(drive, c0_f=0.0, target_rpm=23.0, period_s=0.1)  # type: ignore[arg-type]
+    result = tracker.run(60.0)
+    late = [s for s in result.samples if s["elapsed_s"] > 20.0]
+    assert len({s["freq_hz"] for s in late}) == 1
+    assert all(s["motional_phase_deg"] <= tracker.edge_deg for s in late)
+    assert late[-1]["freq_hz"] == pytest.approx(100e6 / round(100e6 / 47700.0))
 
 
 def test_counter_step_lands_on_the_neighbouring_count() -> None:

@@ -265,7 +265,9 @@ class SpeedTracker(_Tracker):
     held within about half a step's effect; after a step its seen effect is what the
     prediction uses, so a step that did what was expected is not undone. It never goes below
     the resonance: when the motional phase shows the drive is within ``edge_deg`` of it
-    (the pull-out edge of a loaded motor), it may only move up.
+    (the pull-out edge of a loaded motor), it may only move up, and near the set point
+    it does not step down onto a count whose phase it predicts past the edge (a set
+    point the motor cannot reach there is then held at the edge, below it).
 
     Parameters
     ----------
@@ -309,6 +311,9 @@ class SpeedTracker(_Tracker):
         #: speed change per Hz of frequency here, % of target per Hz (learned as it goes;
         #: positive: the speed rises as the frequency falls toward resonance)
         self.slope_pct_per_hz = step_effect_pct / (self.frequency ** 2 / self.clock_hz)
+        #: motional phase change per Hz, °/Hz (negative: the phase rises toward 0 as the
+        #: frequency falls); None until a single step was seen
+        self.phase_per_hz: float | None = None
         self._last: dict[str, float] | None = None
 
     def _error_pct(self, sample: dict[str, float]) -> float:
@@ -323,6 +328,9 @@ class SpeedTracker(_Tracker):
         f0, f1 = last["freq_hz"], sample["freq_hz"]
         if f0 == f1 or abs(f1 - f0) > 1.5 * f0 * f0 / self.clock_hz:
             return  # no step, or more than one: a coarse correction
+        turned = (sample["motional_phase_deg"] - last["motional_phase_deg"]) / (f1 - f0)
+        if turned < 0.0:
+            self.phase_per_hz = turned
         moved = self._error_pct(sample) - self._error_pct(last)
         slope = -moved / (f1 - f0)
         if slope > 0.0:  # above resonance the speed rises as the frequency falls
@@ -348,14 +356,22 @@ class SpeedTracker(_Tracker):
             return max(up, produced + max(-self.gain * error, 0.0))
         e = self._error_pct(sample)
         down_effect = self.slope_pct_per_hz * (produced - down)  # % the speed rises
+        # The count below is no option where its phase is predicted past the pull-out
+        # edge: the edge's back-off would only send the drive up again (a set point
+        # above what the motor gives at the edge toggled two counts at every sample).
+        may_go_down = (self.phase_per_hz is None or sample["motional_phase_deg"]
+                       + self.phase_per_hz * (down - produced) <= self.edge_deg)
         if abs(e) > 1.5 * down_effect:
             # more than a step away: in proportion, at least one step
             step = -self.gain * error
             step = max(-4 * self.sweep, min(4 * self.sweep, step))
-            return min(down, produced + step) if step < 0 else max(up, produced + step)
+            if step > 0:
+                return max(up, produced + step)
+            return min(down, produced + step) if may_go_down else self.frequency
         # Near the set point: the count whose predicted speed is nearest it.
-        options = ((abs(e + down_effect), down),
-                   (abs(e - self.slope_pct_per_hz * (up - produced)), up))
+        options = [(abs(e - self.slope_pct_per_hz * (up - produced)), up)]
+        if may_go_down:
+            options.append((abs(e + down_effect), down))
         best, frequency = min(options)
         if best < abs(e) - self.margin_pct:
             return frequency

@@ -99,9 +99,6 @@ LOOP_PHASE_RAD = math.radians(LOOP_PHASE_DEG)
 LOOP_PHASE_SIN = math.sin(LOOP_PHASE_RAD)
 #: range of believable effects of one count, in counts of the ideal bridge's law
 LOOP_GAIN_RANGE = (0.25, 4.0)
-#: sensed amplitude, relative to the target, below which the loop does not act (a
-#: group with nothing sensed yet, or a fault the supervision handles)
-LOOP_SENSE_FLOOR = 0.5
 
 
 def _moved(new: np.ndarray, old: np.ndarray) -> float:
@@ -219,6 +216,8 @@ class Engine:
         self._ff_targets = np.zeros(4, complex)
         #: simulated time at which the registers last changed, s
         self._registers_since = 0.0
+        #: the feed-forward was redone on the settled drive and kept the registers
+        self._redo_spent = False
         #: the last full feed-forward was for a new request (not a change of the load)
         self._new_request = False
         #: _drive_key() as the last tick ran
@@ -363,6 +362,7 @@ class Engine:
         # toggle it between neighbours.
         ramping = request.amplitude_vpp != self._last_amplitude
         self._last_amplitude = request.amplitude_vpp
+        steady = False  # the feed-forward below is redone on the settled drive
         if key == self._ff_key and self._registers is not None:
             scaled = self._scaled is not None and self._registers is self._scaled[0]
             close = (abs(request.amplitude_vpp - self._ff_amplitude)
@@ -371,6 +371,7 @@ class Engine:
                 held = self._steady(request, period_counts, motional_estimate)
                 if held is not None:
                     return held
+                steady = True
             elif (close and not (scaled and not ramping)
                     and _moved(motional_estimate, self._ff_motional) <= MOTIONAL_TOL):
                 return self._registers
@@ -405,6 +406,14 @@ class Engine:
         expected = np.where(known, admittance * targets, motional_estimate)
         ff = self.chain.feed_forward(request.mode, request.direction, targets,
                                      expected, request.phase_deg, period_counts, bus_v)
+        if steady:
+            # redone for the load as it now is: the baseline a further move is judged by
+            self._settled_motional = motional_estimate.copy()
+            if ff.registers == self._registers:
+                # It chose what runs already (a group it cannot bring to its target, an
+                # open one): keep the registers, and do not redo it on this state again.
+                ff = dataclasses.replace(ff, registers=self._registers)
+                self._redo_spent = True
         self._new_request = key != self._ff_key
         self._ff_key = key
         self._ff_amplitude = request.amplitude_vpp
@@ -503,15 +512,17 @@ class Engine:
             w, w_ff = widths[k], self._ff_widths[k]
             v = complex(volts[k])
             probe, self._loop_probe[k] = self._loop_probe[k], None
-            if target == 0 or abs(v) < LOOP_SENSE_FLOOR * abs(target):
+            if target == 0:
                 continue
             ratio = v / target
             if abs(cmath.phase(ratio)) > LOOP_PHASE_RAD or abs(abs(ratio) - 1.0) > LOOP_REDO:
                 # The phase drifted (the feed-forward sets the pulse centres), or the
-                # feed-forward missed by more than a trim: after a frequency step it
-                # expects the load the motor had at the old frequency. On the settled
-                # drive it is redone with the load as it now is.
-                return None
+                # feed-forward missed by more than a trim (at power-on it expected no
+                # motional current; after a frequency step, less than the motor draws).
+                # On the settled drive it is redone with the load as it now is, once.
+                if not self._redo_spent:
+                    return None
+                continue
             if min(w, w_ff) < narrow or w >= n // 2:
                 inside.append((k, target, 1.0 - LOOP_REDO, 1.0 + LOOP_REDO))
                 continue
@@ -652,6 +663,7 @@ class Engine:
         if registers is not ff_before:
             self._registers_since = self.time_s
             self._settled_motional = None
+            self._redo_spent = False
         # The plant's outputs at the end of the last period are its state now.
         if self._outputs is None:
             self._outputs = self.motor.outputs(self._drive)
