@@ -4,10 +4,9 @@ Each control period (``firmware.control_period_s``) the firmware decides what th
 bridges produce, its feed-forward turns that into PWM registers (and, once the drive
 has settled, its amplitude control trims the pulse widths against the sensed voltages),
 the power chain turns the registers into the four piezo voltages (given the plant's
-motional currents), and
-the plant advances with those voltages, ramped linearly across the period. The bench
-instruments and the current sensors then read the new state. Simulated time is the
-only time the models know; the clock decides when it advances.
+motional currents), and the plant advances with those voltages, ramped linearly across
+the period. The bench instruments and the current sensors then read the new state.
+Simulated time is the only time the models know; the clock decides when it advances.
 
 Injected faults (``engine.faults``, see :mod:`usmdrive.faults`) are asked for at a few
 fixed points of a tick: the bus voltage, the brake's holding torque, which piezo
@@ -214,6 +213,7 @@ class Engine:
         self._anchor: tuple[FeedForward, float] | None = None
         #: target phasors of the last full feed-forward, V, and the widths (counts) it chose
         self._ff_targets = np.zeros(4, complex)
+        self._ff_widths: tuple[int, ...] = (0, 0, 0, 0)
         #: simulated time at which the registers last changed, s
         self._registers_since = 0.0
         #: the feed-forward was redone on the settled drive and kept the registers
@@ -227,14 +227,13 @@ class Engine:
         self._settled_motional: np.ndarray | None = None
         #: what one count of width did to each group's voltage, in counts of the ideal
         #: bridge's law (learned by the amplitude loop), and the loop's last correction
-        #: per channel (|V| before, V; counts moved) to learn it from
+        #: per channel (|V| before it, V; counts it moved) to learn it from
         self._loop_effect = np.ones(4)
         self._loop_probe: list[tuple[float, int] | None] = [None] * 4
         #: registers the loop last found in band, and per group (channel, target V,
         #: lowest and highest |V / target| that needs nothing)
         self._loop_bands: tuple[PwmRegisters, list[tuple[int, complex, float, float]]] | None
         self._loop_bands = None
-        self._ff_widths: tuple[int, ...] = (0, 0, 0, 0)
         self._scaled: tuple[PwmRegisters, np.ndarray] | None = None
         self._anchor_open = np.zeros(4, complex)
         self._anchor_supply = (0.0, 0.0)
@@ -539,11 +538,14 @@ class Engine:
             s_ff = math.sin(math.pi * w_ff / n)
             lo = math.ceil(n / math.pi * math.asin(s_ff * (1.0 - LOOP_AUTHORITY)))
             hi = math.floor(n / math.pi * math.asin(min(1.0, s_ff * (1.0 + LOOP_AUTHORITY))))
-            w_new = min(hi, max(lo, narrow, w + round(missing / per_count)))
+            wanted = max(math.ceil(narrow), w + round(missing / per_count))
+            w_new = min(hi, max(lo, wanted))
             if abs(missing) > band and w_new != w:
                 self._loop_probe[k] = (abs(v), w_new - w)
                 widths[k] = int(w_new)
                 changed = True
+            elif abs(missing) > band and wanted != w and not self._redo_spent:
+                return None  # at the end of its authority: a fresh feed-forward
             else:
                 inside.append((k, target, 1.0 - band, 1.0 + band))
         if not changed:
