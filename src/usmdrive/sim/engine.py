@@ -220,7 +220,8 @@ class Engine:
         self._redo_spent = False
         #: the last full feed-forward was for a new request (not a change of the load)
         self._new_request = False
-        #: _drive_key() as the last tick ran
+        #: the firmware's settings and _drive_key() as the last tick ran
+        self._last_settings: object = None
         self._last_drive_key: tuple = ()
         #: the firmware's motional-current estimate once the drive had settled on the
         #: present registers, A (None until it has)
@@ -275,7 +276,8 @@ class Engine:
         single periods.
         """
         limit = self._periods_to_breakpoint()
-        if self._drive_key() != self._last_drive_key:
+        if (self.firmware.settings is not self._last_settings
+                and self._drive_key() != self._last_drive_key):
             # A command changed what the bridges make (FREQ, VOLT, PHAS, SYST:POW): the
             # chain's response is taken once per tick, so a long first tick would run
             # it on the motor's load at the old setting (after a 23 Hz step, 3 % off
@@ -710,7 +712,9 @@ class Engine:
         self._registers_held = self._registers is ff_before
         self._ramp_started = self.firmware.only_ramping()
         self._speed_rate = abs(w_after - w_before) / (abs(w_after) + 1.0) / periods
-        self._last_drive_key = self._drive_key()
+        if self.firmware.settings is not self._last_settings:  # a command wrote them
+            self._last_settings = self.firmware.settings
+            self._last_drive_key = self._drive_key()
         for observer in self.observers:
             observer(self)
 
