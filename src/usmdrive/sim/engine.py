@@ -64,6 +64,8 @@ RAMP_WINDOW = (0.5, 2.0)
 REFERENCE_TEMP_C = 25.0
 #: temperature change that re-derives the vibrators' resonance and damping, K
 TEMP_STEP_K = 0.02
+#: simulated time over which the losses are summed before the thermal network steps, s
+THERMAL_STEP_S = 0.05
 #: control periods one tick may span while a soft start or stop is all that moves
 RAMP_PERIODS = 10
 #: control periods one tick may span in a quiet stretch of virtual time
@@ -155,6 +157,8 @@ class Engine:
                                       if self.scenario.initial_temp_c is not None
                                       else params.bench.ambient_temp_c)
         self._temps_applied = self.thermal.temps.copy()
+        #: losses summed since the thermal network last stepped, J, over that time, s
+        self._heat_j, self._heat_s = (0.0, 0.0), 0.0
         self.chain = EnvelopeChain.from_params(params)
         self.bench = Bench(params.bench)
         self.i2c = I2cBus()
@@ -719,9 +723,20 @@ class Engine:
             observer(self)
 
     def _heat(self, dt: float, drive: Drive, out: Outputs) -> None:
-        """Losses heat the vibrators; their resonance and damping follow the temperature."""
-        heat = heat_sources(self.motor, drive, out, self.params.thermal)
-        self.thermal.step(dt, heat, self.bench.ambient_c)
+        """Losses heat the vibrators; their resonance and damping follow the temperature.
+
+        The losses are summed tick by tick and the thermal network (time constants of
+        minutes) is stepped with their mean every THERMAL_STEP_S: the energy is the
+        same, and stepping it every control period cost 4 % of the engine's time.
+        """
+        stator_w, rotor_w = heat_sources(self.motor, drive, out, self.params.thermal)
+        self._heat_j = (self._heat_j[0] + stator_w * dt, self._heat_j[1] + rotor_w * dt)
+        self._heat_s += dt
+        if self._heat_s < THERMAL_STEP_S - 1e-12:
+            return
+        h = self._heat_s
+        self.thermal.step(h, (self._heat_j[0] / h, self._heat_j[1] / h), self.bench.ambient_c)
+        self._heat_j, self._heat_s = (0.0, 0.0), 0.0
         if np.max(np.abs(self.thermal.temps - self._temps_applied)) >= TEMP_STEP_K:
             self.retune()
 
