@@ -230,6 +230,12 @@ class Firmware:
             if watch.update(elapsed, low):
                 self.raise_device_error(DeviceError.GROUP_OPEN)
 
+    def groups_reading_open(self) -> tuple[bool, bool, bool, bool]:
+        """Per group A, B, A′, B′: its current detection reads it open at the latest
+        observation (a driven group drawing far less than its voltage implies), whether
+        or not the debounce has reported it yet."""
+        return tuple(w.seen for w in self._open)  # type: ignore[return-value]
+
     def quiescent(self) -> bool:
         """Nothing time-dependent is under way: ramp at its end, no mode change pending.
 

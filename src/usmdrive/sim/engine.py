@@ -241,6 +241,10 @@ class Engine:
         self._loop_bands = None
         self._scaled: tuple[PwmRegisters, np.ndarray] | None = None
         self._anchor_open = np.zeros(4, complex)
+        #: per group: its current detection reads it open; the motional admittance last
+        #: seen with every group connected, S
+        self._open_groups = np.zeros(4, bool)
+        self._connected_admittance = np.zeros(4, complex)
         self._anchor_supply = (0.0, 0.0)
         self._solved_registers: PwmRegisters | None = None
         self._solved_bus = -1.0
@@ -517,8 +521,8 @@ class Engine:
             w, w_ff = widths[k], self._ff_widths[k]
             v = complex(volts[k])
             probe, self._loop_probe[k] = self._loop_probe[k], None
-            if target == 0:
-                continue
+            if target == 0 or self._open_groups[k]:
+                continue  # nothing to hold, or an open lead's voltage to chase
             ratio = v / target
             if abs(cmath.phase(ratio)) > LOOP_PHASE_RAD or abs(abs(ratio) - 1.0) > LOOP_REDO:
                 # The phase drifted (the feed-forward sets the pulse centres), or the
@@ -667,6 +671,19 @@ class Engine:
         cr = self._chain_readings
         estimate = np.array([i - 1j * omega * c0 * v for i, v, c0 in
                              zip(cr.group_currents, cr.piezo_voltages, self._c0, strict=True)])
+        # A group that reads open tells nothing of the load it will have when its lead
+        # is back: the feed-forward keeps expecting the motional admittance last seen
+        # connected (the estimate taken as read, -jωC0·V, widened the pulses to push the
+        # unloaded network to the target, and the reconnected group saw 520 V and
+        # tripped). Admittance, not current: the sensed voltage of an open lead differs.
+        self._open_groups = np.array(self.firmware.groups_reading_open())
+        volts = np.array(cr.piezo_voltages, complex)
+        sensed = np.abs(volts) > 1.0
+        if self._open_groups.any():
+            estimate = np.where(self._open_groups & sensed,
+                                self._connected_admittance * volts, estimate)
+        else:
+            np.divide(estimate, volts, out=self._connected_admittance, where=sensed)
         registers = self._registers_for(request, n, bus_v, estimate)
         if registers is not ff_before:
             self._registers_since = self.time_s
