@@ -244,6 +244,10 @@ def main(argv: list[str] | None = None) -> int:
         import size_network
 
         size_network.write(path)
+        # So is the stator's conductance to the bench, for the warm-up it must show.
+        import size_thermal
+
+        size_thermal.write(path)
     return 0
 
 

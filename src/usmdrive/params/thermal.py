@@ -39,8 +39,9 @@ class ThermalParams:
                                           "rotor heat capacity", low=0.0, low_open=True,
                                           high=1e5)
     stator_to_ambient_w_per_k: float = param(
-        "W/K", "assumed: a thermal time constant of minutes (motor.md) and about 20 K of rise"
-        " in 10 min at 0.2 N*m",
+        "W/K", "derived: tools/size_thermal.py, a 20 K rise in 10 min of a cold start at"
+        " 0.2 N*m (stator alone, 47.5 kHz, 300 Vpp; a thermal time constant of minutes,"
+        " motor.md)",
         "stator conductance to the bench", low=0.0, low_open=True, high=1e3)
     rotor_to_ambient_w_per_k: float = param(
         "W/K", "assumed: through the bearing and shaft, smaller than the stator's",
