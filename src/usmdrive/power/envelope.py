@@ -43,6 +43,7 @@ from usmdrive.power.pwm import (
     produced_frequency,
 )
 from usmdrive.power.residual import WaveformResidual
+from usmdrive.power.steady_diodes import SteadyDiodes, shares_of
 
 #: fixed-point passes resolving the dead-time diodes against the bridge current
 DIODE_PASSES = 6
@@ -166,6 +167,7 @@ class EnvelopeChain:
         modal = [ModalNetwork.build(net, self.loop_resistance, tick_s) for net in self.networks]
         self._residuals = tuple(WaveformResidual(m) for m in modal)
         self._walks = tuple(DiodeWalk(m) for m in modal)
+        self._steady = tuple(SteadyDiodes(m) for m in modal)
         #: waveform each channel's amplitudes were last stepped with (None: bridge at rest)
         self._waves: list[tuple[BridgeLayout, np.ndarray, float] | None] = [None] * N_CHANNELS
 
@@ -194,8 +196,14 @@ class EnvelopeChain:
         return self._solve(registers, bus_voltage, motional)[0]
 
     def _solve(self, registers: PwmRegisters, bus_voltage: float,
-               motional: Sequence[complex]) -> tuple[EnvelopeState, list[BridgeSpectrum]]:
-        """:meth:`solve`, and the bridge spectra it settled on."""
+               motional: Sequence[complex],
+               per_volt: Sequence[complex] | None = None) -> tuple[EnvelopeState,
+                                                                    list[BridgeSpectrum]]:
+        """:meth:`solve`, and the bridge spectra it settled on.
+
+        ``per_volt`` (A/V per channel) adds a motional current in proportion to the
+        bridge's fundamental: a linear motional branch (see :meth:`solve_load`).
+        """
         w = self.omega(registers.period_counts)
         v_p = np.zeros(N_CHANNELS, complex)
         i_b = np.zeros(N_CHANNELS, complex)
@@ -204,10 +212,20 @@ class EnvelopeChain:
         specs = []
         for k, net in enumerate(self.networks):
             h, z_out = net.thevenin(w, self.loop_resistance)
-            i_mot = motional[k]
-            spec, _ = self._resolve_diodes(k, registers, bus_voltage, w,
-                                           lambda v_br, h=h, z=z_out, i=i_mot: h * v_br - z * i)
-            v_p[k] = h * spec.fundamental - z_out * motional[k]
+            i_mot = complex(motional[k])
+            gain = 0j if per_volt is None else complex(per_volt[k])
+            # the harmonic rule is exact for wide pulses and a close start elsewhere; the
+            # periodic current then settles each dead tick (for wide pulses it only checks)
+            guess, _ = self._resolve_diodes(
+                k, registers, bus_voltage, w,
+                lambda v_br, h=h, z=z_out, i=i_mot, y=gain: h * v_br - z * (i + y * v_br),
+                narrow=False)
+            layout = guess.layout
+            assert layout is not None and guess.levels is not None
+            spec = layout.spectrum_of(*self._steady[k].decide(
+                layout, i_mot, w, shares_of(layout, guess.levels), gain))
+            i_mot += gain * spec.fundamental
+            v_p[k] = h * spec.fundamental - z_out * i_mot
             i_b[k] = net.bridge_current(w, self.loop_resistance, spec.fundamental, v_p[k])
             v_b[k] = spec.fundamental
             i_bus[k] = 0.5 * (i_b[k] * spec.bus_switching.conjugate()).real
@@ -215,19 +233,21 @@ class EnvelopeChain:
         return EnvelopeState(v_p, i_b, v_b, i_bus), specs
 
     def _resolve_diodes(self, k: int, registers: PwmRegisters, bus_voltage: float, w: float,
-                        piezo_of) -> tuple[BridgeSpectrum, complex]:
+                        piezo_of, narrow: bool = True) -> tuple[BridgeSpectrum, complex]:
         """Bridge k's spectrum with its dead-time diodes decided self-consistently.
 
         ``piezo_of(v_bridge) -> v_piezo`` is the channel's load seen through the network;
         the diodes follow the bridge current, which follows the piezo voltage, so a few
         fixed-point passes settle them. Returns the spectrum and the last piezo voltage.
+        ``narrow=False`` keeps the harmonic rule for narrow pulses too (a first guess).
         """
         net = self.networks[k]
         current = 0j
         ripple = np.zeros(len(ORDERS) - 1, complex)
         v_piezo: complex | None = None  # unknown before the first pass
         for _ in range(DIODE_PASSES):
-            spec = self._spectrum(k, registers, bus_voltage, current, ripple, v_piezo)
+            spec = self._spectrum(k, registers, bus_voltage, current, ripple,
+                                  v_piezo if narrow else None)
             v_piezo = piezo_of(spec.fundamental)
             previous = current
             current = net.bridge_current(w, self.loop_resistance, spec.fundamental, v_piezo)
@@ -400,7 +420,7 @@ class EnvelopeChain:
         """Steady state with a linear impedance as each channel's motional branch.
 
         Solves ``V = H V_bridge / (1 + Z_out / Z_mot)`` in closed form; only the dead-time
-        diodes are iterated.
+        diodes are iterated (the motional current ``V / Z_mot`` follows them, linearly).
 
         Parameters
         ----------
@@ -408,15 +428,11 @@ class EnvelopeChain:
             Impedance of each channel's motional branch, ohm.
         """
         w = self.omega(registers.period_counts)
-        motional = np.zeros(N_CHANNELS, complex)
+        per_volt = []
         for k, net in enumerate(self.networks):
             h, z_out = net.thevenin(w, self.loop_resistance)
-            z_mot = motional_impedance[k]
-            _, v_piezo = self._resolve_diodes(
-                k, registers, bus_voltage, w,
-                lambda v_br, h=h, z=z_out, zm=z_mot: h * v_br / (1.0 + z / zm))
-            motional[k] = v_piezo / z_mot
-        return self.solve(registers, bus_voltage, motional)
+            per_volt.append(h / (complex(motional_impedance[k]) + z_out))
+        return self._solve(registers, bus_voltage, np.zeros(N_CHANNELS, complex), per_volt)[0]
 
     def solve_linear(self, registers: PwmRegisters, bus_voltage: float) -> EnvelopeState:
         """Steady state with each load's linear BVD branch supplying the motional current."""
