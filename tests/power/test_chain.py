@@ -123,16 +123,18 @@ def test_fidelities_agree_through_a_soft_start(published, mode, ramp_s) -> None:
     # switch-exact chain's fundamental over the period against the envelope's over the
     # same period (bench.fidelity_soft_start). What remains is the switch-exact chain's
     # own tick-by-tick diode chatter where a small current meets zero: a tick's
-    # difference rings the network by about 0.15 V for milliseconds.
+    # difference rings the network by about 0.15 V for milliseconds. Measured with the
+    # refitted plant (its network has half the series inductance: twice the ripple and
+    # the step per tick); step() decides its diodes by the walk, solve() is not used.
     out = bench.fidelity_soft_start(published, mode, ramp_s,
                                     phase_deg=30.0 if mode is Mode.DUAL else 0.0,
                                     phase_floor=0.05, relative_floor=0.15)
     print(out)
-    assert out["worst_pct_of_full_scale"] <= 0.15  # measured 0.11 (4 ms), 0.14 (40 ms)
-    assert out["worst_phase_deg"] <= 0.7  # above 5 % of full scale; measured <= 0.60
-    assert out["worst_relative_pct"] <= 0.75  # above 15 % of full scale; measured <= 0.64
-    assert out["end_pct_of_full_scale"] <= 0.05  # measured 0.02
-    assert out["bus_end_pct"] <= 0.5  # measured 0.24
+    assert out["worst_pct_of_full_scale"] <= 0.25  # measured 0.19 (40 ms), 0.20 (4 ms)
+    assert out["worst_phase_deg"] <= 0.5  # above 5 % of full scale; measured <= 0.38
+    assert out["worst_relative_pct"] <= 1.0  # above 15 % of full scale; measured <= 0.80
+    assert out["end_pct_of_full_scale"] <= 0.05  # measured 0.03
+    assert out["bus_end_pct"] <= 0.5  # measured 0.22
     assert out["end_amplitude_v"] == pytest.approx(150.0, rel=0.03)
 
 
@@ -208,9 +210,15 @@ def test_single_period_calls_match_block_stepping(published) -> None:
 
 
 def test_fidelities_agree_at_small_pulse_widths(published) -> None:
-    # Below about 1/15 of the period the pulses' current ripple decides the dead-time
-    # diodes; the envelope integrates the loop current through the period there.
-    out = bench.fidelity_amplitude_sweep(published, fractions=(0.05, 0.1, 0.15, 0.2))
+    # At small widths the bridge current crosses zero inside or next to a dead time, and
+    # the switch-exact chain's diodes there alternate from period to period (0.2-0.375,
+    # 0.05) or chatter (0.05); solve() decides each dead tick from the exact periodic
+    # current as the cycle's mean share. Both sides are means over 50 periods. Measured:
+    # at most 0.038 % of full scale over 0.05-0.4 (at 0.35); the harmonic and integrated
+    # rules it replaced were 0.4-1.0 % off at 0.175-0.375 after the plant refit (0.98 %
+    # at 0.275) and 0.34 % at 0.05.
+    out = bench.fidelity_amplitude_sweep(published, fractions=(0.05, 0.175, 0.2, 0.275, 0.35))
     for row in out["rows"]:
         print(row)
-    assert out["worst_pct_of_full_scale"] <= 0.5
+    assert out["worst_pct_of_full_scale"] <= 0.1
+    assert max(row["cycle_pct_of_150v"] for row in out["rows"]) > 0.01  # a cycle is there

@@ -112,18 +112,26 @@ def fidelity_phase_err_deg(params: Params | None = None) -> dict[str, Any]:
 
 def fidelity_amplitude_sweep(params: Params | None = None, frequency_hz: float = 47500.0,
                              fractions: tuple[float, ...] = tuple(np.linspace(0.05, 1.0, 20)),
-                             settle_s: float = 0.06) -> dict[str, Any]:
+                             settle_s: float = 0.06,
+                             average_periods: int = 50) -> dict[str, Any]:
     """Steady-state fidelity disagreement across drive amplitudes (DUAL, phi = 30 deg).
 
-    At small pulse widths the bridge current can cross zero inside a dead time; the
-    switch-exact chain then resolves the diodes tick by tick while the envelope decides
-    them from its fundamental-plus-harmonics current, and the two part.
+    At small pulse widths the bridge current can cross zero inside or next to a dead
+    time; the switch-exact chain then resolves the diodes tick by tick, and where the
+    crossing falls close to a tick's start it has no single periodic pattern: the
+    diodes of that tick alternate from period to period (a cycle of a few periods, about
+    0.1 V from period to period on the piezo). The envelope's :meth:`EnvelopeChain.solve`
+    gives the mean over that cycle, so both sides are the mean over the last
+    ``average_periods`` periods (the switch-exact chain's piezo voltage and, as the
+    plant would supply it, its motional current).
 
     Returns
     -------
     dict
         ``rows``: per fraction of the 300 Vpp target, the worst amplitude error in % of
-        that channel's amplitude and in % of 150 V; ``worst_pct_of_full_scale``.
+        that channel's amplitude and in % of 150 V, and ``cycle_pct_of_150v``, the
+        switch-exact chain's largest period-to-period excursion from its mean;
+        ``worst_pct_of_full_scale``.
     """
     params = load() if params is None else params
     bus_v = params.power.bridge.bus_voltage_v
@@ -138,13 +146,16 @@ def fidelity_amplitude_sweep(params: Params | None = None, frequency_hz: float =
         regs = channel_settings(Mode.DUAL, Direction.FWD, widths, 30.0, n,
                                 dead_counts=ff.registers.dead_counts, trim_counts=ff.trim_counts)
         chain = SwitchChain(params, registers=regs)
-        rec = chain.advance(round(settle_s / period_s))
-        v_sw = rec.v_piezo[-1]
-        state = envelope.solve(regs, bus_v, rec.i_motional[-1])
+        rec = chain.advance(max(round(settle_s / period_s), average_periods))
+        last = slice(-average_periods, None)
+        v_sw = rec.v_piezo[last].mean(axis=0)
+        state = envelope.solve(regs, bus_v, rec.i_motional[last].mean(axis=0))
         err = np.abs(state.v_piezo - v_sw)
+        cycle = np.abs(rec.v_piezo[last] - v_sw).max()
         rows.append({"fraction": float(frac), "amplitude_v": np.abs(v_sw).round(2).tolist(),
                      "err_pct": float((err / np.abs(v_sw)).max() * 100),
-                     "err_pct_of_150v": float(err.max() / 1.5)})
+                     "err_pct_of_150v": float(err.max() / 1.5),
+                     "cycle_pct_of_150v": float(cycle / 1.5)})
     return {"rows": rows, "worst_pct_of_full_scale": max(r["err_pct_of_150v"] for r in rows)}
 
 
