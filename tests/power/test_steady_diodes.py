@@ -8,7 +8,7 @@ from scipy.linalg import expm
 
 from usmdrive.modes import Direction, Mode
 from usmdrive.power.bridge import BridgeLayout, sinusoid
-from usmdrive.power.envelope import ORDERS, EnvelopeChain
+from usmdrive.power.envelope import ORDERS, TAIL_SUM, EnvelopeChain
 from usmdrive.power.modal import ModalNetwork
 from usmdrive.power.pwm import channel_settings, period_counts_for
 from usmdrive.power.steady_diodes import SteadyDiodes, shares_of
@@ -107,21 +107,29 @@ def test_shares_are_a_fixed_point_of_the_rule(published, fraction, free) -> None
                                + f * (layout.bus_neg[dead] - layout.bus_pos[dead]))
 
 
-def test_wide_pulses_keep_the_harmonic_rule(published) -> None:
-    # Away from the zero crossings the harmonic rule's diodes are already the fixed point:
-    # solve() only checks them there.
-    env, n, layout, modal = _setup(published, 588)
+@pytest.mark.parametrize("width", [300, 588])
+def test_wide_pulses_keep_the_harmonic_rule(published, width) -> None:
+    # Away from the zero crossings the harmonic rule's diodes are the fixed point, and
+    # solve() keeps them without the periodic current when they clear its error bound.
+    env, n, layout, modal = _setup(published, width)
     omega = env.omega(n)
     steady = SteadyDiodes(modal)
     h, z_out = env.networks[0].thevenin(omega, env.loop_resistance)
     motional = 0.05 - 0.06j
-    spec, _ = env._resolve_diodes(0, channel_settings(Mode.DUAL, Direction.FWD, 588, 30.0, n,
-                                                      dead_counts=10),
-                                  12.0, omega, lambda v: h * v - z_out * motional,
-                                  narrow=False)
+    regs = channel_settings(Mode.DUAL, Direction.FWD, width, 30.0, n, dead_counts=10)
+    spec, current = env._harmonic_diodes(0, regs, 12.0, omega,
+                                         lambda v: h * v - z_out * motional)
     guess = shares_of(layout, spec.levels)
     assert set(np.unique(guess)) <= {0.0, 1.0}
     np.testing.assert_array_equal(steady.shares(layout, motional, omega, guess), guess)
+    exact = steady.currents(layout, spec.levels, motional, omega)
+    assert env._clear_of_zero(0, spec, current, omega)
+    # the bound it clears holds: the harmonic current is that close to the exact one
+    variation = np.abs(np.diff(spec.levels, append=spec.levels[:1])).sum()
+    mean = abs(spec.levels @ layout.length) / layout.length.sum()
+    tail = variation * TAIL_SUM / (np.pi * omega * env.networks[0].inductance_h) + \
+        mean / env.loop_resistance
+    assert np.abs(current - exact).max() < tail
 
 
 def test_solve_load_is_solve_with_its_own_motional_current(published) -> None:

@@ -56,6 +56,10 @@ FEED_FORWARD_PASSES = 10
 #: pulse width, as a fraction of the period, below which the harmonics miss the current
 #: ripple that decides the dead-time diodes (one period of the highest order resolved)
 NARROW_FRACTION = 1.0 / len(ORDERS)
+#: sum of 1/k^2 over the harmonic orders the diode rule leaves out (k > max(ORDERS))
+TAIL_SUM = math.pi ** 2 / 6.0 - sum(1.0 / k ** 2 for k in ORDERS)
+#: margin on the bound of the current those orders carry (the load's reactance there)
+TAIL_MARGIN = 1.25
 #: bridge layouts kept (four bridges times the register sets of a ramp or a retune)
 LAYOUT_CACHE = 64
 
@@ -163,6 +167,8 @@ class EnvelopeChain:
         self._admittance_cache: dict[tuple[int, float], np.ndarray] = {}
         #: bridge layouts of the register sets in use (a solve asks several currents of one)
         self._layouts: dict[tuple[ChannelRegisters, int, int, float], BridgeLayout] = {}
+        #: e^{j k θ} at the dead ticks of a layout, for the harmonic current there
+        self._dead_turns: dict[int, tuple[BridgeLayout, np.ndarray]] = {}
         tick_s = 1.0 / power.pwm.clock_hz
         modal = [ModalNetwork.build(net, self.loop_resistance, tick_s) for net in self.networks]
         self._residuals = tuple(WaveformResidual(m) for m in modal)
@@ -214,16 +220,17 @@ class EnvelopeChain:
             h, z_out = net.thevenin(w, self.loop_resistance)
             i_mot = complex(motional[k])
             gain = 0j if per_volt is None else complex(per_volt[k])
-            # the harmonic rule is exact for wide pulses and a close start elsewhere; the
-            # periodic current then settles each dead tick (for wide pulses it only checks)
-            guess, _ = self._resolve_diodes(
+            # The harmonic rule is cheap and, away from the zero crossings, exact; where the
+            # current comes near 0 at a dead tick the periodic current decides instead,
+            # starting from the harmonic rule's diodes.
+            spec, current = self._harmonic_diodes(
                 k, registers, bus_voltage, w,
-                lambda v_br, h=h, z=z_out, i=i_mot, y=gain: h * v_br - z * (i + y * v_br),
-                narrow=False)
-            layout = guess.layout
-            assert layout is not None and guess.levels is not None
-            spec = layout.spectrum_of(*self._steady[k].decide(
-                layout, i_mot, w, shares_of(layout, guess.levels), gain))
+                lambda v_br, h=h, z=z_out, i=i_mot, y=gain: h * v_br - z * (i + y * v_br))
+            if not self._clear_of_zero(k, spec, current, w):
+                layout = spec.layout
+                assert layout is not None and spec.levels is not None
+                spec = layout.spectrum_of(*self._steady[k].decide(
+                    layout, i_mot, w, shares_of(layout, spec.levels), gain))
             i_mot += gain * spec.fundamental
             v_p[k] = h * spec.fundamental - z_out * i_mot
             i_b[k] = net.bridge_current(w, self.loop_resistance, spec.fundamental, v_p[k])
@@ -232,29 +239,70 @@ class EnvelopeChain:
             specs.append(spec)
         return EnvelopeState(v_p, i_b, v_b, i_bus), specs
 
-    def _resolve_diodes(self, k: int, registers: PwmRegisters, bus_voltage: float, w: float,
-                        piezo_of, narrow: bool = True) -> tuple[BridgeSpectrum, complex]:
-        """Bridge k's spectrum with its dead-time diodes decided self-consistently.
+    def _harmonic_diodes(self, k: int, registers: PwmRegisters, bus_voltage: float, w: float,
+                         piezo_of) -> tuple[BridgeSpectrum, np.ndarray]:
+        """Bridge k's spectrum with its dead-time diodes by the harmonic rule.
 
         ``piezo_of(v_bridge) -> v_piezo`` is the channel's load seen through the network;
-        the diodes follow the bridge current, which follows the piezo voltage, so a few
-        fixed-point passes settle them. Returns the spectrum and the last piezo voltage.
-        ``narrow=False`` keeps the harmonic rule for narrow pulses too (a first guess).
+        the diodes follow the bridge current (fundamental plus harmonics up to the
+        15th), which follows the piezo voltage, so a few fixed-point passes settle them.
+
+        Returns
+        -------
+        (spectrum, current)
+            The spectrum, and that current at each dead tick's start, A.
         """
         net = self.networks[k]
         current = 0j
         ripple = np.zeros(len(ORDERS) - 1, complex)
-        v_piezo: complex | None = None  # unknown before the first pass
         for _ in range(DIODE_PASSES):
-            spec = self._spectrum(k, registers, bus_voltage, current, ripple,
-                                  v_piezo if narrow else None)
+            spec = self._spectrum(k, registers, bus_voltage, current, ripple)
             v_piezo = piezo_of(spec.fundamental)
             previous = current
             current = net.bridge_current(w, self.loop_resistance, spec.fundamental, v_piezo)
             ripple = self._ripple(k, w, spec)
             if abs(current - previous) <= DIODE_SETTLED * abs(current):
                 break  # the diodes' pattern has stopped moving
-        return spec, v_piezo
+        layout = spec.layout
+        assert layout is not None
+        hit = self._dead_turns.get(id(layout))
+        if hit is None or hit[0] is not layout:
+            if len(self._dead_turns) >= LAYOUT_CACHE:
+                self._dead_turns.clear()
+            turns = np.exp(1j * np.outer(layout.dead_theta, ORDERS))  # e^{j k θ} per dead tick
+            hit = (layout, turns)
+            self._dead_turns[id(layout)] = hit
+        at_dead = np.einsum("tk,k->t", hit[1], np.concatenate(([current], ripple))).real
+        return spec, at_dead
+
+    def _clear_of_zero(self, k: int, spec: BridgeSpectrum, current: np.ndarray,
+                       omega: float) -> bool:
+        """The harmonic rule's current is too far from 0 at every dead tick to be wrong.
+
+        The periodic current differs from its harmonics up to order K by the rest,
+        ``sum |V_k| / |Z_in(k w)|`` over ``k > K``, and by the mean: ``V_0 / R`` (the
+        magnetising inductance shorts it; a pattern whose half-periods differ by a tick
+        drives some 0.3 A). ``|V_k| <= TV / (pi k)`` for a piecewise-constant waveform of
+        total variation TV per period, and above the network's resonance
+        ``|Z_in(k w)|`` is nearly ``k w L``. Where the harmonic
+        current at each dead tick clears that bound (with a margin) by more than a
+        tick's step, the exact current has the same sign and is more than half a step
+        from 0: the harmonic rule's diodes are then the periodic decision itself.
+        """
+        layout = spec.layout
+        assert layout is not None and spec.levels is not None
+        if not len(layout.dead_pieces):
+            return True
+        levels = spec.levels
+        variation = float(np.abs(np.diff(levels, append=levels[:1])).sum())
+        inductance = self.networks[k].inductance_h
+        mean = abs(float(levels @ layout.length)) / float(layout.length.sum())
+        tail = TAIL_MARGIN * variation * TAIL_SUM / (math.pi * omega * inductance) + \
+            mean / self.loop_resistance
+        dead = layout.dead_pieces
+        step = self._steady[k].kappa * float(np.abs(layout.source_neg[dead]
+                                                    - layout.source_pos[dead]).max())
+        return float(np.abs(current).min()) > tail + step
 
     def _spectrum(self, k: int, registers: PwmRegisters, bus_voltage: float,
                   current: complex, ripple: np.ndarray,

@@ -72,6 +72,7 @@ class SteadyDiodes:
         # keyed by the layout's id, which stays unique while the entry holds the layout
         self._layouts: dict[int, tuple[BridgeLayout, np.ndarray, np.ndarray, np.ndarray,
                                        np.ndarray]] = {}
+        self._last: dict[int, tuple[BridgeLayout, np.ndarray]] = {}
 
     def kernel(self, ticks: int) -> tuple[np.ndarray, np.ndarray]:
         """Periodic primary current after one tick of 1 V, and its running sum.
@@ -107,13 +108,13 @@ class SteadyDiodes:
 
     def _prepared(self, layout: BridgeLayout) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                        np.ndarray]:
-        """``(a_pos, G, delta, theta)`` of a layout (cached).
+        """``(a_pos, G, delta, turn)`` of a layout (cached).
 
         ``a_pos`` (A) is the periodic current at each dead tick's start with every dead
         tick on its positive-current level, ``G`` (A per share) the change of those
         currents per dead tick moved to its negative-current level, ``delta`` (A) one
-        tick's step between the two levels through the loop inductance, ``theta`` (rad)
-        the drive phase at each dead tick's start.
+        tick's step between the two levels through the loop inductance, ``turn`` the
+        phasor ``e^{jθ}`` at each dead tick's start.
         """
         hit = self._layouts.get(id(layout))
         if hit is not None:
@@ -122,22 +123,26 @@ class SteadyDiodes:
         rho, cum = self.kernel(ticks)
         dead = layout.dead_pieces
         tau = layout.start[dead].astype(int)  # dead tick starts
-        start = layout.start.astype(int)
-        length = layout.length.astype(int)
-        # current at tau from each piece [s, s + l): lags (tau - u - 1) mod N for u in the
-        # piece, a run of consecutive lags that wraps past 0 only when tau lies inside it
+        fixed = np.ones(len(layout.start), bool)
+        fixed[dead] = False
+        start = layout.start[fixed].astype(int)
+        length = layout.length[fixed].astype(int)
+        # current at tau from each fixed piece [s, s + l): lags (tau - u - 1) mod N for u
+        # in the piece, consecutive lags (they would wrap past 0 only for a tau inside it)
         hi = (tau[:, None] - start[None, :] - 1) % ticks
-        lo = (tau[:, None] - start[None, :] - length[None, :]) % ticks
-        per_volt = cum[hi + 1] - cum[lo] + np.where(lo > hi, cum[ticks], 0.0)
-        a_pos = np.einsum("tp,p->t", per_volt, layout.source_pos)
+        per_volt = cum[hi + 1] - cum[hi + 1 - length[None, :]]
+        # and from each dead tick (one lag each)
+        tick = rho[(tau[:, None] - tau[None, :] - 1) % ticks]
+        a_pos = np.einsum("tp,p->t", per_volt, layout.source_pos[fixed]) + \
+            np.einsum("ts,s->t", tick, layout.source_pos[dead])
         step = layout.source_neg[dead] - layout.source_pos[dead]
-        g = rho[(tau[:, None] - tau[None, :] - 1) % ticks] * step[None, :]
+        g = tick * step[None, :]
         delta = self.kappa * np.abs(step)
-        theta = (2.0 * math.pi / ticks) * tau
+        turn = np.exp((2j * math.pi / ticks) * tau)
         if len(self._layouts) >= LAYOUT_CACHE:
             self._layouts.clear()
-        self._layouts[id(layout)] = (layout, a_pos, g, delta, theta)
-        return a_pos, g, delta, theta
+        self._layouts[id(layout)] = (layout, a_pos, g, delta, turn)
+        return a_pos, g, delta, turn
 
     def _motional_current(self, omega: float) -> complex:
         """Primary current phasor per ampere of motional current, periodic, 1 (cached)."""
@@ -175,9 +180,8 @@ class SteadyDiodes:
         dead = layout.dead_pieces
         if not len(dead):
             return np.zeros(0)
-        a_pos, g, delta, theta = self._prepared(layout)
+        a_pos, g, delta, turn = self._prepared(layout)
         primary = self._motional_current(omega)
-        turn = np.exp(1j * theta)
         if per_volt != 0j:
             # the fundamental is linear in the shares, and so is the current it draws
             fundamental = layout.weight[:, 0]
@@ -185,8 +189,24 @@ class SteadyDiodes:
             motional = motional + per_volt * complex(layout.source_pos @ fundamental)
             g = g + np.outer(primary * per_volt * turn, step).real
         a = a_pos + (primary * motional * turn).real
-        f = (a < 0.0).astype(float) if guess is None else np.clip(guess, 0.0, 1.0)
-        return _fixed_point(a, g, delta, f)
+        # the last fixed point of these registers starts closer than any rule: the engine
+        # solves them again as the motor's current moves
+        last = self._last.get(id(layout))
+        if last is not None and last[0] is layout:
+            f = last[1]
+        elif guess is not None:
+            f = np.clip(guess, 0.0, 1.0)
+        else:
+            f = (a < 0.0).astype(float)
+        f, settled = _fixed_point(a, g, delta, f)
+        if not settled:
+            # the fixed point is unique as far as measured (random starts agree to 1e-13),
+            # so another start only changes how it is reached
+            f, settled = _fixed_point(a, g, delta, np.full(len(f), 0.5))
+        if len(self._last) >= LAYOUT_CACHE:
+            self._last.clear()
+        self._last[id(layout)] = (layout, f)
+        return f
 
     def decide(self, layout: BridgeLayout, motional: complex, omega: float,
                guess: np.ndarray | None = None,
@@ -221,9 +241,9 @@ class SteadyDiodes:
         omega : float
             Angular frequency of the period, rad/s.
         """
-        a_pos, g, _, theta = self._prepared(layout)
+        a_pos, g, _, turn = self._prepared(layout)
         drive = self._motional_current(omega) * motional
-        return a_pos + (drive * np.exp(1j * theta)).real + \
+        return a_pos + (drive * turn).real + \
             np.einsum("ts,s->t", g, shares_of(layout, levels))
 
 
@@ -235,7 +255,7 @@ def shares_of(layout: BridgeLayout, levels: np.ndarray) -> np.ndarray:
                      out=np.zeros(len(dead)), where=step != 0.0)
 
 def _fixed_point(a: np.ndarray, g: np.ndarray, delta: np.ndarray,
-                 f: np.ndarray) -> np.ndarray:
+                 f: np.ndarray) -> tuple[np.ndarray, bool]:
     """Solve ``f = clip(1/2 - (a + G f) / delta, 0, 1)`` from ``f`` (semismooth Newton).
 
     The free ticks (share strictly inside 0..1) take the Newton step of their linear
@@ -255,6 +275,11 @@ def _fixed_point(a: np.ndarray, g: np.ndarray, delta: np.ndarray,
         One tick's current step between the two diode levels, A.
     f : ndarray of float
         Shares to start from, 0..1.
+
+    Returns
+    -------
+    (f, settled)
+        The shares, and whether they are the fixed point (else the last iterate).
     """
     def residual(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         want = 0.5 - (a + np.einsum("ts,s->t", g, f)) / delta
@@ -264,7 +289,7 @@ def _fixed_point(a: np.ndarray, g: np.ndarray, delta: np.ndarray,
     norm = float(r @ r)
     for _ in range(NEWTON_STEPS):
         if np.max(np.abs(r)) <= SHARE_TOL:
-            break
+            return f, True
         free = (want > 0.0) & (want < 1.0)
         step = -r
         if free.any():
@@ -281,4 +306,5 @@ def _fixed_point(a: np.ndarray, g: np.ndarray, delta: np.ndarray,
                 break
             length *= 0.5
         f, r, want, norm = trial, r_trial, want_trial, n_trial
-    return f
+    return f, bool(np.max(np.abs(r)) <= SHARE_TOL)
+
