@@ -240,13 +240,24 @@ class BridgeLayout:
             source = source.copy()
             bus = bus.copy()
             if back_emf is None:
-                negative = self.dead_pieces[current_at(self.dead_theta) < 0.0]
-                source[negative] = self.source_neg[negative]
-                bus[negative] = self.bus_neg[negative]
+                return self.spectrum_by_sign(current_at(self.dead_theta))
             else:
                 self._dead_time_current(source, bus, current_at, back_emf, amps_per_volt_tick)
         volts = source @ self.weight
         return BridgeSpectrum(self.orders, volts, complex(bus @ self.weight[:, 0]), source, self)
+
+    def spectrum_by_sign(self, current: np.ndarray) -> BridgeSpectrum:
+        """The spectrum with each dead tick's diodes set by the sign of ``current`` (A)
+        there (one value per entry of ``dead_pieces``)."""
+        source = self.source_pos
+        bus = self.bus_pos
+        if len(self.dead_pieces):
+            negative = self.dead_pieces[current < 0.0]
+            source = source.copy()
+            bus = bus.copy()
+            source[negative] = self.source_neg[negative]
+            bus[negative] = self.bus_neg[negative]
+        return self.spectrum_of(source, bus)
 
     def spectrum_of(self, levels: np.ndarray, bus: np.ndarray) -> BridgeSpectrum:
         """The spectrum of given levels (V) and bus signs per piece (diodes decided)."""

@@ -2,8 +2,9 @@
 
 While a leg is dead its body diodes follow the sign of the primary current. The
 switch-exact chain decides that tick by tick from its state. :meth:`EnvelopeChain.solve`
-has no state (it looks for the periodic solution) and decides from a current waveform;
-:meth:`EnvelopeChain.step` does have one: the real state at the step's start,
+has no state (it looks for the periodic solution) and decides from the periodic current
+(:mod:`usmdrive.power.steady_diodes`); :meth:`EnvelopeChain.step` does have one: the
+real state at the step's start,
 ``x = Re(Z e^{jθ}) + r(θ)`` (amplitudes plus the waveform's residual, see
 :mod:`usmdrive.power.residual`). :class:`DiodeWalk` carries that state through the
 period in closed form between the dead segments (modal coordinates, the motional current

@@ -1,12 +1,15 @@
 """Envelope (phasor) fidelity of the power chain, and the firmware's feed-forward inverse.
 
-Per channel: the bridge output's fundamental from the pulse pattern (dead-time segments
-resolved by the sign of the bridge current's fundamental), the network's Thevenin
-equivalent at the piezo ``V_piezo = H(w) V_bridge - Z_out(w) I_motional``, and the bus
-current from the fundamental current and the bus-connection pattern
-``I_bus = Re(I_bridge conj(S_1)) / 2``.
+Per channel: the bridge output's fundamental from the pulse pattern (dead-time diodes
+decided by the bridge current, see below), the network's Thevenin equivalent at the
+piezo ``V_piezo = H(w) V_bridge - Z_out(w) I_motional``, and the bus current from the
+fundamental current and the bus-connection pattern ``I_bus = Re(I_bridge conj(S_1)) / 2``.
 
-:meth:`EnvelopeChain.solve` is quasi-static (the network in its sinusoidal steady state).
+:meth:`EnvelopeChain.solve` is quasi-static (the network in its periodic steady state);
+its dead-time diodes follow the exact periodic current at each dead tick, a tick whose
+current sits at zero taking the share of periods the switch-exact chain spends on each
+diode (:mod:`usmdrive.power.steady_diodes`), the cheaper harmonic rule kept where it
+cannot be wrong.
 :meth:`EnvelopeChain.step` carries the network's amplitudes ``Z = (I_L, I_m, V_c)``
 through ``dZ/dt = (A - j w) Z + B (V_bridge, I_motional)``, stepped exactly with held
 inputs, for transients faster than the network's settling (a few ms): soft starts,
@@ -263,8 +266,13 @@ class EnvelopeChain:
             ripple = self._ripple(k, w, spec)
             if abs(current - previous) <= DIODE_SETTLED * abs(current):
                 break  # the diodes' pattern has stopped moving
-        layout = spec.layout
-        assert layout is not None
+        assert spec.layout is not None
+        return spec, self._dead_current(spec.layout, current, ripple)
+
+    def _dead_current(self, layout: BridgeLayout, current: complex,
+                      ripple: np.ndarray) -> np.ndarray:
+        """The harmonic current (fundamental ``current``, orders 2 and up ``ripple``, A)
+        at each dead tick's start, A."""
         hit = self._dead_turns.get(id(layout))
         if hit is None or hit[0] is not layout:
             if len(self._dead_turns) >= LAYOUT_CACHE:
@@ -272,8 +280,7 @@ class EnvelopeChain:
             turns = np.exp(1j * np.outer(layout.dead_theta, ORDERS))  # e^{j k θ} per dead tick
             hit = (layout, turns)
             self._dead_turns[id(layout)] = hit
-        at_dead = np.einsum("tk,k->t", hit[1], np.concatenate(([current], ripple))).real
-        return spec, at_dead
+        return np.einsum("tk,k->t", hit[1], np.concatenate(([current], ripple))).real
 
     def _clear_of_zero(self, k: int, spec: BridgeSpectrum, current: np.ndarray,
                        omega: float) -> bool:
@@ -316,7 +323,7 @@ class EnvelopeChain:
 
         layout = self._layout(k, registers, bus_voltage)
         if v_piezo is None or not self._narrow(registers, k):
-            return layout.spectrum(current_at)
+            return layout.spectrum_by_sign(self._dead_current(layout, current, ripple))
         net = self.networks[k].network
         tick_s = 1.0 / self.power.pwm.clock_hz
         return layout.spectrum(current_at, v_piezo / net.turns_ratio,

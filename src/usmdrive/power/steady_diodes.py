@@ -28,9 +28,10 @@ evenly over one tick's step ``delta = kappa |v_neg - v_pos|`` about its mean,
 
 which is the tick rule wherever ``|i_t| >= delta_t / 2``. Measured against the
 switch-exact chain's own cycle-mean pattern (DUAL at 47.5 kHz, 20-37.5 % amplitude) the
-shares it gives agree to a few hundredths, and a chattering stretch holds the bridge at
-the back voltage, as the chain does on average. The fixed point is found by Newton steps
-on the ticks whose share is free (a piecewise-linear system).
+shares it gives agree to within 0.06, and a chattering stretch holds the bridge at the
+back voltage, as the chain does on average. The fixed point is found by semismooth
+Newton steps on the ticks whose share is free (a piecewise-linear system); see
+docs/power.md for the figures.
 """
 
 from __future__ import annotations
