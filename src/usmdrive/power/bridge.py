@@ -14,6 +14,7 @@ in the model) is not represented: the current commutates to the other diode.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -76,6 +77,16 @@ def topology(segment: Segment, current_positive: bool, bus_v: float,
     lb, sb, hb, db = _leg(segment.leg_b, not current_positive, bus_v, diode_v)
     sign = 1 if current_positive else -1
     return BridgeTopology(la - lb, sa + sb, ha - hb, (da + db) * sign)
+
+
+@functools.lru_cache(maxsize=256)
+def _topologies(leg_a: LegState, leg_b: LegState, bus_v: float,
+                diode_v: float) -> tuple[BridgeTopology, BridgeTopology | None]:
+    """A segment's topology with the current positive, and negative where a leg is dead
+    (None where the current's sign does not matter); cached, as a period has few kinds."""
+    seg = Segment(0, 1, leg_a, leg_b)
+    pos = topology(seg, True, bus_v, diode_v)
+    return pos, (topology(seg, False, bus_v, diode_v) if has_dead_leg(seg) else None)
 
 
 def has_dead_leg(segment: Segment) -> bool:
@@ -189,9 +200,8 @@ class BridgeLayout:
         dead: list[int] = []
         runs: list[tuple[int, int]] = []
         for seg in bridge_segments(channel, regs):
-            pos = topology(seg, True, bus_v, bridge.diode_drop_v)
-            if has_dead_leg(seg):
-                neg = topology(seg, False, bus_v, bridge.diode_drop_v)
+            pos, neg = _topologies(seg.leg_a, seg.leg_b, bus_v, bridge.diode_drop_v)
+            if neg is not None:
                 pieces = seg.length
                 runs.append((len(dead), pieces))
                 dead.extend(range(len(start), len(start) + pieces))
@@ -206,14 +216,17 @@ class BridgeLayout:
             source_neg.extend([neg.source_v] * pieces)
             bus_pos.extend([float(pos.bus_sign)] * pieces)
             bus_neg.extend([float(neg.bus_sign)] * pieces)
-        a = (2.0 * np.pi / n) * np.array(start, float)
-        b = a + (2.0 * np.pi / n) * np.array(length, float)
-        weight = (np.exp(-1j * np.outer(a, ks)) - np.exp(-1j * np.outer(b, ks))) / (1j * np.pi * ks)
+        # the pieces tile the period, so each one ends where the next begins: one set of
+        # phasors at the piece boundaries serves both ends
+        edges = (2.0 * np.pi / n) * np.append(np.array(start, float), float(n))
+        turn = np.exp(1j * edges)
+        spin = np.exp(-1j * np.outer(edges, ks))
+        weight = (spin[:-1] - spin[1:]) / (1j * np.pi * ks)
+        a = edges[:-1]
         dead_pieces = np.array(dead, int)
         return cls(ks, weight, np.array(source_pos), np.array(source_neg), np.array(bus_pos),
                    np.array(bus_neg), dead_pieces, a[dead_pieces], tuple(runs),
-                   np.array(length, float), np.exp(1j * a), np.exp(1j * b),
-                   np.array(start, float))
+                   np.array(length, float), turn[:-1], turn[1:], np.array(start, float))
 
     def spectrum(self, current_at: CurrentWave, back_emf: complex | None = None,
                  amps_per_volt_tick: float = 0.0) -> BridgeSpectrum:

@@ -223,17 +223,25 @@ class EnvelopeChain:
             h, z_out = net.thevenin(w, self.loop_resistance)
             i_mot = complex(motional[k])
             gain = 0j if per_volt is None else complex(per_volt[k])
-            # The harmonic rule is cheap and, away from the zero crossings, exact; where the
-            # current comes near 0 at a dead tick the periodic current decides instead,
-            # starting from the harmonic rule's diodes.
-            spec, current = self._harmonic_diodes(
-                k, registers, bus_voltage, w,
-                lambda v_br, h=h, z=z_out, i=i_mot, y=gain: h * v_br - z * (i + y * v_br))
-            if not self._clear_of_zero(k, spec, current, w):
-                layout = spec.layout
-                assert layout is not None and spec.levels is not None
-                spec = layout.spectrum_of(*self._steady[k].decide(
-                    layout, i_mot, w, shares_of(layout, spec.levels), gain))
+            layout = self._layout(k, registers, bus_voltage)
+            steady = self._steady[k]
+            if steady.has_shares(layout):
+                # these registers were solved before (the engine solves again as the
+                # motor's current moves): their diodes start the periodic decision
+                spec = layout.spectrum_of(*steady.decide(layout, i_mot, w, per_volt=gain))
+            else:
+                # The harmonic rule is cheap and, away from the zero crossings, exact;
+                # where the current comes near 0 at a dead tick the periodic current
+                # decides instead, starting from the harmonic rule's diodes.
+                spec, current = self._harmonic_diodes(
+                    k, registers, bus_voltage, w,
+                    lambda v_br, h=h, z=z_out, i=i_mot, y=gain: h * v_br - z * (i + y * v_br))
+                assert spec.levels is not None
+                guess = shares_of(layout, spec.levels)
+                if self._clear_of_zero(k, spec, current, w):
+                    steady.remember(layout, guess)
+                else:
+                    spec = layout.spectrum_of(*steady.decide(layout, i_mot, w, guess, gain))
             i_mot += gain * spec.fundamental
             v_p[k] = h * spec.fundamental - z_out * i_mot
             i_b[k] = net.bridge_current(w, self.loop_resistance, spec.fundamental, v_p[k])

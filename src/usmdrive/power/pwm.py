@@ -247,11 +247,21 @@ def bridge_segments(channel: ChannelRegisters, regs: PwmRegisters) -> tuple[Segm
         fall = rise + half
         cuts.update(c % n for c in (rise, rise + d, fall, fall + d))
     ordered = sorted(cuts)
+    # each leg's gate intervals once (leg_state per cut would rebuild them every time)
+    legs = [leg_gate_intervals(rise, half, n, d) for rise in (channel.rise_a, channel.rise_b)]
+
+    def state(intervals: tuple[tuple[int, int], tuple[int, int]], count: int) -> LegState:
+        high, low = intervals
+        if _on(high, count, n):
+            return LegState.HIGH
+        if _on(low, count, n):
+            return LegState.LOW
+        return LegState.DEAD
+
     out = []
     for k, start in enumerate(ordered):
         stop = ordered[k + 1] if k + 1 < len(ordered) else n
-        out.append(Segment(start, stop - start, leg_state(channel.rise_a, regs, start),
-                           leg_state(channel.rise_b, regs, start)))
+        out.append(Segment(start, stop - start, state(legs[0], start), state(legs[1], start)))
     return tuple(out)
 
 

@@ -192,9 +192,8 @@ class SteadyDiodes:
         a = a_pos + (primary * motional * turn).real
         # the last fixed point of these registers starts closer than any rule: the engine
         # solves them again as the motor's current moves
-        last = self._last.get(id(layout))
-        if last is not None and last[0] is layout:
-            f = last[1]
+        if self.has_shares(layout):
+            f = self._last[id(layout)][1]
         elif guess is not None:
             f = np.clip(guess, 0.0, 1.0)
         else:
@@ -204,10 +203,19 @@ class SteadyDiodes:
             # the fixed point is unique as far as measured (random starts agree to 1e-13),
             # so another start only changes how it is reached
             f, settled = _fixed_point(a, g, delta, np.full(len(f), 0.5))
+        self.remember(layout, f)
+        return f
+
+    def has_shares(self, layout: BridgeLayout) -> bool:
+        """A fixed point of ``layout`` is known (it starts the next :meth:`shares`)."""
+        last = self._last.get(id(layout))
+        return last is not None and last[0] is layout
+
+    def remember(self, layout: BridgeLayout, f: np.ndarray) -> None:
+        """Keep ``f`` (shares per dead tick) as the known fixed point of ``layout``."""
         if len(self._last) >= LAYOUT_CACHE:
             self._last.clear()
         self._last[id(layout)] = (layout, f)
-        return f
 
     def decide(self, layout: BridgeLayout, motional: complex, omega: float,
                guess: np.ndarray | None = None,
