@@ -8,7 +8,7 @@ from scipy.linalg import expm
 
 from usmdrive.modes import Direction, Mode
 from usmdrive.power.bridge import BridgeLayout, sinusoid
-from usmdrive.power.envelope import ORDERS, TAIL_SUM, EnvelopeChain
+from usmdrive.power.envelope import ORDERS, TAIL_SUM, EnvelopeChain, target_phasors
 from usmdrive.power.modal import ModalNetwork
 from usmdrive.power.pwm import channel_settings, period_counts_for
 from usmdrive.power.steady_diodes import SteadyDiodes, shares_of
@@ -150,3 +150,22 @@ def test_solve_load_is_solve_with_its_own_motional_current(published) -> None:
         again = env.solve(regs, 12.0, motional)
         np.testing.assert_allclose(again.v_piezo, state.v_piezo, rtol=1e-9)
         np.testing.assert_allclose(again.bus_current, state.bus_current, rtol=1e-9)
+
+
+def test_solve_does_not_depend_on_what_was_solved_before(published) -> None:
+    # solve() starts registers it has solved before from their last diodes; the fixed
+    # point is the same as from the harmonic rule's (checked against fresh chains)
+    n = period_counts_for(47500.0, published.power.pwm.clock_hz)
+    warm = EnvelopeChain.from_params(published)
+    ff = warm.linear_feed_forward(Mode.DUAL, Direction.FWD, 150.0, 30.0, n, 12.0)
+    base = target_phasors(Mode.DUAL, Direction.FWD, 150.0, 30.0) / 3000.0
+    for fraction in (0.05, 0.3, 1.0):
+        widths = [round(n / np.pi * np.arcsin(fraction * np.sin(np.pi * w / n)))
+                  for w in ff.width_counts]
+        regs = channel_settings(Mode.DUAL, Direction.FWD, widths, 30.0, n, dead_counts=10,
+                                trim_counts=ff.trim_counts)
+        for turn in (1.0, 1.3 * np.exp(0.4j), 0.7 * np.exp(-0.3j)):
+            motional = base * fraction * turn
+            again = warm.solve(regs, 12.0, motional)
+            fresh = EnvelopeChain.from_params(published).solve(regs, 12.0, motional)
+            np.testing.assert_allclose(again.v_piezo, fresh.v_piezo, rtol=1e-9, atol=1e-9)
