@@ -82,3 +82,22 @@ def test_chain_points_are_the_same_in_a_fresh_process(tmp_path, published) -> No
 
     speeds = {r["torque_nm"]: r["speed_rpm"] for r in read_rows(tmp_path / "a.csv")}
     assert speeds[0.0] > 40.0 > speeds[0.3] > 30.0  # dual: about 46 and 36 rpm
+
+
+def test_a_pool_run_outlasts_the_workers_parent_check(tmp_path, published) -> None:
+    # The workers' watch for a killed sweep checks every PARENT_CHECK_S (1 s); it once
+    # took the fork server for a departed sweep and every worker quit at its first
+    # check, so any pool run longer than a second broke (BrokenProcessPool).
+    from usmdrive.grid import build
+    from usmdrive.grid.executors import PARENT_CHECK_S
+    from usmdrive.grid.spec import DriveKind
+    from usmdrive.modes import Mode
+
+    spec = build(published, Mode.STAT, drive=DriveKind.IDEAL,
+                 settings={"freq": "46800:48200:20", "torque": "0,0.1,0.2"})
+    import time
+
+    start = time.perf_counter()
+    run = run_grid(spec, tmp_path / "long.csv", executor=ExecutorKind.POOL, workers=2)
+    assert time.perf_counter() - start > 1.5 * PARENT_CHECK_S  # it did outlast a check
+    assert run.computed == spec.size and not run.interrupted

@@ -61,21 +61,41 @@ def run_inproc(tasks: Iterable[GridTask], stop: Callable[[], bool]) -> Iterator[
         yield from compute_batch([task])
 
 
-def _watch_parent(pid: int) -> None:
-    # A killed parent is reparented away from at once, while os.kill(pid, 0) still
-    # finds it as a zombie until it is reaped — and a caller reaping it may be waiting
-    # for this worker to close the pipes it inherited.
+def _alive(pid: int) -> bool:
+    """The process ``pid`` runs (a zombie, killed but not yet reaped, does not)."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii") as stat:
+            return stat.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+    except OSError:  # no /proc here: a zombie still counts as alive
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        return True
+
+
+def _watch_parent(sweep_pid: int, parent_pid: int) -> None:
+    # A worker's parent is the fork server, not the sweep: watch both. A killed sweep
+    # stays a zombie until reaped (and its reaper may be waiting for this worker to
+    # close the pipes it inherited), so being alive is judged by its state, not by
+    # os.kill(pid, 0); the fork server going away reparents this worker.
     while True:
         time.sleep(PARENT_CHECK_S)
-        if os.getppid() != pid:
+        if os.getppid() != parent_pid or not _alive(sweep_pid):
             os._exit(1)  # the sweep was killed: nobody will read this worker's results
 
 
-def _init_worker(parent_pid: int) -> None:
+def _init_worker(sweep_pid: int) -> None:
     # Ctrl-C reaches the whole process group: the parent decides what stops.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     # A parent killed outright (SIGKILL) cannot shut the pool down; do not outlive it.
-    threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
+    # (Watching only for a parent other than the sweep made every worker quit after
+    # its first check: with the forkserver context the parent is the fork server, so a
+    # pool run longer than a second broke.)
+    threading.Thread(target=_watch_parent, args=(sweep_pid, os.getppid()),
+                     daemon=True).start()
 
 
 def _windowed(
