@@ -95,6 +95,19 @@ class ServeProcess:
                     rss = int(line.split()[1])
         return Footprint(fds, rss)
 
+    def baseline_footprint(self, window_s: float = 0.25) -> Footprint:
+        """The footprint with the fewest descriptors over ``window_s``: the last host's
+        close may still be in hand when a test starts (a baseline of 10 against a
+        settled 9 failed a CI run). Taking the least only makes a leak easier to see."""
+        least = self.footprint()
+        deadline = time.monotonic() + window_s
+        while time.monotonic() < deadline:
+            time.sleep(0.05)
+            now = self.footprint()
+            if now.fds < least.fds:
+                least = now
+        return least
+
     def settled_footprint(self, fds: int, timeout_s: float = 2.0) -> Footprint:
         """The footprint once the descriptor count is back to ``fds`` (or after
         ``timeout_s``): a host's close is handled a moment after it happens, and a

@@ -17,12 +17,12 @@ def test_input_line_past_256_bytes_is_one_overrun_and_costs_no_memory(shared_ser
     with shared_server.host() as host:
         host.write(b"*CLS\n")
         query(host, "*IDN?")
-        before = shared_server.footprint()
+        before = shared_server.baseline_footprint()
         host.write(b"A" * 4_000_000 + b"\n")  # one 4 MB line
         assert errors(host) == [-363]
         host.write(b"*ESE 1" + b" " * 250 + b"\n")  # 256 bytes: still a line
         assert query(host, "*ESE?") == "1"
-        after = shared_server.footprint()
+        after = shared_server.settled_footprint(before.fds)
     assert after.rss_kib - before.rss_kib < RSS_SLACK_KIB, f"before {before}, after {after}"
 
 
@@ -40,7 +40,7 @@ def test_output_for_a_host_that_never_reads_stays_bounded(shared_server) -> None
     queries = 40_000  # about 1.5 MB of replies, never read while they are sent
     with shared_server.host(timeout=2) as host:
         query(host, "*IDN?")
-        before = shared_server.footprint()
+        before = shared_server.baseline_footprint()
         reply = query(host, "*IDN?").encode() + b"\n"
         for _ in range(queries // 1000):
             host.write(b"*IDN?\n" * 1000)
@@ -50,7 +50,7 @@ def test_output_for_a_host_that_never_reads_stays_bounded(shared_server) -> None
             chunk = host.read(65536)
             assert chunk, f"reply stream stopped after {len(received)} bytes"
             received += chunk
-        after = shared_server.footprint()
+        after = shared_server.settled_footprint(before.fds)
     lines = bytes(received).split(b"\n")[:-2]
     figures = f"{len(received)} bytes read of {queries * len(reply)}; before {before}, " \
               f"after {after}"

@@ -31,7 +31,7 @@ def _warm_up(server: ServeProcess) -> None:
 
 
 def _connect_cycles(server: ServeProcess, cycles: int) -> None:
-    before = server.footprint()
+    before = server.baseline_footprint()
     for cycle in range(cycles):
         with server.host() as host:
             # The setting the previous host made is still there (state survives).
@@ -84,7 +84,7 @@ def test_host_vanishing_mid_line_leaves_nothing_for_the_next_host(shared_server)
     # reconnect within the server's reaction time cannot be told apart by the kernel;
     # docs/robustness.md has the measured rate.
     _warm_up(shared_server)
-    before = shared_server.footprint()
+    before = shared_server.baseline_footprint()
     failures = _vanish_then_reconnect(shared_server, 30, 0.1, np.random.default_rng(6))
     after = shared_server.settled_footprint(before.fds)
     assert not failures, "\n".join(failures[:10])
@@ -117,7 +117,7 @@ def _flood(server: ServeProcess, count: int) -> None:
 
 def test_flood_of_10000_commands_loses_and_reorders_no_reply(shared_server) -> None:
     _warm_up(shared_server)
-    before = shared_server.footprint()
+    before = shared_server.baseline_footprint()
     _flood(shared_server, 10_000)
     after = shared_server.settled_footprint(before.fds)
     figures = f"before {before}, after {after}"
@@ -160,7 +160,7 @@ def _babble(server: ServeProcess, megabytes: float, seed: int) -> None:
 
 def test_ten_megabytes_of_random_bytes_then_the_server_still_answers(shared_server) -> None:
     _warm_up(shared_server)
-    before = shared_server.footprint()
+    before = shared_server.baseline_footprint()
     _babble(shared_server, 10.0, seed=6)
     after = shared_server.settled_footprint(before.fds)
     figures = f"10 MiB: before {before}, after {after}"
