@@ -44,7 +44,12 @@ def warmup_rise(p: params.Params, conductance_w_per_k: float) -> float:
 
 def size(p: params.Params) -> float:
     """The conductance (W/K) that gives RISE_K over WARMUP_S."""
-    return float(brentq(lambda g: warmup_rise(p, g) - RISE_K, 0.05, 5.0, xtol=1e-3))
+    try:
+        return float(brentq(lambda g: warmup_rise(p, g) - RISE_K, 0.05, 5.0, xtol=1e-3))
+    except ValueError:  # no sign change: the rise is out of reach within the bracket
+        raise SystemExit(f"size_thermal: no conductance in 0.05-5 W/K gives a {RISE_K:g} K"
+                         f" rise in {WARMUP_S:g} s ({warmup_rise(p, 0.05):.1f} to"
+                         f" {warmup_rise(p, 5.0):.1f} K)") from None
 
 
 def write(path: Path) -> None:

@@ -63,17 +63,19 @@ def run_inproc(tasks: Iterable[GridTask], stop: Callable[[], bool]) -> Iterator[
 
 def _alive(pid: int) -> bool:
     """The process ``pid`` runs (a zombie, killed but not yet reaped, does not)."""
-    try:
-        with open(f"/proc/{pid}/stat", encoding="ascii") as stat:
-            return stat.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except FileNotFoundError:
-        return False
-    except OSError:  # no /proc here: a zombie still counts as alive
+    if os.path.isdir("/proc"):
         try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
+            with open(f"/proc/{pid}/stat", encoding="ascii") as stat:
+                return stat.read().rsplit(")", 1)[1].split()[0] != "Z"
+        except FileNotFoundError:
             return False
-        return True
+    # no /proc here: a zombie still counts as alive (the fork server's exit reparents
+    # the worker all the same)
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
 
 
 def _watch_parent(sweep_pid: int, parent_pid: int) -> None:

@@ -203,7 +203,8 @@ class SteadyDiodes:
             # the fixed point is unique as far as measured (random starts agree to 1e-13),
             # so another start only changes how it is reached
             f, settled = _fixed_point(a, g, delta, np.full(len(f), 0.5))
-        self.remember(layout, f)
+        if settled:  # an unconverged answer must not start the next solves
+            self.remember(layout, f)
         return f
 
     def has_shares(self, layout: BridgeLayout) -> bool:

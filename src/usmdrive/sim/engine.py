@@ -241,10 +241,11 @@ class Engine:
         self._loop_bands = None
         self._scaled: tuple[PwmRegisters, np.ndarray] | None = None
         self._anchor_open = np.zeros(4, complex)
-        #: per group: its current detection reads it open; the motional admittance last
-        #: seen with every group connected, S
+        #: per group: its current detection reads it open; the motional-current estimate
+        #: (A) and the sensed voltages (V) last seen with every group connected
         self._open_groups = np.zeros(4, bool)
-        self._connected_admittance = np.zeros(4, complex)
+        self._connected: tuple[np.ndarray, tuple[complex, ...]] = (
+            np.zeros(4, complex), (0j, 0j, 0j, 0j))
         self._anchor_supply = (0.0, 0.0)
         self._solved_registers: PwmRegisters | None = None
         self._solved_bus = -1.0
@@ -676,14 +677,16 @@ class Engine:
         # connected (the estimate taken as read, -jωC0·V, widened the pulses to push the
         # unloaded network to the target, and the reconnected group saw 520 V and
         # tripped). Admittance, not current: the sensed voltage of an open lead differs.
-        self._open_groups = np.array(self.firmware.groups_reading_open())
-        volts = np.array(cr.piezo_voltages, complex)
-        sensed = np.abs(volts) > 1.0
-        if self._open_groups.any():
-            estimate = np.where(self._open_groups & sensed,
-                                self._connected_admittance * volts, estimate)
-        else:
-            np.divide(estimate, volts, out=self._connected_admittance, where=sensed)
+        reading_open = self.firmware.groups_reading_open()
+        self._open_groups = np.array(reading_open)
+        if any(reading_open):
+            est, v = self._connected
+            volts = np.array(cr.piezo_voltages, complex)
+            admittance = np.divide(est, v, out=np.zeros(4, complex), where=np.abs(v) > 1.0)
+            estimate = np.where(self._open_groups & (np.abs(volts) > 1.0),
+                                admittance * volts, estimate)
+        else:  # kept as read; divided only when a group reads open
+            self._connected = (estimate, cr.piezo_voltages)
         registers = self._registers_for(request, n, bus_v, estimate)
         if registers is not ff_before:
             self._registers_since = self.time_s
