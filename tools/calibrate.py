@@ -21,14 +21,13 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import re
 import sys
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 from scipy.optimize import least_squares
 
+from param_file import published_path, rewrite
 from usmdrive import params
 from usmdrive.modes import Mode
 from usmdrive.plant import Motor, ideal_drive
@@ -179,22 +178,9 @@ def fit(p0: params.Params, starts: int = 1, seed: int = 1, dual: str = "none",
 
 def write(p: params.Params, path: Path) -> None:
     """Rewrite the fitted values in place, keeping the file's layout and other tables."""
-    text = path.read_text(encoding="utf-8")
     described = {r["name"]: r["value"] for r in params.describe(p)}
-    for name, _, _ in FREE:
-        *table, key = name.split(".")
-        header = "[" + ".".join(table) + "]"
-        start = text.index(header)
-        end = text.find("\n[", start + 1)
-        end = len(text) if end < 0 else end
-        block = text[start:end]
-        new_block, count = re.subn(
-            rf"^{key} = .*$", f"{key} = {described[name]!r}", block, flags=re.M
-        )
-        if count != 1:
-            raise SystemExit(f"calibrate: {name} not found once in {path}")
-        text = text[:start] + new_block + text[end:]
-    path.write_text(text, encoding="utf-8")
+    rewrite(path, {name: described[name]
+                   for name, _, _ in FREE}, "calibrate")
 
 
 def report(p: params.Params) -> None:
@@ -237,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name} = {dict((r['name'], r['value']) for r in params.describe(p))[name]:.6g}")
     report(p)
     if not args.dry_run:
-        path = Path(str(resources.files("usmdrive.data").joinpath(params.PUBLISHED)))
+        path = published_path()
         write(p, path)
         print(f"wrote {path.name}", file=sys.stderr)
         # The matching network is sized for the piezo loads: re-derive it for the new plant.

@@ -11,13 +11,12 @@ is recalibrated: ``tools/calibrate.py`` runs this at its end, after the network.
 
 from __future__ import annotations
 
-import re
 import sys
-from importlib import resources
 from pathlib import Path
 
 from scipy.optimize import brentq
 
+from param_file import published_path, rewrite
 from usmdrive import params
 from usmdrive.protocol import Interpreter
 from usmdrive.sim import Engine
@@ -55,20 +54,12 @@ def size(p: params.Params) -> float:
 def write(path: Path) -> None:
     """Size the conductance for the set in ``path``'s package and rewrite its line."""
     g = round(size(params.load()), 3)
-    text = path.read_text(encoding="utf-8")
-    start = text.index("[thermal]")
-    end = text.find("\n[", start + 1)
-    end = len(text) if end < 0 else end
-    block, count = re.subn(r"^stator_to_ambient_w_per_k = .*$",
-                           f"stator_to_ambient_w_per_k = {g!r}", text[start:end], flags=re.M)
-    if count != 1:
-        raise SystemExit("size_thermal: stator_to_ambient_w_per_k not found once in [thermal]")
-    path.write_text(text[:start] + block + text[end:], encoding="utf-8")
+    rewrite(path, {"thermal.stator_to_ambient_w_per_k": g}, "size_thermal")
     print(f"stator_to_ambient_w_per_k = {g!r}")
 
 
 def main() -> int:
-    path = Path(str(resources.files("usmdrive.data").joinpath(params.PUBLISHED)))
+    path = published_path()
     write(path)
     print(f"wrote {path.name}", file=sys.stderr)
     return 0
