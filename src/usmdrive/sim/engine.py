@@ -68,8 +68,10 @@ TEMP_STEP_K = 0.02
 THERMAL_STEP_S = 0.05
 #: control periods one tick may span while a soft start or stop is all that moves
 RAMP_PERIODS = 10
-#: control periods one tick may span in a quiet stretch of virtual time
-MACRO_PERIODS = 100
+#: control periods one tick may span in a quiet stretch of virtual time (200: the chain
+#: benchmark's readings at its four load points moved by at most 0.2 % against single
+#: periods, the same as with 100)
+MACRO_PERIODS = 200
 #: relative speed change (rad/s floor of 1) one tick of a quiet stretch may span
 QUIET_CHANGE = 1e-4
 #: relative change of the (amplitude-scaled) motional current that ends ramp scaling
@@ -98,8 +100,10 @@ LOOP_REDO = 0.02
 LOOP_PHASE_DEG = 1.0
 LOOP_PHASE_RAD = math.radians(LOOP_PHASE_DEG)
 LOOP_PHASE_SIN = math.sin(LOOP_PHASE_RAD)
-#: range of believable effects of one count, in counts of the ideal bridge's law
-LOOP_GAIN_RANGE = (0.25, 4.0)
+#: range of believable effects of one count, in counts of the ideal bridge's law (one
+#: count was seen to do 5.5 times the law under 0.3 N*m near resonance; with 4 as the
+#: ceiling the loop could not learn it and toggled between two widths every tick)
+LOOP_GAIN_RANGE = (0.25, 8.0)
 
 
 def _moved(new: np.ndarray, old: np.ndarray) -> float:
@@ -227,6 +231,8 @@ class Engine:
         #: the firmware's settings and _drive_key() as the last tick ran
         self._last_settings: object = None
         self._last_drive_key: tuple = ()
+        #: the registers the amplitude loop last trimmed to
+        self._trimmed: PwmRegisters | None = None
         #: the firmware's motional-current estimate once the drive had settled on the
         #: present registers, A (None until it has)
         self._settled_motional: np.ndarray | None = None
@@ -570,6 +576,7 @@ class Engine:
                                      request.phase_deg, n, dead_counts=self._dead,
                                      trim_counts=trims)
         self._registers = registers
+        self._trimmed = registers
         # a soft stop from here scales these widths, not the feed-forward's
         ff, amplitude = self._anchor
         self._anchor = (dataclasses.replace(ff, registers=registers, width_counts=tuple(widths),
@@ -733,9 +740,17 @@ class Engine:
         # Time as a whole number of periods, so it does not drift by rounding.
         self.time_s = self.ticks * self.dt
         w_after = float(self.motor.x[8])
-        self._registers_held = self._registers is ff_before
+        # A trim by the amplitude loop moves the voltage by about a count (0.3 %). The
+        # plant integrated the motor's answer inside this tick, and the chain's response,
+        # taken with the motor's admittance at the tick's start, holds for it (that
+        # admittance hardly moves with 0.3 % of voltage): the next ticks keep the length
+        # the drift before allowed. Judged by the step it made, about five single-period
+        # ticks followed each trim, a fifth of the engine's time with a warming motor.
+        trimmed = self._registers is self._trimmed and self._registers is not ff_before
+        self._registers_held = self._registers is ff_before or trimmed
         self._ramp_started = self.firmware.only_ramping()
-        self._speed_rate = abs(w_after - w_before) / (abs(w_after) + 1.0) / periods
+        if not trimmed:
+            self._speed_rate = abs(w_after - w_before) / (abs(w_after) + 1.0) / periods
         if self.firmware.settings is not self._last_settings:  # a command wrote them
             self._last_settings = self.firmware.settings
             self._last_drive_key = self._drive_key()
