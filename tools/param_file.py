@@ -7,6 +7,8 @@ order, the other tables) stays as written.
 from __future__ import annotations
 
 import re
+import sys
+from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
 
@@ -47,3 +49,11 @@ def rewrite(path: Path, values: dict[str, object], tool: str) -> None:
             raise SystemExit(f"{tool}: {name} not found once in {path.name}")
         text = text[:start] + block + text[end:]
     path.write_text(text, encoding="utf-8")
+
+
+def run_on_published(write: Callable[[Path], None]) -> int:
+    """A sizing tool's command line: ``write`` the shipped file, say so on stderr."""
+    path = published_path()
+    write(path)
+    print(f"wrote {path.name}", file=sys.stderr)
+    return 0

@@ -9,10 +9,9 @@ branch of the plant), so they must be re-derived whenever the plant is recalibra
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
-from param_file import published_path, rewrite
+from param_file import rewrite, run_on_published
 from usmdrive import params
 from usmdrive.power.sizing import size_network
 
@@ -29,10 +28,7 @@ def write(path: Path) -> None:
 
 
 def main() -> int:
-    path = published_path()
-    write(path)
-    print(f"wrote {path.name}", file=sys.stderr)
-    return 0
+    return run_on_published(write)
 
 
 if __name__ == "__main__":

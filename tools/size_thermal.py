@@ -11,12 +11,11 @@ is recalibrated: ``tools/calibrate.py`` runs this at its end, after the network.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 from scipy.optimize import brentq
 
-from param_file import published_path, rewrite
+from param_file import rewrite, run_on_published
 from usmdrive import params
 from usmdrive.protocol import Interpreter
 from usmdrive.sim import Engine
@@ -59,10 +58,7 @@ def write(path: Path) -> None:
 
 
 def main() -> int:
-    path = published_path()
-    write(path)
-    print(f"wrote {path.name}", file=sys.stderr)
-    return 0
+    return run_on_published(write)
 
 
 if __name__ == "__main__":
