@@ -44,9 +44,9 @@ STRAY_CAPACITANCE_F = 20e-12
 #: holding torque of a jammed rotor, N·m (far above anything the contact can produce)
 JAM_TORQUE_NM = 100.0
 #: kinds that change the analog power chain, which the switch-exact fidelity does not
-#: let the engine change
-ENVELOPE_ONLY = frozenset({FaultKind.GROUP_OPEN, FaultKind.SUPPLY_SAG,
-                           FaultKind.RESONANCE_JUMP})
+#: let the engine change (a resonance jump retunes the vibrators, which that chain
+#: follows as it follows the thermal drift)
+ENVELOPE_ONLY = frozenset({FaultKind.GROUP_OPEN, FaultKind.SUPPLY_SAG})
 
 
 @dataclass(frozen=True)

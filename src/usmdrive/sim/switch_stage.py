@@ -8,7 +8,8 @@ from the demodulated motional currents (``Q = I_m / (jωΘ)``), lets the plant s
 rotor on them, and hands the contact's damping back to the circuit as extra motional
 resistance ``R_c = c_contact / Θ²`` (the circuit's maps are rebuilt only when that moves
 by RESISTANCE_TOL, so the cached matrix exponentials stay in use while it runs
-steadily).
+steadily). When the engine retunes the vibrators (temperature, an injected resonance
+fault) the motional branches are re-derived from them.
 """
 
 from __future__ import annotations
@@ -22,8 +23,10 @@ from usmdrive.power.pwm import PwmRegisters, period_counts_for, produced_frequen
 from usmdrive.power.scope import ScopeResult, ScopeSettings, check_recording
 from usmdrive.power.switch_exact import SwitchChain
 
-#: relative change of a channel's motional resistance that rebuilds its circuit maps
-RESISTANCE_TOL = 0.02
+#: relative change of a channel's motional resistance that rebuilds its circuit maps (the
+#: contact adds 1-4 % to R1: with 2 % here it was mostly never applied, and DUAL's
+#: stator groups read 1.1 % under the envelope engine's on the same registers)
+RESISTANCE_TOL = 1e-3
 
 
 class SwitchStage:
@@ -45,7 +48,19 @@ class SwitchStage:
         self._extra = [0.0, 0.0, 0.0, 0.0]
         self._theta = (motor.stator.theta, motor.stator.theta, motor.rotor.theta,
                        motor.rotor.theta)
+        #: the vibrators the motional branches were derived from
+        self._vibrators = (motor.stator, motor.rotor)
         self._written: PwmRegisters | None = None
+
+    def _retune(self) -> None:
+        """Re-derive the four motional branches from the motor's present vibrators."""
+        stator, rotor = self.motor.stator, self.motor.rotor
+        self._vibrators = (stator, rotor)
+        s, r = stator.params.bvd(), rotor.params.bvd()
+        self._loads = [tuple(s), tuple(s), tuple(r), tuple(r)]
+        self._theta = (stator.theta, stator.theta, rotor.theta, rotor.theta)
+        for k, (c0, r1, l1, c1) in enumerate(self._loads):
+            self.chain.set_load(k, (c0, r1 + self._extra[k], l1, c1))
 
     def advance(self, until_s: float, registers: PwmRegisters, bus_on: bool, omega: float,
                 load_torque: float) -> tuple[Drive, tuple[float, float]]:
@@ -55,6 +70,9 @@ class SwitchStage:
         current of the stator's and the rotor's bridges over the interval.
         """
         chain = self.chain
+        stator, rotor = self._vibrators
+        if self.motor.stator is not stator or self.motor.rotor is not rotor:
+            self._retune()
         if registers is not self._written:
             chain.write(registers)
             self._written = registers
