@@ -136,23 +136,25 @@ def test_losses_heat_the_motor_and_the_resonance_drifts_away() -> None:
     assert warm < 0.93 * cold  # a fixed-frequency drive loses speed as the motor warms
 
 
-@pytest.mark.parametrize("mode", ["STAT", "DUAL"])
-def test_soft_start_never_overshoots_the_ramp(mode: str) -> None:
+@pytest.mark.parametrize("mode", ["STAT", "DUAL", "ROT", "DIFF"])
+def test_soft_start_follows_the_ramp(mode: str) -> None:
     # At a few per cent of amplitude the pulses are narrower than the dead time, where
     # the fundamental hardly follows the width; a proportional feed-forward once jumped to
-    # full width there and put 227 V on one group at 5 % of the ramp. What remains: the
-    # ramp steps scaled from a narrow anchor run up to about 10 V (B, DUAL) above it
-    # during the first 15 % of the ramp.
+    # full width there and put 227 V on one group at 5 % of the ramp. Later the ramp
+    # steps scaled from a narrow anchor ran up to 10 V above it, and narrow pulses came
+    # out at a fifth of their target or twice it. Measured now: at most 0.56 V above the
+    # ramp and 1.67 V below it (the tick after each step of the ramp).
     engine, interp = _drive()
     interp.feed(f"MODE {mode}\nOUTP ON\n".encode())
-    worst = 0.0
+    above = below = 0.0
     for _ in range(110):
         interp.feed(b"SYST:STEP 0.001\n")
-        level = engine.firmware.sequencer.level
-        d = engine._drive
-        peak = max(abs(d.va), abs(d.vb), abs(d.vap), abs(d.vbp))
-        worst = max(worst, peak - 150.0 * level)
-    assert worst < 12.0, f"{worst:.1f} V above the ramp"
+        ramp = 150.0 * engine.firmware.sequencer.level
+        driven = [abs(v) for v in engine.piezo_voltages if abs(v) > 0.01]
+        above = max(above, max(driven) - ramp)
+        below = max(below, ramp - min(driven))
+    assert above < 1.0, f"{above:.2f} V above the ramp"
+    assert below < 2.5, f"{below:.2f} V below the ramp"
 
 
 def test_hard_stop_in_dual_rings_down_and_stays_down() -> None:

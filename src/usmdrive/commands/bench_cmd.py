@@ -30,13 +30,18 @@ def _latency(p: params.Params, params_file: str | None) -> dict[str, float]:
 
 def _switch(p: params.Params, _: str | None) -> dict[str, float]:
     from usmdrive.power import bench
+    from usmdrive.sim.fidelity import engine_soft_start
 
     fid = bench.fidelity_errors(p)
+    # the two engines, each with its own feed-forward, through the default soft start
+    starts = [engine_soft_start(p, mode) for mode in ("STAT", "DUAL")]
     return {
         "switch_rtf": float(bench.switch_rtf()["rtf"]),
         "fidelity_amp_err_pct": float(fid["amp_err_pct"]),
         "fidelity_phase_err_deg": float(fid["phase_err_deg"]),
         "fidelity_bus_err_pct": float(fid["bus_err_pct"]),
+        "fidelity_soft_start_pct_fs": max(s["ramp_pct_of_full_scale"] for s in starts),
+        "fidelity_after_start_pct_fs": max(s["after_pct_of_full_scale"] for s in starts),
     }
 
 

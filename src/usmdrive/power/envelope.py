@@ -54,6 +54,10 @@ DIODE_PASSES = 6
 DIODE_SETTLED = 1e-9
 #: harmonic orders of the bridge output whose currents shape the dead-time diode decisions
 ORDERS = tuple(range(1, 16))
+#: the feed-forward's passes with the harmonic rule's diodes (cheap) for a wide pulse, and
+#: the passes with the diodes decided exactly after them
+CHEAP_PASSES = 3
+EXACT_PASSES = 3
 #: spectrum evaluations the feed-forward may spend per channel
 FEED_FORWARD_PASSES = 10
 #: pulse width, as a fraction of the period, below which the harmonics miss the current
@@ -138,12 +142,18 @@ class FeedForward:
         Pulse-centre delay per channel against the nominal pattern, counts.
     clamped : tuple of bool
         True where full width could not reach the target amplitude.
+    offset_counts : tuple of float
+        The width the ideal bridge (fundamental ``4/π V_bus sin(π w / N)``) would need for
+        the fundamental these registers give, less the width they have, counts: what
+        dead time and on-resistance add (negative: take away). It stays close to
+        constant as the width is scaled, so a ramp scales ``w + offset``.
     """
 
     registers: PwmRegisters
     width_counts: tuple[int, ...]
     trim_counts: tuple[float, ...]
     clamped: tuple[bool, ...]
+    offset_counts: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
 
 
 class EnvelopeChain:
@@ -223,25 +233,7 @@ class EnvelopeChain:
             h, z_out = net.thevenin(w, self.loop_resistance)
             i_mot = complex(motional[k])
             gain = 0j if per_volt is None else complex(per_volt[k])
-            layout = self._layout(k, registers, bus_voltage)
-            steady = self._steady[k]
-            if steady.has_shares(layout):
-                # these registers were solved before (the engine solves again as the
-                # motor's current moves): their diodes start the periodic decision
-                spec = layout.spectrum_of(*steady.decide(layout, i_mot, w, per_volt=gain))
-            else:
-                # The harmonic rule is cheap and, away from the zero crossings, exact;
-                # where the current comes near 0 at a dead tick the periodic current
-                # decides instead, starting from the harmonic rule's diodes.
-                spec, current = self._harmonic_diodes(
-                    k, registers, bus_voltage, w,
-                    lambda v_br, h=h, z=z_out, i=i_mot, y=gain: h * v_br - z * (i + y * v_br))
-                assert spec.levels is not None
-                guess = shares_of(layout, spec.levels)
-                if self._clear_of_zero(k, spec, current, w):
-                    steady.remember(layout, guess)
-                else:
-                    spec = layout.spectrum_of(*steady.decide(layout, i_mot, w, guess, gain))
+            spec = self._channel_spectrum(k, registers, bus_voltage, w, i_mot, gain)
             i_mot += gain * spec.fundamental
             v_p[k] = h * spec.fundamental - z_out * i_mot
             i_b[k] = net.bridge_current(w, self.loop_resistance, spec.fundamental, v_p[k])
@@ -249,6 +241,33 @@ class EnvelopeChain:
             i_bus[k] = 0.5 * (i_b[k] * spec.bus_switching.conjugate()).real
             specs.append(spec)
         return EnvelopeState(v_p, i_b, v_b, i_bus), specs
+
+    def _channel_spectrum(self, k: int, registers: PwmRegisters, bus_voltage: float,
+                          w: float, i_mot: complex, gain: complex) -> BridgeSpectrum:
+        """Bridge k's spectrum, its dead-time diodes decided on the steady current.
+
+        The motional current is ``i_mot + gain V_bridge`` (A; ``gain`` in A/V: a load
+        whose current follows the voltage these registers give).
+        """
+        h, z_out = self.networks[k].thevenin(w, self.loop_resistance)
+        layout = self._layout(k, registers, bus_voltage)
+        steady = self._steady[k]
+        if steady.has_shares(layout):
+            # these registers were solved before (the engine solves again as the
+            # motor's current moves): their diodes start the periodic decision
+            return layout.spectrum_of(*steady.decide(layout, i_mot, w, per_volt=gain))
+        # The harmonic rule is cheap and, away from the zero crossings, exact; where the
+        # current comes near 0 at a dead tick the periodic current decides instead,
+        # starting from the harmonic rule's diodes.
+        spec, current = self._harmonic_diodes(
+            k, registers, bus_voltage, w,
+            lambda v_br, h=h, z=z_out, i=i_mot, y=gain: h * v_br - z * (i + y * v_br))
+        assert spec.levels is not None
+        guess = shares_of(layout, spec.levels)
+        if self._clear_of_zero(k, spec, current, w):
+            steady.remember(layout, guess)
+            return spec
+        return layout.spectrum_of(*steady.decide(layout, i_mot, w, guess, gain))
 
     def _harmonic_diodes(self, k: int, registers: PwmRegisters, bus_voltage: float, w: float,
                          piezo_of) -> tuple[BridgeSpectrum, np.ndarray]:
@@ -320,22 +339,10 @@ class EnvelopeChain:
         return float(np.abs(current).min()) > tail + step
 
     def _spectrum(self, k: int, registers: PwmRegisters, bus_voltage: float,
-                  current: complex, ripple: np.ndarray,
-                  v_piezo: complex | None = None) -> BridgeSpectrum:
+                  current: complex, ripple: np.ndarray) -> BridgeSpectrum:
         """Bridge k's harmonics with diodes decided by fundamental plus harmonic currents."""
-        orders = np.array(ORDERS[1:])
-
-        def current_at(theta: np.ndarray) -> np.ndarray:
-            wave = (current * np.exp(1j * theta)).real
-            return wave + (ripple[None, :] * np.exp(1j * np.outer(theta, orders))).real.sum(axis=1)
-
         layout = self._layout(k, registers, bus_voltage)
-        if v_piezo is None or not self._narrow(registers, k):
-            return layout.spectrum_by_sign(self._dead_current(layout, current, ripple))
-        net = self.networks[k].network
-        tick_s = 1.0 / self.power.pwm.clock_hz
-        return layout.spectrum(current_at, v_piezo / net.turns_ratio,
-                               tick_s / self.networks[k].inductance_h)
+        return layout.spectrum_by_sign(self._dead_current(layout, current, ripple))
 
     def _layout(self, k: int, registers: PwmRegisters, bus_voltage: float) -> BridgeLayout:
         """Bridge k's layout for its registers and the bus voltage (cached)."""
@@ -350,17 +357,6 @@ class EnvelopeChain:
                                         bus_voltage, ORDERS)
             self._layouts[key] = layout
         return layout
-
-    @staticmethod
-    def _narrow(registers: PwmRegisters, k: int) -> bool:
-        """Channel k's pulse is narrower than the highest harmonic order resolves.
-
-        Such a pulse leaves a current ripple the harmonics miss, and that ripple decides
-        the dead-time diodes: the current is integrated through the period there. Wider
-        pulses need not (and run faster).
-        """
-        n = registers.period_counts
-        return registers.channels[k].width_counts(n) < NARROW_FRACTION * n
 
     def _ripple(self, k: int, omega: float, spec: BridgeSpectrum) -> np.ndarray:
         """Harmonic currents ``V_k / Z_in(k w)`` of bridge k (orders 2 and up), A."""
@@ -497,6 +493,29 @@ class EnvelopeChain:
             per_volt.append(h / (complex(motional_impedance[k]) + z_out))
         return self._solve(registers, bus_voltage, np.zeros(N_CHANNELS, complex), per_volt)[0]
 
+    def solve_admittance(self, registers: PwmRegisters, bus_voltage: float,
+                         admittance: Sequence[complex]) -> EnvelopeState:
+        """Steady state with each group's motional current ``Y V`` (the motor's load).
+
+        Like :meth:`solve_load` with ``Z_mot = 1 / Y``, and ``Y = 0`` allowed (no load).
+        The dead-time diodes are decided on the current the load draws *at the voltage
+        these registers give*: with narrow pulses, where the diodes make most of the
+        fundamental, deciding them on the current of another voltage missed by a factor
+        of two.
+
+        Parameters
+        ----------
+        admittance : sequence of 4 complex
+            Motional admittance of each group, motional current over piezo voltage, S.
+        """
+        w = self.omega(registers.period_counts)
+        per_volt = []
+        for k, net in enumerate(self.networks):
+            h, z_out = net.thevenin(w, self.loop_resistance)
+            y = complex(admittance[k])
+            per_volt.append(y * h / (1.0 + z_out * y))
+        return self._solve(registers, bus_voltage, np.zeros(N_CHANNELS, complex), per_volt)[0]
+
     def solve_linear(self, registers: PwmRegisters, bus_voltage: float) -> EnvelopeState:
         """Steady state with each load's linear BVD branch supplying the motional current."""
         w = self.omega(registers.period_counts)
@@ -538,22 +557,35 @@ class EnvelopeChain:
         widths = [0] * N_CHANNELS
         trims = [0.0] * N_CHANNELS
         clamped = [False] * N_CHANNELS
+        got_amp = [0.0] * N_CHANNELS  # |fundamental| of the registers chosen, V
         for k, net in enumerate(self.networks):
             if not nominal.channels[k].enabled or targets[k] == 0:
                 continue
             h, z_out = net.thevenin(w, self.loop_resistance)
             wanted = (targets[k] + z_out * motional[k]) / h
+            y = complex(motional[k]) / complex(targets[k])  # motional admittance, S
+            per_volt = y * h / (1.0 + z_out * y)
             if abs(wanted) < full * math.sin(math.pi * NARROW_FRACTION):  # a narrow width
-                # a narrow pulse: the proportional correction below overshoots there
-                current = net.bridge_current(w, self.loop_resistance, wanted, targets[k])
-                widths[k], trims[k], clamped[k] = self._invert_channel(
+                # A narrow pulse: the proportional correction below overshoots there.
+                # Its fundamental is mostly the dead-time diodes', which follow the
+                # current the load draws at the voltage the pulse gives (not at the
+                # target: there the widths found gave a tenth of it, or twice).
+                widths[k], trims[k], clamped[k], got_amp[k] = self._invert_channel(
                     k, mode, direction, widths, trims, phase_deg, n, dead, bus_voltage,
-                    centres[k], wanted, current, targets[k])
+                    centres[k], wanted, per_volt)
                 continue
+            # Wide pulses: proportional corrections with the harmonic rule's diodes (cheap)
+            # until the counts stop moving, then with the diodes decided as solve() does
+            # (where the current passes near 0 at a dead tick the harmonic rule errs: a
+            # STAT soft start's feed-forward missed by 1.3 % at 142 V with it alone).
             command = wanted
             ripple = np.zeros(len(ORDERS) - 1, complex)
             last_channel = None
-            for _ in range(DIODE_PASSES):
+            exact = False
+            for pass_no in range(CHEAP_PASSES + EXACT_PASSES):
+                # exact once the cheap passes settle, or once they have had their passes
+                # (where the current passes near 0 at a dead tick they may toggle)
+                exact = exact or pass_no >= CHEAP_PASSES
                 ratio = abs(command) / full
                 clamped[k] = bool(ratio > 1.0)
                 widths[k] = n // 2 if clamped[k] else round(n / math.pi * math.asin(ratio))
@@ -562,27 +594,116 @@ class EnvelopeChain:
                 regs = channel_settings(mode, direction, widths, phase_deg, n,
                                         dead_counts=dead, trim_counts=trims)
                 if regs.channels[k] == last_channel:
-                    break  # the counts no longer move: a further pass gives the same registers
+                    if exact:
+                        break  # the counts no longer move: a further pass gives the same
+                    exact = True
                 last_channel = regs.channels[k]
-                v_piezo = h * command - z_out * motional[k]
-                current = net.bridge_current(w, self.loop_resistance, command, v_piezo)
-                spec = self._spectrum(k, regs, bus_voltage, current, ripple, v_piezo)
-                ripple = self._ripple(k, w, spec)
-                got = spec.fundamental
+                if exact:
+                    got = self._channel_spectrum(k, regs, bus_voltage, w, 0j,
+                                                 per_volt).fundamental
+                else:
+                    v_piezo = h * command - z_out * motional[k]
+                    current = net.bridge_current(w, self.loop_resistance, command, v_piezo)
+                    spec = self._spectrum(k, regs, bus_voltage, current, ripple)
+                    ripple = self._ripple(k, w, spec)
+                    got = spec.fundamental
+                got_amp[k] = abs(got)  # the last registers evaluated are the ones kept
                 if got == 0:
                     break
                 # the fundamental is close to proportional to sin(π w / N) for wide pulses
                 command = command * wanted / got
         regs = channel_settings(mode, direction, widths, phase_deg, n, dead_counts=dead,
                                 trim_counts=trims)
-        return FeedForward(regs, tuple(widths), tuple(trims), tuple(clamped))
+        offsets = tuple(n / math.pi * math.asin(min(1.0, a / full)) - wk if a > 0.0 else 0.0
+                        for a, wk in zip(got_amp, widths, strict=True))
+        return FeedForward(regs, tuple(widths), tuple(trims), tuple(clamped), offsets)
+
+    def scale_feed_forward(self, anchor: FeedForward, ratio: float, mode: Mode,
+                           direction: Direction, phase_deg: float, bus_voltage: float,
+                           admittance: Sequence[complex],
+                           offsets: Sequence[float]) -> FeedForward:
+        """The anchor's registers for ``ratio`` times the amplitude it was made for.
+
+        A soft start or stop moves the amplitude every control period; a full
+        feed-forward each time is costly. The network is linear, so the bridge
+        fundamental needed scales with the amplitude (the motor's motional admittance
+        taken as the anchor saw it). The fundamental follows the ideal bridge's
+        ``sin(π (w + offset) / N)``, with ``offset`` what the dead time and on-resistance
+        add. That offset moves with the width where the pulse edges pass the current's
+        zero crossings (a rotor group's went from -11 to 0 counts between 60 and 120
+        counts), so the width from the last offset is checked once: the offset found
+        there gives the width kept. The trims are the anchor's.
+
+        Parameters
+        ----------
+        anchor : FeedForward
+            The last full feed-forward (its ``offset_counts`` give the fundamental it
+            produced).
+        ratio : float
+            Amplitude wanted over the anchor's.
+        mode, direction, phase_deg : Mode, Direction, float
+            The drive setting the anchor was made for.
+        bus_voltage : float
+            Bus voltage, V.
+        admittance : sequence of 4 complex
+            Motional admittance of each group as the anchor expected it, S.
+        offsets : sequence of 4 float
+            Offsets to start from, counts (the last scaling's, or the anchor's).
+
+        Returns
+        -------
+        FeedForward
+            The scaled registers and widths; ``offset_counts`` as found at them.
+        """
+        regs0 = anchor.registers
+        n = regs0.period_counts
+        w = self.omega(n)
+        full = 4.0 / math.pi * max(bus_voltage, 1e-12)
+        out_offsets = list(offsets)
+
+        def width_for(wanted: float, offset: float) -> int:
+            if wanted >= full:
+                return n // 2
+            return int(min(n // 2, max(round(n / math.pi * math.asin(wanted / full) - offset),
+                                       0)))
+
+        wanted = [0.0] * N_CHANNELS
+        widths = list(anchor.width_counts)
+        for k, (w0, off0) in enumerate(zip(anchor.width_counts, anchor.offset_counts,
+                                           strict=True)):
+            if w0 > 0:
+                wanted[k] = full * math.sin(math.pi * min(n / 2.0, max(w0 + off0, 0.0)) / n)
+                wanted[k] *= ratio
+                widths[k] = width_for(wanted[k], out_offsets[k])
+
+        def registers(widths: list[int]) -> PwmRegisters:
+            return channel_settings(mode, direction, widths, phase_deg, n,
+                                    dead_counts=regs0.dead_counts,
+                                    trim_counts=anchor.trim_counts)
+
+        regs = registers(widths)
+        for k, net in enumerate(self.networks):
+            if widths[k] <= 0 or widths[k] >= n // 2:
+                continue
+            h, z_out = net.thevenin(w, self.loop_resistance)
+            y = complex(admittance[k])
+            got = abs(self._channel_spectrum(k, regs, bus_voltage, w, 0j,
+                                             y * h / (1.0 + z_out * y)).fundamental)
+            if got > 0.0:
+                out_offsets[k] = n / math.pi * math.asin(min(1.0, got / full)) - widths[k]
+                widths[k] = width_for(wanted[k], out_offsets[k])
+        if list(regs.channels) != list(registers(widths).channels):
+            regs = registers(widths)
+        clamped = tuple(wk >= n // 2 and wk > 0 for wk in widths)
+        return FeedForward(regs, tuple(widths), anchor.trim_counts, clamped,
+                           tuple(out_offsets))
 
     def _invert_channel(self, k: int, mode: Mode, direction: Direction, widths: list[int],
                         trims: list[float], phase_deg: float, n: int, dead: int,
                         bus_voltage: float, centre_nominal: float, wanted: complex,
-                        current: complex, v_piezo: complex) -> tuple[int, float, bool]:
-        """Pulse width (counts), trim (counts) and clamp flag giving bridge k's fundamental
-        ``wanted`` (V).
+                        per_volt: complex) -> tuple[int, float, bool, float]:
+        """Pulse width (counts), trim (counts), clamp flag giving bridge k's fundamental
+        ``wanted`` (V), and the fundamental's amplitude at that width (V).
 
         The fundamental grows monotonically with the width but not in proportion: below
         a few dead times the diodes' conduction dominates and the width hardly moves it,
@@ -593,11 +714,11 @@ class EnvelopeChain:
         target = abs(wanted)
         full = 4.0 / math.pi * max(bus_voltage, 1e-12)
         angle = cmath.phase(wanted)
-        ripple = np.zeros(len(ORDERS) - 1, complex)
+        w = self.omega(n)
         lo_w, hi_w = 0, n // 2  # |got(lo)| < target <= |got(hi)| once both are seen
         lo_amp, hi_amp = 0.0, math.inf
         bracket_trim = math.inf  # trim (counts) at which the bracket was found
-        best = (math.inf, 0, 0.0)
+        best = (math.inf, 0, 0.0, 0.0)
         width = round(n / math.pi * math.asin(min(1.0, target / full)))
         last: ChannelRegisters | None = None
         for _ in range(FEED_FORWARD_PASSES):
@@ -613,13 +734,11 @@ class EnvelopeChain:
             if key == last:
                 break  # the counts no longer move: a further pass gives the same registers
             last = key
-            spec = self._spectrum(k, regs, bus_voltage, current, ripple, v_piezo)
-            ripple = self._ripple(k, self.omega(n), spec)
-            got = spec.fundamental
+            got = self._channel_spectrum(k, regs, bus_voltage, w, 0j, per_volt).fundamental
             amp = abs(got)
             error = abs(amp - target)
             if error < best[0]:
-                best = (error, width, trim)
+                best = (error, width, trim, amp)
             if got != 0:
                 angle += cmath.phase(wanted / got)
             if abs(trim - bracket_trim) >= 0.5 and width >= NARROW_FRACTION * n:
@@ -634,7 +753,7 @@ class EnvelopeChain:
             else:
                 hi_w, hi_amp = min(hi_w, width), amp
             if amp < target and width >= n // 2:
-                return n // 2, trim, True  # full width cannot reach it
+                return n // 2, trim, True, amp  # full width cannot reach it
             if hi_w - lo_w <= 1 and hi_amp < math.inf:
                 break
             # secant in s = sin(pi w / N) between the bracket ends seen so far
@@ -650,8 +769,8 @@ class EnvelopeChain:
             if hi_amp < math.inf:
                 nxt = min(max(nxt, lo_w + 1), hi_w - 1) if hi_w - lo_w > 1 else hi_w
             width = nxt
-        error, width, trim = best
-        return width, trim, False
+        error, width, trim, amp = best
+        return width, trim, False, amp
 
     def linear_feed_forward(self, mode: Mode, direction: Direction, amplitude_v: float,
                             phase_deg: float, period_counts: int,

@@ -59,7 +59,7 @@ from usmdrive.sim.switch_stage import SwitchStage
 #: relative amplitude change that makes the feed-forward recompute the registers
 AMPLITUDE_TOL = 5e-3
 #: amplitude ratio to the last full feed-forward within which a ramp step is scaled
-RAMP_WINDOW = (0.5, 2.0)
+RAMP_WINDOW = (0.8, 1.25)
 #: temperature the parameter set's resonances and damping are stated at, degC
 REFERENCE_TEMP_C = 25.0
 #: temperature change that re-derives the vibrators' resonance and damping, K
@@ -76,6 +76,16 @@ MACRO_PERIODS = 200
 QUIET_CHANGE = 1e-4
 #: relative change of the (amplitude-scaled) motional current that ends ramp scaling
 RAMP_MOTIONAL_TOL = 0.1
+#: a group's sensed voltage off the ramp's last step by more than this (relative, or
+#: RAMP_TRACK_FLOOR_V) re-anchors the ramp: scaling carries an anchor's miss to the
+#: ramp's end (an anchor takes the load as it was a period before)
+RAMP_TRACK_TOL = 3e-3
+RAMP_TRACK_FLOOR_V = 0.3
+#: a group's phase off its target by more than this re-anchors the ramp too (the scaled
+#: steps keep the anchor's trims; as the rotor sped up, a stator group's voltage turned
+#: by 1.1 degrees over the ramp's last tenth), rad. With 0.5 % and 0.5 degrees the two
+#: engines differed by up to 1.3 % of full scale through a soft start, with 0.3 by 0.85 %.
+RAMP_TRACK_RAD = math.radians(0.3)
 #: relative change of the motional currents that triggers a full chain solve
 MOTIONAL_TOL = 1e-2
 #: relative change of the motional currents that redoes the full chain solve (its
@@ -245,14 +255,18 @@ class Engine:
         #: lowest and highest |V / target| that needs nothing)
         self._loop_bands: tuple[PwmRegisters, list[tuple[int, complex, float, float]]] | None
         self._loop_bands = None
-        self._scaled: tuple[PwmRegisters, np.ndarray] | None = None
-        self._anchor_open = np.zeros(4, complex)
+        #: the last registers a ramp step scaled from the anchor
+        self._scaled: PwmRegisters | None = None
+        #: the anchor's bus voltage (V) and the motional admittance it expected (S), and
+        #: the dead-time offsets (counts) the last ramp step found
+        self._anchor_bus = 0.0
+        self._anchor_admittance = np.zeros(4, complex)
+        self._ramp_offsets: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
         #: per group: its current detection reads it open; the motional-current estimate
         #: (A) and the sensed voltages (V) last seen with every group connected
         self._open_groups = np.zeros(4, bool)
         self._connected: tuple[np.ndarray, tuple[complex, ...]] = (
             np.zeros(4, complex), (0j, 0j, 0j, 0j))
-        self._anchor_supply = (0.0, 0.0)
         self._solved_registers: PwmRegisters | None = None
         self._solved_bus = -1.0
         self._solved_motional = np.zeros(4, complex)
@@ -380,7 +394,7 @@ class Engine:
         self._last_amplitude = request.amplitude_vpp
         steady = False  # the feed-forward below is redone on the settled drive
         if key == self._ff_key and self._registers is not None:
-            scaled = self._scaled is not None and self._registers is self._scaled[0]
+            scaled = self._registers is self._scaled
             close = (abs(request.amplitude_vpp - self._ff_amplitude)
                      <= AMPLITUDE_TOL * request.amplitude_vpp)
             if close and not (ramping or scaled):
@@ -398,8 +412,9 @@ class Engine:
                     # frequency change it moves (its modes settle to the new detuning),
                     # and scaled registers overshot the ramp by a quarter (191 V, seen)
                     and _moved(motional_estimate, self._ff_motional * request.amplitude_vpp
-                               / self._anchor[1]) <= RAMP_MOTIONAL_TOL):
-                return self._ramp_registers(request, period_counts)
+                               / self._anchor[1]) <= RAMP_MOTIONAL_TOL
+                    and self._on_ramp()):
+                return self._ramp_registers(request)
         targets = target_phasors(request.mode, request.direction, 0.5 * request.amplitude_vpp,
                                  request.phase_deg)
         # The motional current to expect at the target is the motor's admittance as
@@ -419,7 +434,12 @@ class Engine:
                 if known[k] and admittance[k] != 0:
                     shift = net.motional_impedance(omega) - net.motional_impedance(omega_seen)
                     admittance[k] = 1.0 / (1.0 / admittance[k] + shift)
-        expected = np.where(known, admittance * targets, motional_estimate)
+        # A group with no voltage to measure by (power-on, a tiny amplitude) is expected
+        # to draw what its datasheet motional branch would: taken as unloaded, the first
+        # pulses of a soft start came out a fifth of the target or a fifth over it.
+        prior = np.array([t / net.motional_impedance(omega)
+                          for t, net in zip(targets.tolist(), self.chain.networks, strict=True)])
+        expected = np.where(known, admittance * targets, prior)
         ff = self.chain.feed_forward(request.mode, request.direction, targets,
                                      expected, request.phase_deg, period_counts, bus_v)
         if steady:
@@ -439,6 +459,10 @@ class Engine:
         self._loop_probe = [None] * 4  # the feed-forward moved the widths itself
         self._registers = ff.registers
         self._anchor = (ff, request.amplitude_vpp)
+        self._anchor_bus = bus_v
+        self._anchor_admittance = np.divide(expected, targets, out=np.zeros(4, complex),
+                                            where=targets != 0)
+        self._ramp_offsets = ff.offset_counts
         self._scaled = None
         return ff.registers
 
@@ -583,35 +607,40 @@ class Engine:
                                             trim_counts=tuple(trims)), amplitude)
         return registers
 
-    def _ramp_registers(self, request: BridgeRequest, period_counts: int) -> PwmRegisters:
+    def _on_ramp(self) -> bool:
+        """Every driven group's sensed voltage is where the last registers aimed it."""
+        amplitude = 0.5 * self._ff_amplitude
+        tol = max(RAMP_TRACK_TOL * amplitude, RAMP_TRACK_FLOOR_V)
+        volts = self._chain_readings.piezo_voltages
+        for k, target in enumerate(self._ff_targets.tolist()):
+            if target == 0 or self._open_groups[k]:
+                continue
+            v = complex(volts[k])
+            if abs(abs(v) - amplitude) > tol or abs(cmath.phase(v / target)) > RAMP_TRACK_RAD:
+                return False
+        return True
+
+    def _ramp_registers(self, request: BridgeRequest) -> PwmRegisters:
         """Registers for a ramp step, scaled from the last full feed-forward (the anchor).
 
-        During a soft start or stop the amplitude moves every period. The network is
-        linear, so the bridge fundamental the target needs scales with the amplitude;
-        the pulse widths follow from ``sin(π w / N)`` and the trims are kept. The chain's
-        open-circuit voltage is scaled with the fundamental (see :meth:`_piezo`). A full
-        feed-forward re-anchors the ramp whenever the amplitude has moved by a quarter
-        from the anchor, and once more when the ramp ends.
+        During a soft start or stop the amplitude moves every period; the anchor's
+        registers are scaled to it (:meth:`EnvelopeChain.scale_feed_forward`: the bridge
+        fundamental in proportion, what the dead-time diodes add found at the new
+        width). Scaling the bare widths by the ideal bridge's law overshot the ramp by up
+        to 20 % on the narrow rotor pulses, whose diodes take some 11 of 100 counts. A
+        full feed-forward re-anchors the ramp once the amplitude has left RAMP_WINDOW of
+        the anchor's, and once more when the ramp ends.
         """
         assert self._anchor is not None
         ff, amplitude = self._anchor
-        ratio = request.amplitude_vpp / amplitude
-        n = period_counts
-        widths = []
-        factors = np.ones(4)
-        for k, w0 in enumerate(ff.width_counts):
-            s0 = math.sin(math.pi * w0 / n)
-            target = min(1.0, s0 * ratio)
-            w = n // 2 if target >= 1.0 else round(n / math.pi * math.asin(target))
-            widths.append(int(w))
-            factors[k] = math.sin(math.pi * w / n) / s0 if s0 > 0 else 0.0
-        registers = channel_settings(request.mode, request.direction, widths,
-                                     request.phase_deg, n, dead_counts=self._dead,
-                                     trim_counts=ff.trim_counts)
-        self._registers = registers
+        scaled = self.chain.scale_feed_forward(
+            ff, request.amplitude_vpp / amplitude, request.mode, request.direction,
+            request.phase_deg, self._anchor_bus, self._anchor_admittance, self._ramp_offsets)
+        self._ramp_offsets = scaled.offset_counts
+        self._registers = scaled.registers
         self._ff_amplitude = request.amplitude_vpp
-        self._scaled = (registers, factors)
-        return registers
+        self._scaled = scaled.registers
+        return scaled.registers
 
     def _piezo(self, registers: PwmRegisters, bus_v: float, omega: float,
                motional: np.ndarray, admittance: np.ndarray) -> tuple[np.ndarray,
@@ -623,36 +652,38 @@ class Engine:
         load is taken as the motional admittance ``Y`` the plant showed last period,
         ``V = V_oc / (1 + Z_out Y)``. ``V_oc`` comes from a full solve of the chain
         (bridge pattern, dead-time diodes, network), redone when the registers or the
-        bus change, or when the motional currents have moved by SOLVE_TOL (the
-        linear update is exact but for the dead-time diodes, which follow the current).
+        bus change (every step of a ramp too: scaling the anchor's ``V_oc`` with the
+        ideal bridge's law hid what the dead-time diodes do to narrow pulses), or when
+        the motional currents have moved by SOLVE_TOL (the linear update is exact but for
+        the dead-time diodes, which follow the current).
         """
-        scaled = self._scaled
-        if scaled is not None and registers is scaled[0] and bus_v == self._solved_bus:
-            factors = scaled[1]
-            v_open = self._anchor_open * factors
-            supply = (self._anchor_supply[0] * float(factors[:2].mean()) ** 2,
-                      self._anchor_supply[1] * float(factors[2:].mean()) ** 2)
-            return v_open / (1.0 + self._z_out * admittance), supply
         if not (registers is self._solved_registers and bus_v == self._solved_bus
                 and _moved(motional, self._solved_motional) <= SOLVE_TOL):
-            self._full_solve(registers, bus_v, omega, motional)
-            if self._anchor is not None and registers is self._anchor[0].registers:
-                self._anchor_open = self._v_open.copy()
-                self._anchor_supply = self._solved_supply
+            self._full_solve(registers, bus_v, omega, motional, admittance)
         return self._v_open / (1.0 + self._z_out * admittance), self._solved_supply
 
+    def _modal_admittance(self, omega: float) -> np.ndarray:
+        """Each group's motional admittance with its mode settled and no contact, S."""
+        out = []
+        for vib in (self.motor.stator, self.motor.stator, self.motor.rotor, self.motor.rotor):
+            out.append(1j * omega * vib.theta ** 2 * vib.admittance(omega))
+        return np.array(out)
+
     def _full_solve(self, registers: PwmRegisters, bus_v: float, omega: float,
-                    motional: np.ndarray) -> None:
+                    motional: np.ndarray, admittance: np.ndarray) -> None:
         # The hardware is the firmware's model of it unless a fault changed it (an open
-        # piezo group); the feed-forward keeps using the model.
+        # piezo group); the feed-forward keeps using the model. The diodes are decided on
+        # the current the motor draws at the new voltage (its admittance), not on last
+        # period's current: they make most of a narrow pulse's fundamental.
         chain = self.faults.hardware_chain(self.chain)
-        state = chain.solve(registers, bus_v, motional)
+        state = chain.solve_admittance(registers, bus_v, admittance)
         self._z_out = np.array([net.thevenin(omega, chain.loop_resistance)[1]
                                 for net in chain.networks])
         self._solved_registers = registers
         self._solved_bus = bus_v
         self._solved_motional = motional.copy()
-        self._v_open = np.asarray(state.v_piezo, complex) + self._z_out * motional
+        v = np.asarray(state.v_piezo, complex)
+        self._v_open = v * (1.0 + self._z_out * admittance)
         self._solved_supply = state.vibrator_bus_current
 
     def tick(self, periods: int = 1) -> None:
@@ -705,8 +736,16 @@ class Engine:
         connected = self.faults.connected()  # 0 for an open piezo group
         motional = np.array(self._outputs.motional_currents) * connected
         volts = np.array(self._drive[1:5], complex)
-        admittance = np.divide(motional, volts, out=np.zeros(4, complex),
-                               where=np.abs(volts) > 1e-9)
+        driven = np.abs(volts) > 1e-9
+        if driven.all():
+            admittance = motional / volts
+        else:
+            # An undriven group shows no admittance; the mode settles to its own within a
+            # fraction of a control period (envelope time constant 0.2-0.3 ms), so that is
+            # the load its first period sees (taken as none, the first pulses of a soft
+            # start gave five times what the switch-exact chain gives).
+            modal = self._modal_admittance(omega) * connected
+            admittance = np.divide(motional, volts, out=modal, where=driven)
         if self._switch is not None:
             drive, supply = self._switch.advance(self.time_s + dt, registers, request.supply_on,
                                                  omega, self.bench.brake_nm)
@@ -800,6 +839,12 @@ class Engine:
         self._scaled = None
         self._solved_registers = None
         self._registers_held = False
+
+    @property
+    def piezo_voltages(self) -> tuple[complex, complex, complex, complex]:
+        """Fundamental phasors of the A, B, A', B' piezo voltages the plant last saw, V."""
+        d = self._drive
+        return (d.va, d.vb, d.vap, d.vbp)
 
     def measurements(self) -> tuple[float, ...]:
         """The telemetry columns: speed, torque, power, sensor currents, frequency, Vpp."""
