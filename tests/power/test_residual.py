@@ -101,6 +101,6 @@ def test_walk_decides_the_diodes_the_switch_exact_chain_decides(published, width
         assert tuple(bool(v) for v in got) == want
         np.testing.assert_array_equal(bus[dead][got], layout.bus_pos[dead][got])
         np.testing.assert_array_equal(bus[dead][~got], layout.bus_neg[dead][~got])
-        flips += sum(int(np.count_nonzero(np.diff(got[j:j + count].astype(int))))
-                     for j, count in layout.dead_runs)
+        segments = np.split(got.astype(int), np.flatnonzero(np.diff(dead) != 1) + 1)
+        flips += sum(int(np.count_nonzero(np.diff(segment))) for segment in segments)
     assert flips > 0  # the current does cross zero inside the dead segments compared

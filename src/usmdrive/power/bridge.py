@@ -15,7 +15,6 @@ in the model) is not represented: the current commutates to the other diode.
 from __future__ import annotations
 
 import functools
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -127,9 +126,6 @@ class BridgeSpectrum:
 
 CurrentWave = Callable[[np.ndarray], np.ndarray]
 
-#: sign-and-current passes of the dead-time current integration
-DEAD_TIME_PASSES = 8
-
 
 def sinusoid(current: complex) -> CurrentWave:
     """The current wave ``Re(I e^{j theta})`` of a phasor."""
@@ -159,12 +155,8 @@ class BridgeLayout:
         Indices of the pieces whose topology follows the current sign.
     dead_theta : ndarray of float
         Drive phase at the start of each of those pieces, rad.
-    dead_runs : tuple of (int, int)
-        Each dead segment as (first index into ``dead_pieces``, number of ticks).
     length : ndarray of float
         Each piece's length, clock ticks.
-    turn_start, turn_end : ndarray of complex
-        ``e^{jθ}`` at each piece's start and end.
     start : ndarray of float
         Each piece's first clock tick within the period.
     """
@@ -177,10 +169,7 @@ class BridgeLayout:
     bus_neg: np.ndarray
     dead_pieces: np.ndarray
     dead_theta: np.ndarray
-    dead_runs: tuple[tuple[int, int], ...] = ()
     length: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    turn_start: np.ndarray = field(default_factory=lambda: np.zeros(0, complex))
-    turn_end: np.ndarray = field(default_factory=lambda: np.zeros(0, complex))
     start: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @classmethod
@@ -198,12 +187,10 @@ class BridgeLayout:
         bus_pos: list[float] = []
         bus_neg: list[float] = []
         dead: list[int] = []
-        runs: list[tuple[int, int]] = []
         for seg in bridge_segments(channel, regs):
             pos, neg = _topologies(seg.leg_a, seg.leg_b, bus_v, bridge.diode_drop_v)
             if neg is not None:
                 pieces = seg.length
-                runs.append((len(dead), pieces))
                 dead.extend(range(len(start), len(start) + pieces))
                 start.extend(range(seg.start, seg.start + pieces))
                 length.extend([1] * pieces)
@@ -216,48 +203,27 @@ class BridgeLayout:
             source_neg.extend([neg.source_v] * pieces)
             bus_pos.extend([float(pos.bus_sign)] * pieces)
             bus_neg.extend([float(neg.bus_sign)] * pieces)
-        # the pieces tile the period, so each one ends where the next begins: one set of
-        # phasors at the piece boundaries serves both ends
+        # the pieces tile the period, so each one ends where the next begins
         edges = (2.0 * np.pi / n) * np.append(np.array(start, float), float(n))
-        turn = np.exp(1j * edges)
         spin = np.exp(-1j * np.outer(edges, ks))
         weight = (spin[:-1] - spin[1:]) / (1j * np.pi * ks)
         a = edges[:-1]
         dead_pieces = np.array(dead, int)
         return cls(ks, weight, np.array(source_pos), np.array(source_neg), np.array(bus_pos),
-                   np.array(bus_neg), dead_pieces, a[dead_pieces], tuple(runs),
-                   np.array(length, float), turn[:-1], turn[1:], np.array(start, float))
+                   np.array(bus_neg), dead_pieces, a[dead_pieces], np.array(length, float),
+                   np.array(start, float))
 
-    def spectrum(self, current_at: CurrentWave, back_emf: complex | None = None,
-                 amps_per_volt_tick: float = 0.0) -> BridgeSpectrum:
-        """The spectrum with the dead ticks' diodes set by the bridge current.
+    def spectrum(self, current_at: CurrentWave) -> BridgeSpectrum:
+        """The spectrum with each dead tick's diodes set by the sign of the bridge current.
 
         Parameters
         ----------
         current_at : callable
             The smooth bridge current, A, against the drive phase theta (rad).
-        back_emf : complex, optional
-            Phasor of the voltage behind the loop inductance (the transformer primary),
-            V. Given, the current inside each dead segment is integrated tick by tick
-            from ``current_at`` at the segment's start, as the switch-exact chain does:
-            a small current the clamping diode drives to zero inside the dead time then
-            chatters about zero, the diodes alternating so that the bridge holds the
-            back voltage (within the two diode levels). Without it each dead tick takes
-            the sign of ``current_at`` there.
-        amps_per_volt_tick : float
-            One clock tick over the loop inductance, A/V (used with ``back_emf``).
         """
-        source = self.source_pos
-        bus = self.bus_pos
         if len(self.dead_pieces):
-            source = source.copy()
-            bus = bus.copy()
-            if back_emf is None:
-                return self.spectrum_by_sign(current_at(self.dead_theta))
-            else:
-                self._dead_time_current(source, bus, current_at, back_emf, amps_per_volt_tick)
-        volts = source @ self.weight
-        return BridgeSpectrum(self.orders, volts, complex(bus @ self.weight[:, 0]), source, self)
+            return self.spectrum_by_sign(current_at(self.dead_theta))
+        return self.spectrum_of(self.source_pos, self.bus_pos)
 
     def spectrum_by_sign(self, current: np.ndarray) -> BridgeSpectrum:
         """The spectrum with each dead tick's diodes set by the sign of ``current`` (A)
@@ -277,74 +243,3 @@ class BridgeLayout:
         return BridgeSpectrum(self.orders, levels @ self.weight, complex(bus @ self.weight[:, 0]),
                               levels, self)
 
-    def _dead_time_current(self, source: np.ndarray, bus: np.ndarray, current_at: CurrentWave,
-                           back_emf: complex, amps_per_volt_tick: float) -> None:
-        """Set the dead pieces' levels and bus signs in place (see :meth:`spectrum`).
-
-        The loop current is integrated over the period piece by piece,
-        ``L di/dt = v_bridge - e``, with ``e`` the back voltage's sinusoid. Inside a dead
-        segment the diode that conducts follows the current's sign at each tick, as in
-        the switch-exact chain; once the current has crossed zero there it chatters
-        about zero, the two diodes sharing the ticks so that the bridge holds ``e``
-        (clipped to the two diode levels). The current at the period start is fixed by
-        a zero mean (a symmetric pattern drives no DC into the transformer), which the
-        diode decisions move, so the period is walked a few times (first from the
-        smooth current's value).
-        """
-        tpr = float(self.length.sum()) / (2.0 * math.pi)  # clock ticks per radian
-        delta = self.turn_end - self.turn_start
-        # ∫ e over each piece (V·ticks), and the piece's mean of ∫ e from its start (V·ticks)
-        e_int = tpr * (back_emf * delta / 1j).real
-        e_inner = tpr * (back_emf * (-delta * tpr / self.length + 1j * self.turn_start)).real
-        kappa = amps_per_volt_tick
-        level = self.source_pos.copy()
-        share = np.zeros(len(level))  # part of each piece on the negative-current diodes
-        rise = kappa * (level * self.length - e_int)
-        # Dead runs are a few ticks each: plain floats walk them faster than numpy would.
-        runs = []
-        done = 0
-        for j, count in self.dead_runs:
-            p0 = int(self.dead_pieces[j])
-            runs.append((p0, count, float(rise[done:p0].sum()),
-                         e_int[p0:p0 + count].tolist(),
-                         self.source_pos[p0:p0 + count].tolist(),
-                         self.source_neg[p0:p0 + count].tolist()))
-            done = p0 + count
-        dead = self.dead_pieces
-        i_start = float(current_at(np.zeros(1))[0])
-        decided: list[tuple[bool, int]] | None = None
-        for _ in range(DEAD_TIME_PASSES):
-            current = i_start
-            decisions: list[tuple[bool, int]] = []
-            for p0, count, gap, e, low, high in runs:
-                current += gap
-                positive = current >= 0.0
-                crossed = count
-                for t in range(count):
-                    if (current < 0.0) if positive else (current >= 0.0):
-                        crossed = t
-                        break
-                    held = low[t] if positive else high[t]
-                    level[p0 + t] = held
-                    share[p0 + t] = 0.0 if positive else 1.0
-                    current += kappa * (held - e[t])
-                for t in range(crossed, count):
-                    # chattering about zero: the bridge holds e within the diode levels
-                    lo, hi = low[t], high[t]
-                    held = min(max(e[t], lo), hi)
-                    level[p0 + t] = held
-                    share[p0 + t] = (held - lo) / (hi - lo) if hi != lo else 0.0
-                    current += kappa * (held - e[t])
-                decisions.append((positive, crossed))
-            rise[dead] = kappa * (level[dead] - e_int[dead])
-            starts = np.concatenate(([0.0], np.cumsum(rise)[:-1]))
-            inner = kappa * (0.5 * level * self.length - e_inner)
-            mean = float(((starts + inner) * self.length).sum()) / float(self.length.sum())
-            i_start = -mean
-            # the same diodes conducting for the same ticks: a further pass changes nothing
-            # but the chattering ticks' levels, which follow e and not the offset
-            if decisions == decided:
-                break
-            decided = decisions
-        source[dead] = level[dead]
-        bus[dead] = self.bus_pos[dead] + share[dead] * (self.bus_neg[dead] - self.bus_pos[dead])

@@ -101,7 +101,7 @@ class DiodeWalk:
         bus = layout.bus_pos.copy()
         if not len(layout.dead_pieces):
             return levels, bus
-        kappa = m.tick_s / m.inductance_h  # A per volt and tick
+        kappa = m.amps_per_volt_tick
         damping = m.loop_resistance * kappa
         # the primary's voltage moves by volts per tick over a dead segment (300 Vpp at
         # 47.5 kHz: 1 V in 10 ticks, 0.7 mA through the inductance): taken linear there

@@ -23,7 +23,7 @@ from usmdrive.power.network import IL, IM, VC, MatchingNetwork
 #: the network states the envelope carries: primary current, magnetising current, piezo
 ENVELOPE_STATES = (IL, IM, VC)
 #: rows of the carried states in ``x``
-ROW_IL, ROW_IM, ROW_VC = 0, 1, 2
+ROW_IL, ROW_VC = 0, 2
 
 
 @dataclass(frozen=True)
@@ -65,6 +65,12 @@ class ModalNetwork:
     loop_resistance: float
     turns_ratio: float
 
+    @property
+    def amps_per_volt_tick(self) -> float:
+        """What one clock tick of bridge voltage does to the primary current, A/V: the
+        tick over the loop inductance (the step of a dead tick's diode decision)."""
+        return self.tick_s / self.inductance_h
+
     @classmethod
     def build(cls, network: MatchingNetwork, loop_resistance: float,
               tick_s: float) -> ModalNetwork:
@@ -83,7 +89,14 @@ class ModalNetwork:
 
     def fundamental_response(self, omega: float) -> np.ndarray:
         """``(jω − A)^{-1} b_u``: the states' phasors per volt of bridge fundamental."""
-        return np.linalg.solve(1j * omega * np.eye(3) - self.a, self.b_u.astype(complex))
+        return self._response(omega, self.b_u)
+
+    def motional_response(self, omega: float) -> np.ndarray:
+        """``(jω − A)^{-1} b_1``: the states' phasors per ampere of motional current."""
+        return self._response(omega, self.b_1)
+
+    def _response(self, omega: float, b: np.ndarray) -> np.ndarray:
+        return np.linalg.solve(1j * omega * np.eye(3) - self.a, b.astype(complex))
 
     def to_modes(self, x: np.ndarray) -> np.ndarray:
         """Modal coordinates of a real state ``(i_L, i_m, v_c)``."""

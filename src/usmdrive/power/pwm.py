@@ -208,10 +208,17 @@ def _on(interval: tuple[int, int], count: int, period_counts: int) -> bool:
 
 def leg_state(rise: int, regs: PwmRegisters, count: int) -> LegState:
     """Gate state of a leg with rise count ``rise`` at ``count`` of the period."""
-    high, low = leg_gate_intervals(rise, regs.half_counts, regs.period_counts, regs.dead_counts)
-    if _on(high, count, regs.period_counts):
+    n = regs.period_counts
+    return _state_in(leg_gate_intervals(rise, regs.half_counts, n, regs.dead_counts), count, n)
+
+
+def _state_in(intervals: tuple[tuple[int, int], tuple[int, int]], count: int,
+              n: int) -> LegState:
+    """Gate state at ``count`` of a leg whose (high, low) gate intervals are given."""
+    high, low = intervals
+    if _on(high, count, n):
         return LegState.HIGH
-    if _on(low, count, regs.period_counts):
+    if _on(low, count, n):
         return LegState.LOW
     return LegState.DEAD
 
@@ -249,19 +256,11 @@ def bridge_segments(channel: ChannelRegisters, regs: PwmRegisters) -> tuple[Segm
     ordered = sorted(cuts)
     # each leg's gate intervals once (leg_state per cut would rebuild them every time)
     legs = [leg_gate_intervals(rise, half, n, d) for rise in (channel.rise_a, channel.rise_b)]
-
-    def state(intervals: tuple[tuple[int, int], tuple[int, int]], count: int) -> LegState:
-        high, low = intervals
-        if _on(high, count, n):
-            return LegState.HIGH
-        if _on(low, count, n):
-            return LegState.LOW
-        return LegState.DEAD
-
     out = []
     for k, start in enumerate(ordered):
         stop = ordered[k + 1] if k + 1 < len(ordered) else n
-        out.append(Segment(start, stop - start, state(legs[0], start), state(legs[1], start)))
+        out.append(Segment(start, stop - start, _state_in(legs[0], start, n),
+                           _state_in(legs[1], start, n)))
     return tuple(out)
 
 

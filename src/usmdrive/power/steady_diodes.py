@@ -67,7 +67,7 @@ class SteadyDiodes:
 
     def __init__(self, modal: ModalNetwork) -> None:
         self.modal = modal
-        self.kappa = modal.tick_s / modal.inductance_h  # A per volt and tick
+        self.kappa = modal.amps_per_volt_tick
         self._kernels: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._motional: dict[float, complex] = {}
         # keyed by the layout's id, which stays unique while the entry holds the layout
@@ -149,9 +149,7 @@ class SteadyDiodes:
         """Primary current phasor per ampere of motional current, periodic, 1 (cached)."""
         hit = self._motional.get(omega)
         if hit is None:
-            m = self.modal
-            resp = np.linalg.solve(1j * omega * np.eye(3) - m.a, m.b_1.astype(complex))
-            hit = complex(resp[ROW_IL])
+            hit = complex(self.modal.motional_response(omega)[ROW_IL])
             self._motional[omega] = hit
         return hit
 

@@ -45,7 +45,6 @@ from usmdrive.power.i2c import I2cBus
 from usmdrive.power.ina226 import sensor_calibration, vibrator_sensors
 from usmdrive.power.pwm import (
     PwmRegisters,
-    channel_centres,
     channel_settings,
     dead_counts_for,
     period_counts_for,
@@ -592,19 +591,18 @@ class Engine:
         if not changed:
             self._loop_bands = (old, inside)
             return old
-        centres = channel_centres(request.mode, request.direction, request.phase_deg, n)
-        # the pulse centres as the counts realise them (the trims are rounded into them)
-        trims = [((ch.rise_a + ch.width_counts(n) / 2.0 - c + n / 2.0) % n) - n / 2.0
-                 for ch, c in zip(old.channels, centres, strict=True)]
+        # The pulse centres stay the feed-forward's: each trim rounds its edges from the
+        # same centres (taken back from the rounded counts, a width changed by an odd
+        # count moved the centre by half a count either way, trim after trim).
+        ff, amplitude = self._anchor
         registers = channel_settings(request.mode, request.direction, widths,
                                      request.phase_deg, n, dead_counts=self._dead,
-                                     trim_counts=trims)
+                                     trim_counts=ff.trim_counts)
         self._registers = registers
         self._trimmed = registers
         # a soft stop from here scales these widths, not the feed-forward's
-        ff, amplitude = self._anchor
-        self._anchor = (dataclasses.replace(ff, registers=registers, width_counts=tuple(widths),
-                                            trim_counts=tuple(trims)), amplitude)
+        self._anchor = (dataclasses.replace(ff, registers=registers, width_counts=tuple(widths)),
+                        amplitude)
         return registers
 
     def _on_ramp(self) -> bool:
