@@ -142,19 +142,23 @@ def test_soft_start_follows_the_ramp(mode: str) -> None:
     # the fundamental hardly follows the width; a proportional feed-forward once jumped to
     # full width there and put 227 V on one group at 5 % of the ramp. Later the ramp
     # steps scaled from a narrow anchor ran up to 10 V above it, and narrow pulses came
-    # out at a fifth of their target or twice it. Measured now: at most 0.56 V above the
-    # ramp and 1.67 V below it (the tick after each step of the ramp).
+    # out at a fifth of their target or twice it. Measured now: at most 0.58 V above the
+    # ramp and 0.64 V below it.
+    from usmdrive.modes import Mode
+
     engine, interp = _drive()
     interp.feed(f"MODE {mode}\nOUTP ON\n".encode())
+    m = Mode(mode)
+    driven = [m.drives_stator] * 2 + [m.drives_rotor] * 2
     above = below = 0.0
     for _ in range(110):
         interp.feed(b"SYST:STEP 0.001\n")
         ramp = 150.0 * engine.firmware.sequencer.level
-        driven = [abs(v) for v in engine.piezo_voltages if abs(v) > 0.01]
-        above = max(above, max(driven) - ramp)
-        below = max(below, ramp - min(driven))
+        volts = [abs(v) for v, on in zip(engine.piezo_voltages, driven, strict=True) if on]
+        above = max(above, max(volts) - ramp)
+        below = max(below, ramp - min(volts))
     assert above < 1.0, f"{above:.2f} V above the ramp"
-    assert below < 2.5, f"{below:.2f} V below the ramp"
+    assert below < 1.5, f"{below:.2f} V below the ramp"
 
 
 def test_hard_stop_in_dual_rings_down_and_stays_down() -> None:

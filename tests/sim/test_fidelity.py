@@ -17,19 +17,23 @@ def test_engines_agree_through_a_soft_start(mode: str, torque_nm: float) -> None
     # Each engine decides its own registers from its own readings, period by period.
     # Before: 5.9 % (STAT) and 8.5 % (DUAL) of full scale apart during the ramp (narrow
     # pulses: the feed-forward's diodes followed the current at the target, not at the
-    # voltage the pulse gives; ramp steps scaled the bare width). Measured: 0.53-0.79 %.
+    # voltage the pulse gives; ramp steps scaled the bare width). Measured: DUAL 0.82 %,
+    # STAT 0.56 %, ROT 0.58 %, DIFF 0.74 % during the ramp, at most 0.55 % after it.
     out = engine_soft_start(params.load(), mode, torque_nm)
     assert out["ramp_pct_of_full_scale"] < 1.0, out
     assert out["after_pct_of_full_scale"] < 1.0, out
 
 
-def _run(fidelity: Fidelity, setup: bytes, *, jump_hz: float = 0.0) -> tuple[float, float]:
+def _run(fidelity: Fidelity, setup: bytes, *, jump_hz: float = 0.0,
+         reset: bool = False) -> tuple[float, float]:
     engine = Engine(params.load(), fidelity=fidelity)
     host = Interpreter(engine.firmware)
     host.feed(setup + b"OUTP ON\nSYST:STEP 0.3\n")
     if jump_hz:
         engine.faults.inject(ResonanceJump(jump_hz))
         host.feed(b"SYST:STEP 0.3\n")
+    if reset:  # the fault survives *RST, and so does the retuned motor
+        host.feed(b"*RST\n" + setup + b"OUTP ON\nSYST:STEP 0.3\n")
     speed = float(host.feed(b"MEAS:SPE?\n"))
     supply = float(host.feed(b"MEAS:CURR?\n"))
     return speed, supply
@@ -37,8 +41,11 @@ def _run(fidelity: Fidelity, setup: bytes, *, jump_hz: float = 0.0) -> tuple[flo
 
 @pytest.mark.parametrize("mode", ["STAT", "DUAL"])
 def test_engines_run_at_the_same_speed_under_load(mode: str) -> None:
-    # The switch stage hands the contact's damping to its circuit as motional resistance:
-    # a 2 % tolerance there left DUAL's stator contact (1.3 % of R1) out, 1.7 % slower.
+    # The switch stage hands the contact's damping to its circuit as motional resistance,
+    # rebuilding its maps when that moves by 0.1 %; with 2 % (the contact adds 1-4 % to
+    # R1) STAT ran 0.78 % slow here, and DUAL's stator contact was never applied (its
+    # groups read 1.1 % low on the same registers). Measured: within 0.2 % in speed;
+    # supply current -1.4 % (STAT) and -2.3 % (DUAL).
     setup = f"MODE {mode}\nLOAD:TORQ 0.2\n".encode()
     env = _run(Fidelity.ENVELOPE, setup)
     sw = _run(Fidelity.SWITCH, setup)
@@ -46,13 +53,34 @@ def test_engines_run_at_the_same_speed_under_load(mode: str) -> None:
     assert sw[1] == pytest.approx(env[1], rel=0.03)
 
 
-def test_the_switch_stage_follows_a_retune() -> None:
+@pytest.mark.parametrize("reset", [False, True])
+def test_the_switch_stage_follows_a_retune(reset: bool) -> None:
     # A resonance jump (as the temperature drift) retunes the plant's vibrators; the
     # switch-exact chain's motional branches must be re-derived from them (they were
-    # kept from the parameter set: the switch engine ignored warming and the fault).
+    # kept from the parameter set: the switch engine ignored warming and the fault, and
+    # after *RST, which keeps both, it ran 10.6 % fast).
     setup = b"MODE STAT\nLOAD:TORQ 0.2\n"
     before = _run(Fidelity.SWITCH, setup)
-    env = _run(Fidelity.ENVELOPE, setup, jump_hz=-300.0)
-    sw = _run(Fidelity.SWITCH, setup, jump_hz=-300.0)
+    env = _run(Fidelity.ENVELOPE, setup, jump_hz=-300.0, reset=reset)
+    sw = _run(Fidelity.SWITCH, setup, jump_hz=-300.0, reset=reset)
     assert env[0] < 0.97 * before[0]  # the jump moved the resonance away
     assert sw[0] == pytest.approx(env[0], rel=5e-3)
+
+
+def test_engines_agree_after_a_hard_start() -> None:
+    # OUTP:RAMP 0: the plant ramps the step across its first period and its modes lag;
+    # the admittance read off at that period's end (0.72 of the settled one) put 195 V
+    # on a 150 V group in the envelope engine, the switch-exact one 157 V. A voltage
+    # that jumped now makes the next period take the mode's settled admittance.
+    peaks = {}
+    for fidelity in (Fidelity.ENVELOPE, Fidelity.SWITCH):
+        engine = Engine(params.load(), fidelity=fidelity)
+        host = Interpreter(engine.firmware)
+        host.feed(b"OUTP:RAMP 0\nMODE STAT\nLOAD:TORQ 0.2\nOUTP ON\n")
+        trace = []
+        for _ in range(10):
+            host.feed(b"SYST:STEP 0.001\n")
+            trace.append(abs(engine.piezo_voltages[0]))
+        peaks[fidelity] = max(trace)
+    assert peaks[Fidelity.ENVELOPE] < 166.0  # measured 163.0 (switch-exact: 158.3)
+    assert peaks[Fidelity.ENVELOPE] == pytest.approx(peaks[Fidelity.SWITCH], rel=0.04)

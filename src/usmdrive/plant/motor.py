@@ -137,6 +137,9 @@ class Outputs:
         Terminal current phasors of the four piezo groups, A.
     motional_currents : tuple of complex
         Motional branch current phasors of the four groups, A.
+    contact_damping : tuple of float
+        Extra modal damping the contact puts on the stator's and the rotor's modes,
+        N·s/m.
     """
 
     speed_rad_s: float
@@ -146,6 +149,7 @@ class Outputs:
     waves: Waves
     group_currents: tuple[complex, complex, complex, complex]
     motional_currents: tuple[complex, complex, complex, complex]
+    contact_damping: tuple[float, float] = (0.0, 0.0)
 
     @property
     def speed_rpm(self) -> float:
@@ -485,7 +489,7 @@ class Motor:
         q = self.modes(x)
         omega_rotor = float(x[Ix.OMEGA])
         omega = drive.omega
-        w, st, _, _ = self._contact(q, float(x[Ix.ANGLE]), omega_rotor, omega)
+        w, st, c_s, c_r = self._contact(q, float(x[Ix.ANGLE]), omega_rotor, omega)
         coulomb = drive.load_torque
         if omega_rotor != 0.0:
             shaft = math.copysign(coulomb, omega_rotor)
@@ -504,6 +508,7 @@ class Motor:
             waves=w,
             group_currents=group,  # type: ignore[arg-type]
             motional_currents=motional,  # type: ignore[arg-type]
+            contact_damping=(c_s, c_r),
         )
 
 

@@ -60,8 +60,9 @@ CHEAP_PASSES = 3
 EXACT_PASSES = 3
 #: spectrum evaluations the feed-forward may spend per channel
 FEED_FORWARD_PASSES = 10
-#: pulse width, as a fraction of the period, below which the harmonics miss the current
-#: ripple that decides the dead-time diodes (one period of the highest order resolved)
+#: pulse width, as a fraction of the period, below which the fundamental no longer
+#: follows the width in proportion (the dead-time diodes make much of it): the
+#: feed-forward searches such widths, and the amplitude loop leaves them alone
 NARROW_FRACTION = 1.0 / len(ORDERS)
 #: sum of 1/k^2 over the harmonic orders the diode rule leaves out (k > max(ORDERS))
 TAIL_SUM = math.pi ** 2 / 6.0 - sum(1.0 / k ** 2 for k in ORDERS)
@@ -486,12 +487,8 @@ class EnvelopeChain:
         motional_impedance : sequence of 4 complex
             Impedance of each channel's motional branch, ohm.
         """
-        w = self.omega(registers.period_counts)
-        per_volt = []
-        for k, net in enumerate(self.networks):
-            h, z_out = net.thevenin(w, self.loop_resistance)
-            per_volt.append(h / (complex(motional_impedance[k]) + z_out))
-        return self._solve(registers, bus_voltage, np.zeros(N_CHANNELS, complex), per_volt)[0]
+        return self.solve_admittance(registers, bus_voltage,
+                                     [1.0 / complex(z) for z in motional_impedance])
 
     def solve_admittance(self, registers: PwmRegisters, bus_voltage: float,
                          admittance: Sequence[complex]) -> EnvelopeState:
@@ -509,12 +506,14 @@ class EnvelopeChain:
             Motional admittance of each group, motional current over piezo voltage, S.
         """
         w = self.omega(registers.period_counts)
-        per_volt = []
-        for k, net in enumerate(self.networks):
-            h, z_out = net.thevenin(w, self.loop_resistance)
-            y = complex(admittance[k])
-            per_volt.append(y * h / (1.0 + z_out * y))
+        per_volt = [self._per_volt(k, w, complex(y)) for k, y in enumerate(admittance)]
         return self._solve(registers, bus_voltage, np.zeros(N_CHANNELS, complex), per_volt)[0]
+
+    def _per_volt(self, k: int, w: float, admittance: complex) -> complex:
+        """Motional current per volt of bridge k's fundamental with a motional admittance
+        (S) as its load: ``Y H / (1 + Z_out Y)``, A/V."""
+        h, z_out = self.networks[k].thevenin(w, self.loop_resistance)
+        return admittance * h / (1.0 + z_out * admittance)
 
     def solve_linear(self, registers: PwmRegisters, bus_voltage: float) -> EnvelopeState:
         """Steady state with each load's linear BVD branch supplying the motional current."""
@@ -563,16 +562,26 @@ class EnvelopeChain:
                 continue
             h, z_out = net.thevenin(w, self.loop_resistance)
             wanted = (targets[k] + z_out * motional[k]) / h
-            y = complex(motional[k]) / complex(targets[k])  # motional admittance, S
-            per_volt = y * h / (1.0 + z_out * y)
+            per_volt = self._per_volt(k, w, complex(motional[k]) / complex(targets[k]))
             if abs(wanted) < full * math.sin(math.pi * NARROW_FRACTION):  # a narrow width
                 # A narrow pulse: the proportional correction below overshoots there.
                 # Its fundamental is mostly the dead-time diodes', which follow the
                 # current the load draws at the voltage the pulse gives (not at the
                 # target: there the widths found gave a tenth of it, or twice).
+                # The other group of the same vibrator, if already found for about the
+                # same fundamental, starts the search near its answer (what the diodes
+                # add is much the same for both): a search from the ideal bridge's width
+                # took ten passes at power-on.
+                sibling = k - 1 if k % 2 else None
+                first = None
+                if sibling is not None and got_amp[sibling] > 0.0 \
+                        and abs(abs(wanted) / got_amp[sibling] - 1.0) < 0.05:
+                    offset = n / math.pi * math.asin(min(1.0, got_amp[sibling] / full)) \
+                        - widths[sibling]
+                    first = round(n / math.pi * math.asin(min(1.0, abs(wanted) / full)) - offset)
                 widths[k], trims[k], clamped[k], got_amp[k] = self._invert_channel(
                     k, mode, direction, widths, trims, phase_deg, n, dead, bus_voltage,
-                    centres[k], wanted, per_volt)
+                    centres[k], wanted, per_volt, first)
                 continue
             # Wide pulses: proportional corrections with the harmonic rule's diodes (cheap)
             # until the counts stop moving, then with the diodes decided as solve() does
@@ -581,7 +590,7 @@ class EnvelopeChain:
             command = wanted
             ripple = np.zeros(len(ORDERS) - 1, complex)
             last_channel = None
-            exact = False
+            exact = last_exact = False
             for pass_no in range(CHEAP_PASSES + EXACT_PASSES):
                 # exact once the cheap passes settle, or once they have had their passes
                 # (where the current passes near 0 at a dead tick they may toggle)
@@ -594,10 +603,11 @@ class EnvelopeChain:
                 regs = channel_settings(mode, direction, widths, phase_deg, n,
                                         dead_counts=dead, trim_counts=trims)
                 if regs.channels[k] == last_channel:
-                    if exact:
+                    if last_exact:
                         break  # the counts no longer move: a further pass gives the same
-                    exact = True
+                    exact = True  # settled on the cheap rule: these counts, exactly
                 last_channel = regs.channels[k]
+                last_exact = exact
                 if exact:
                     got = self._channel_spectrum(k, regs, bus_voltage, w, 0j,
                                                  per_volt).fundamental
@@ -682,18 +692,15 @@ class EnvelopeChain:
                                     trim_counts=anchor.trim_counts)
 
         regs = registers(widths)
-        for k, net in enumerate(self.networks):
+        for k in range(N_CHANNELS):
             if widths[k] <= 0 or widths[k] >= n // 2:
                 continue
-            h, z_out = net.thevenin(w, self.loop_resistance)
-            y = complex(admittance[k])
-            got = abs(self._channel_spectrum(k, regs, bus_voltage, w, 0j,
-                                             y * h / (1.0 + z_out * y)).fundamental)
+            got = abs(self._channel_spectrum(k, regs, bus_voltage, w, 0j, self._per_volt(
+                k, w, complex(admittance[k]))).fundamental)
             if got > 0.0:
                 out_offsets[k] = n / math.pi * math.asin(min(1.0, got / full)) - widths[k]
                 widths[k] = width_for(wanted[k], out_offsets[k])
-        if list(regs.channels) != list(registers(widths).channels):
-            regs = registers(widths)
+        regs = registers(widths)
         clamped = tuple(wk >= n // 2 and wk > 0 for wk in widths)
         return FeedForward(regs, tuple(widths), anchor.trim_counts, clamped,
                            tuple(out_offsets))
@@ -701,7 +708,8 @@ class EnvelopeChain:
     def _invert_channel(self, k: int, mode: Mode, direction: Direction, widths: list[int],
                         trims: list[float], phase_deg: float, n: int, dead: int,
                         bus_voltage: float, centre_nominal: float, wanted: complex,
-                        per_volt: complex) -> tuple[int, float, bool, float]:
+                        per_volt: complex,
+                        first_width: int | None = None) -> tuple[int, float, bool, float]:
         """Pulse width (counts), trim (counts), clamp flag giving bridge k's fundamental
         ``wanted`` (V), and the fundamental's amplitude at that width (V).
 
@@ -709,7 +717,8 @@ class EnvelopeChain:
         a few dead times the diodes' conduction dominates and the width hardly moves it,
         where a proportional correction overshoots to full width. So the width is
         searched by secant steps in ``sin(π w / N)`` (the ideal bridge's law) kept inside
-        a bracket, and the phase trim corrected by the angle still missing.
+        a bracket, and the phase trim corrected by the angle still missing. It starts from
+        ``first_width`` if given.
         """
         target = abs(wanted)
         full = 4.0 / math.pi * max(bus_voltage, 1e-12)
@@ -719,7 +728,12 @@ class EnvelopeChain:
         lo_amp, hi_amp = 0.0, math.inf
         bracket_trim = math.inf  # trim (counts) at which the bracket was found
         best = (math.inf, 0, 0.0, 0.0)
-        width = round(n / math.pi * math.asin(min(1.0, target / full)))
+        if first_width is None:
+            # the ideal bridge's width plus what the diodes take from a narrow pulse when
+            # the current lags its voltage (a dead time and about a tick: 11.3 counts
+            # with 10 dead, seen): it saves the search half its passes
+            first_width = round(n / math.pi * math.asin(min(1.0, target / full))) + dead + 1
+        width = first_width
         last: ChannelRegisters | None = None
         for _ in range(FEED_FORWARD_PASSES):
             width = min(max(width, 0), n // 2)

@@ -85,6 +85,10 @@ RAMP_TRACK_FLOOR_V = 0.3
 #: by 1.1 degrees over the ramp's last tenth), rad. With 0.5 % and 0.5 degrees the two
 #: engines differed by up to 1.3 % of full scale through a soft start, with 0.3 by 0.85 %.
 RAMP_TRACK_RAD = math.radians(0.3)
+#: relative change of a group's voltage per control period past which its mode is taken
+#: as still settling at the tick's end (a soft start moves 1-2 % a period; a hard start
+#: or stop all of it in one)
+SETTLED_STEP = 0.1
 #: relative change of the motional currents that triggers a full chain solve
 MOTIONAL_TOL = 1e-2
 #: relative change of the motional currents that redoes the full chain solve (its
@@ -213,6 +217,7 @@ class Engine:
         self.time_s = 0.0
         self.ticks = 0
         self._drive = Drive(2 * np.pi * 47500.0, 0j, 0j, 0j, 0j, 0.0)
+        self._drive_settled = np.ones(4, bool)
         self._chain_readings: ChainReadings = IDLE
         self._outputs: Outputs | None = None
         self._registers_held = False
@@ -556,8 +561,9 @@ class Engine:
             ratio = v / target
             if abs(cmath.phase(ratio)) > LOOP_PHASE_RAD or abs(abs(ratio) - 1.0) > LOOP_REDO:
                 # The phase drifted (the feed-forward sets the pulse centres), or the
-                # feed-forward missed by more than a trim (at power-on it expected no
-                # motional current; after a frequency step, less than the motor draws).
+                # feed-forward missed by more than a trim (at power-on it expected the
+                # datasheet motional branch, without the contact; after a frequency step,
+                # less than the motor draws).
                 # On the settled drive it is redone with the load as it now is, once.
                 if not self._redo_spent:
                     return None
@@ -660,11 +666,13 @@ class Engine:
             self._full_solve(registers, bus_v, omega, motional, admittance)
         return self._v_open / (1.0 + self._z_out * admittance), self._solved_supply
 
-    def _modal_admittance(self, omega: float) -> np.ndarray:
-        """Each group's motional admittance with its mode settled and no contact, S."""
+    def _modal_admittance(self, omega: float, contact: tuple[float, float]) -> np.ndarray:
+        """Each group's motional admittance with its mode settled, S, under the contact's
+        extra damping of the stator's and the rotor's modes (N·s/m)."""
         out = []
-        for vib in (self.motor.stator, self.motor.stator, self.motor.rotor, self.motor.rotor):
-            out.append(1j * omega * vib.theta ** 2 * vib.admittance(omega))
+        for vib, c in ((self.motor.stator, contact[0]), (self.motor.stator, contact[0]),
+                       (self.motor.rotor, contact[1]), (self.motor.rotor, contact[1])):
+            out.append(1j * omega * vib.theta ** 2 * vib.admittance(omega, c))
         return np.array(out)
 
     def _full_solve(self, registers: PwmRegisters, bus_v: float, omega: float,
@@ -734,16 +742,20 @@ class Engine:
         connected = self.faults.connected()  # 0 for an open piezo group
         motional = np.array(self._outputs.motional_currents) * connected
         volts = np.array(self._drive[1:5], complex)
-        driven = np.abs(volts) > 1e-9
-        if driven.all():
+        # The load of this period is the motional admittance the plant showed at the end
+        # of the last. Where that cannot be read off (an undriven group) or is still
+        # settling (a voltage that jumped last period: the plant ramps it across the
+        # period, and its mode lags by its envelope time constant, 0.2-0.3 ms), the mode
+        # settles within a fraction of this period: its steady admittance, the contact's
+        # damping included, is the load. (Taken as none at power-on, the first pulses of
+        # a soft start gave five times what the switch-exact chain gives; taken as
+        # measured after a hard start, 195 V where 150 V was asked.)
+        reliable = (np.abs(volts) > 1e-9) & self._drive_settled
+        if reliable.all():
             admittance = motional / volts
         else:
-            # An undriven group shows no admittance; the mode settles to its own within a
-            # fraction of a control period (envelope time constant 0.2-0.3 ms), so that is
-            # the load its first period sees (taken as none, the first pulses of a soft
-            # start gave five times what the switch-exact chain gives).
-            modal = self._modal_admittance(omega) * connected
-            admittance = np.divide(motional, volts, out=modal, where=driven)
+            modal = self._modal_admittance(omega, self._outputs.contact_damping) * connected
+            admittance = np.divide(motional, volts, out=modal, where=reliable)
         if self._switch is not None:
             drive, supply = self._switch.advance(self.time_s + dt, registers, request.supply_on,
                                                  omega, self.bench.brake_nm)
@@ -756,6 +768,12 @@ class Engine:
                           complex(v_piezo[2]), complex(v_piezo[3]), self.bench.brake_nm)
             start = self._drive._replace(omega=omega, load_torque=drive.load_torque)
             self.motor.advance(dt, start, drive)
+        # a group whose voltage moved by more than SETTLED_STEP per period in this tick
+        # has a mode still settling at its end (its lag is a fixed 0.2-0.3 ms: over a
+        # tick of several periods the same move leaves it as settled as a slow ramp)
+        before, after = np.abs(volts), np.abs(np.array(drive[1:5], complex))
+        self._drive_settled = (np.abs(after - before)
+                               <= SETTLED_STEP * periods * np.maximum(after, before))
         self._drive = drive
         out = self.motor.outputs(drive)
         self._outputs = out

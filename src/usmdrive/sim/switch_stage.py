@@ -18,7 +18,7 @@ import math
 
 from usmdrive.params import Params
 from usmdrive.plant import Drive, Motor
-from usmdrive.power.envelope import EnvelopeChain, channel_loads
+from usmdrive.power.envelope import EnvelopeChain
 from usmdrive.power.pwm import PwmRegisters, period_counts_for, produced_frequency
 from usmdrive.power.scope import ScopeResult, ScopeSettings, check_recording
 from usmdrive.power.switch_exact import SwitchChain
@@ -43,22 +43,26 @@ class SwitchStage:
     def __init__(self, params: Params, motor: Motor) -> None:
         self.params = params
         self.motor = motor
-        self.chain = SwitchChain(params)
-        self._loads = [tuple(b) for b in channel_loads(params)]
         self._extra = [0.0, 0.0, 0.0, 0.0]
-        self._theta = (motor.stator.theta, motor.stator.theta, motor.rotor.theta,
-                       motor.rotor.theta)
-        #: the vibrators the motional branches were derived from
-        self._vibrators = (motor.stator, motor.rotor)
+        # from the motor's vibrators as they are, not the parameter set's: an engine
+        # reset keeps a retuned motor (its temperature, a resonance fault)
+        self._derive_branches()
+        self.chain = SwitchChain(params, loads=self._loads)
         self._written: PwmRegisters | None = None
 
-    def _retune(self) -> None:
-        """Re-derive the four motional branches from the motor's present vibrators."""
+    def _derive_branches(self) -> None:
+        """The four motional branches (BVD loads) and force factors of the motor's
+        present vibrators."""
         stator, rotor = self.motor.stator, self.motor.rotor
+        #: the vibrators the motional branches were derived from
         self._vibrators = (stator, rotor)
         s, r = stator.params.bvd(), rotor.params.bvd()
         self._loads = [tuple(s), tuple(s), tuple(r), tuple(r)]
         self._theta = (stator.theta, stator.theta, rotor.theta, rotor.theta)
+
+    def _retune(self) -> None:
+        """Re-derive the motional branches and hand them (contact included) to the chain."""
+        self._derive_branches()
         for k, (c0, r1, l1, c1) in enumerate(self._loads):
             self.chain.set_load(k, (c0, r1 + self._extra[k], l1, c1))
 
