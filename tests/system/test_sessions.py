@@ -39,15 +39,27 @@ def test_virtual_steps_are_deterministic(tmp_path) -> None:
     assert float(runs[0][0]) > 0
 
 
+def _settled_fds(served: Served, expected: int | None = None, window_s: float = 2.0) -> int:
+    """The server's descriptor count once a host's close has been handled: the least
+    seen within ``window_s`` (returned early once it is ``expected``). The server sees a
+    hang-up a moment after it happens; under load a CI run counted 10 against 9."""
+    least = served.fds()
+    deadline = time.monotonic() + window_s
+    while least != expected and time.monotonic() < deadline:
+        time.sleep(0.05)
+        least = min(least, served.fds())
+    return least
+
+
 def test_reopening_the_port_keeps_state_and_descriptors(served) -> None:
     served.write("FREQ 48200;PHAS 12")
     served.serial.close()
-    baseline = served.fds()
+    baseline = _settled_fds(served, window_s=0.25)
     for _ in range(100):
         with serial.Serial(served.port, 115200, timeout=5) as port:
             port.write(b"PHAS?\n")
             assert port.readline() == b"12.0\n"
-    assert served.fds() == baseline
+    assert _settled_fds(served, baseline) == baseline  # a leak of one per session: 109
     served.serial.open()
     assert served.query("PHAS?") == "12.0"
 

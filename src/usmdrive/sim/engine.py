@@ -666,6 +666,26 @@ class Engine:
             self._full_solve(registers, bus_v, omega, motional, admittance)
         return self._v_open / (1.0 + self._z_out * admittance), self._solved_supply
 
+    def _load_admittance(self, motional: np.ndarray, volts: np.ndarray, omega: float,
+                         connected: np.ndarray) -> np.ndarray:
+        """The motional admittance (S) each group loads the chain with this period.
+
+        The motional admittance the plant showed at the end of the last period. Where
+        that cannot be read off (an undriven group) or is still settling (a voltage that
+        jumped last period: the plant ramps it across the period, and its mode lags by
+        its envelope time constant, 0.2-0.3 ms), the mode settles within a fraction of
+        this period: its steady admittance, the contact's damping included, is the load.
+        (Taken as none at power-on, the first pulses of a soft start gave five times what
+        the switch-exact chain gives; taken as measured after a hard start, 195 V where
+        150 V was asked.)
+        """
+        reliable = (np.abs(volts) > 1e-9) & self._drive_settled
+        if reliable.all():
+            return motional / volts
+        assert self._outputs is not None
+        modal = self._modal_admittance(omega, self._outputs.contact_damping) * connected
+        return np.divide(motional, volts, out=modal, where=reliable)
+
     def _modal_admittance(self, omega: float, contact: tuple[float, float]) -> np.ndarray:
         """Each group's motional admittance with its mode settled, S, under the contact's
         extra damping of the stator's and the rotor's modes (N·s/m)."""
@@ -740,27 +760,14 @@ class Engine:
         if self._outputs is None:
             self._outputs = self.motor.outputs(self._drive)
         connected = self.faults.connected()  # 0 for an open piezo group
-        motional = np.array(self._outputs.motional_currents) * connected
         volts = np.array(self._drive[1:5], complex)
-        # The load of this period is the motional admittance the plant showed at the end
-        # of the last. Where that cannot be read off (an undriven group) or is still
-        # settling (a voltage that jumped last period: the plant ramps it across the
-        # period, and its mode lags by its envelope time constant, 0.2-0.3 ms), the mode
-        # settles within a fraction of this period: its steady admittance, the contact's
-        # damping included, is the load. (Taken as none at power-on, the first pulses of
-        # a soft start gave five times what the switch-exact chain gives; taken as
-        # measured after a hard start, 195 V where 150 V was asked.)
-        reliable = (np.abs(volts) > 1e-9) & self._drive_settled
-        if reliable.all():
-            admittance = motional / volts
-        else:
-            modal = self._modal_admittance(omega, self._outputs.contact_damping) * connected
-            admittance = np.divide(motional, volts, out=modal, where=reliable)
         if self._switch is not None:
             drive, supply = self._switch.advance(self.time_s + dt, registers, request.supply_on,
                                                  omega, self.bench.brake_nm)
             sensed = np.array(drive[1:5], complex)
         else:
+            motional = np.array(self._outputs.motional_currents) * connected
+            admittance = self._load_admittance(motional, volts, omega, connected)
             v_piezo, supply = self._piezo(registers, bus_v, omega, motional, admittance)
             sensed = v_piezo  # the board's voltage sense sits before any open connection
             v_piezo = v_piezo * connected
