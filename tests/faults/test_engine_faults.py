@@ -314,12 +314,13 @@ def test_time_until_gives_up() -> None:
 
 def test_switch_fidelity_refuses_what_it_does_not_model() -> None:
     engine = Engine(P, fidelity=Fidelity.SWITCH)
-    for fault in (GroupOpen(Group.A), SupplySag(10.0)):
-        with pytest.raises(FaultConflictError):
-            engine.faults.inject(fault)
+    with pytest.raises(FaultConflictError):
+        engine.faults.inject(GroupOpen(Group.A))
     engine.faults.inject(SensorNack(Vibrator.STAT))  # the firmware side works in any fidelity
     engine.faults.inject(ResonanceJump(100.0))  # it retunes the vibrators: modelled there
-    assert engine.faults.active() == (SensorNack(Vibrator.STAT), ResonanceJump(100.0))
+    engine.faults.inject(SupplySag(10.0))  # the bus the bridges switch: modelled there
+    assert engine.faults.active() == (SensorNack(Vibrator.STAT), ResonanceJump(100.0),
+                                      SupplySag(10.0))
 
 
 def test_no_frozen_check_when_disabled() -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from usmdrive import params
-from usmdrive.faults.kinds import ResonanceJump
+from usmdrive.faults.kinds import ResonanceJump, SupplySag
 from usmdrive.protocol import Interpreter
 from usmdrive.sim import Engine, Fidelity
 from usmdrive.sim.fidelity import engine_soft_start
@@ -84,3 +84,26 @@ def test_engines_agree_after_a_hard_start() -> None:
         peaks[fidelity] = max(trace)
     assert peaks[Fidelity.ENVELOPE] < 166.0  # measured 163.0 (switch-exact: 158.3)
     assert peaks[Fidelity.ENVELOPE] == pytest.approx(peaks[Fidelity.SWITCH], rel=0.04)
+
+
+def test_a_supply_sag_is_the_switch_exact_bridges_bus_too() -> None:
+    # The switch-exact chain ran on the nominal bus, so SUPP:SAG was refused there. At
+    # 9.5 V the feed-forward widens the pulses in both engines (measured: 300.05 and
+    # 299.99 Vpp, 2.638 and 2.636 A); below 9 V both trip with 106.
+    readings = {}
+    for fidelity in (Fidelity.ENVELOPE, Fidelity.SWITCH):
+        engine = Engine(params.load(), fidelity=fidelity)
+        host = Interpreter(engine.firmware)
+        host.feed(b"LOAD:TORQ 0.2\nOUTP ON\nSYST:STEP 0.3\n")
+        engine.faults.inject(SupplySag(9.5))
+        host.feed(b"SYST:STEP 0.2\n")
+        readings[fidelity] = [float(host.feed(q).decode())
+                              for q in (b"MEAS:VOLT?\n", b"MEAS:CURR?\n")]
+        engine.faults.inject(SupplySag(8.5))
+        host.feed(b"SYST:STEP 0.05\n")
+        assert host.feed(b"SYST:ERR?\n").decode().startswith("106,")
+    env, sw = readings[Fidelity.ENVELOPE], readings[Fidelity.SWITCH]
+    assert env[0] == pytest.approx(300.0, rel=3e-3)
+    assert sw[0] == pytest.approx(env[0], rel=3e-3)
+    assert env[1] > 2.55  # the same power from less voltage: more current than at 10 V
+    assert sw[1] == pytest.approx(env[1], rel=0.02)

@@ -44,9 +44,10 @@ STRAY_CAPACITANCE_F = 20e-12
 #: holding torque of a jammed rotor, N·m (far above anything the contact can produce)
 JAM_TORQUE_NM = 100.0
 #: kinds that change the analog power chain, which the switch-exact fidelity does not
-#: let the engine change (a resonance jump retunes the vibrators, which that chain
-#: follows as it follows the thermal drift)
-ENVELOPE_ONLY = frozenset({FaultKind.GROUP_OPEN, FaultKind.SUPPLY_SAG})
+#: let the engine change (its circuit has no open lead; a resonance jump retunes the
+#: vibrators, which that chain follows as it follows the thermal drift, and a sag is the
+#: bus its bridges switch)
+ENVELOPE_ONLY = frozenset({FaultKind.GROUP_OPEN})
 
 
 @dataclass(frozen=True)

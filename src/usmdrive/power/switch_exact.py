@@ -361,6 +361,8 @@ class SwitchChain:
         self.x = np.zeros((N_CHANNELS, N_AUG))
         self.x[:, ONE] = 1.0
         self.bus_on = True
+        #: the supply behind the hard switch, V (the nominal bus unless it sags)
+        self.supply_v = params.power.bridge.bus_voltage_v
         self.block_periods = block_periods
         self._maps: list[PeriodMap | None] = [None] * N_CHANNELS
         self._map_keys: list[tuple | None] = [None] * N_CHANNELS
@@ -375,7 +377,7 @@ class SwitchChain:
     @property
     def bus_voltage(self) -> float:
         """Bus voltage behind the hard switch, V (0 when the switch is open)."""
-        return self.params.power.bridge.bus_voltage_v if self.bus_on else 0.0
+        return self.supply_v if self.bus_on else 0.0
 
     @property
     def time_s(self) -> float:

@@ -762,8 +762,8 @@ class Engine:
         connected = self.faults.connected()  # 0 for an open piezo group
         volts = np.array(self._drive[1:5], complex)
         if self._switch is not None:
-            drive, supply = self._switch.advance(self.time_s + dt, registers, request.supply_on,
-                                                 omega, self.bench.brake_nm)
+            drive, supply = self._switch.advance(self.time_s + dt, registers, bus_v, omega,
+                                                 self.bench.brake_nm)
             sensed = np.array(drive[1:5], complex)
         else:
             motional = np.array(self._outputs.motional_currents) * connected

@@ -66,12 +66,13 @@ class SwitchStage:
         for k, (c0, r1, l1, c1) in enumerate(self._loads):
             self.chain.set_load(k, (c0, r1 + self._extra[k], l1, c1))
 
-    def advance(self, until_s: float, registers: PwmRegisters, bus_on: bool, omega: float,
+    def advance(self, until_s: float, registers: PwmRegisters, bus_v: float, omega: float,
                 load_torque: float) -> tuple[Drive, tuple[float, float]]:
         """Run the chain up to ``until_s`` (whole periods) and the rotor with it.
 
-        Returns the drive (piezo voltage phasors of the last period) and the mean supply
-        current of the stator's and the rotor's bridges over the interval.
+        ``bus_v`` is the bridges' supply, V (0 with the hard switch open). Returns the
+        drive (piezo voltage phasors of the last period) and the mean supply current of
+        the stator's and the rotor's bridges over the interval.
         """
         chain = self.chain
         stator, rotor = self._vibrators
@@ -80,7 +81,10 @@ class SwitchStage:
         if registers is not self._written:
             chain.write(registers)
             self._written = registers
-        chain.bus_on = bus_on
+        # the bus as the engine has it: 0 with the hard switch open, less under a sag (the
+        # channels' maps are keyed by it, so a new voltage rebuilds them)
+        chain.bus_on = bus_v > 0.0
+        chain.supply_v = bus_v if bus_v > 0.0 else chain.supply_v
         period = registers.period_counts / self.params.power.pwm.clock_hz
         n = max(1, round((until_s - chain.time_s) / period))
         h = n * period
@@ -125,7 +129,7 @@ def scope_with_plant(params: Params, settings: ScopeSettings,
     control = params.firmware.control_period_s
     while stage.chain.time_s + 0.5 * n / pwm.clock_hz < settings.settle_s:
         until = min(stage.chain.time_s + control, settings.settle_s)
-        stage.advance(until, ff.registers, True, omega, torque_nm)
+        stage.advance(until, ff.registers, bus, omega, torque_nm)
     window = max(1, math.ceil(settings.window_s * pwm.clock_hz / n))
     waves = stage.chain.record(window, settings.stride_ticks)
     speed_rpm = float(motor.x[8]) * 60.0 / (2.0 * math.pi)
