@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from usmdrive import params
 from usmdrive.faults.kinds import ResonanceJump, SupplySag
 from usmdrive.protocol import Interpreter
 from usmdrive.sim import Engine, Fidelity
-from usmdrive.sim.fidelity import engine_soft_start
+from usmdrive.sim.fidelity import engine_soft_start, piezo_trace
 
 
 @pytest.mark.parametrize(("mode", "torque_nm"),
@@ -24,10 +25,14 @@ def test_engines_agree_through_a_soft_start(mode: str, torque_nm: float) -> None
     assert out["after_pct_of_full_scale"] < 1.0, out
 
 
+def _drive(fidelity: Fidelity) -> tuple[Engine, Interpreter]:
+    engine = Engine(params.load(), fidelity=fidelity)
+    return engine, Interpreter(engine.firmware)
+
+
 def _run(fidelity: Fidelity, setup: bytes, *, jump_hz: float = 0.0,
          reset: bool = False) -> tuple[float, float]:
-    engine = Engine(params.load(), fidelity=fidelity)
-    host = Interpreter(engine.firmware)
+    engine, host = _drive(fidelity)
     host.feed(setup + b"OUTP ON\nSYST:STEP 0.3\n")
     if jump_hz:
         engine.faults.inject(ResonanceJump(jump_hz))
@@ -72,16 +77,9 @@ def test_engines_agree_after_a_hard_start() -> None:
     # the admittance read off at that period's end (0.72 of the settled one) put 195 V
     # on a 150 V group in the envelope engine, the switch-exact one 157 V. A voltage
     # that jumped now makes the next period take the mode's settled admittance.
-    peaks = {}
-    for fidelity in (Fidelity.ENVELOPE, Fidelity.SWITCH):
-        engine = Engine(params.load(), fidelity=fidelity)
-        host = Interpreter(engine.firmware)
-        host.feed(b"OUTP:RAMP 0\nMODE STAT\nLOAD:TORQ 0.2\nOUTP ON\n")
-        trace = []
-        for _ in range(10):
-            host.feed(b"SYST:STEP 0.001\n")
-            trace.append(abs(engine.piezo_voltages[0]))
-        peaks[fidelity] = max(trace)
+    setup = "OUTP:RAMP 0\nMODE STAT\nLOAD:TORQ 0.2\nOUTP ON\n"
+    peaks = {fidelity: float(np.abs(piezo_trace(params.load(), fidelity, setup, 10)[:, 0]).max())
+             for fidelity in (Fidelity.ENVELOPE, Fidelity.SWITCH)}
     assert peaks[Fidelity.ENVELOPE] < 166.0  # measured 163.0 (switch-exact: 158.3)
     assert peaks[Fidelity.ENVELOPE] == pytest.approx(peaks[Fidelity.SWITCH], rel=0.04)
 
@@ -92,8 +90,7 @@ def test_a_supply_sag_is_the_switch_exact_bridges_bus_too() -> None:
     # 299.99 Vpp, 2.638 and 2.636 A); below 9 V both trip with 106.
     readings = {}
     for fidelity in (Fidelity.ENVELOPE, Fidelity.SWITCH):
-        engine = Engine(params.load(), fidelity=fidelity)
-        host = Interpreter(engine.firmware)
+        engine, host = _drive(fidelity)
         host.feed(b"LOAD:TORQ 0.2\nOUTP ON\nSYST:STEP 0.3\n")
         engine.faults.inject(SupplySag(9.5))
         host.feed(b"SYST:STEP 0.2\n")

@@ -65,6 +65,11 @@ class Vibrator:
         c = self.c + c_contact
         return 1.0 / complex(self.k - self.m * omega * omega, omega * c)
 
+    def motional_admittance(self, omega: float, c_contact: float = 0.0) -> complex:
+        """Steady motional current per volt on the group, ``jω Θ² Q/F``, S (the mode
+        settled at drive ``omega``, rad/s, with the contact's extra damping, N·s/m)."""
+        return 1j * omega * self.theta ** 2 * self.admittance(omega, c_contact)
+
     def group_current(self, omega: float, voltage: complex, amplitude: complex) -> complex:
         """Terminal current phasor of a piezo group: ``jωC0 V + Θ jω Q``, A."""
         return 1j * omega * (self.c0 * voltage + self.theta * amplitude)

@@ -72,6 +72,16 @@ TAIL_MARGIN = 1.25
 LAYOUT_CACHE = 64
 
 
+def law_width(fundamental_v: float, full_v: float, period_counts: int) -> float:
+    """The width the ideal bridge needs for a fundamental, counts (not rounded).
+
+    ``N/π asin(V / V_full)``, with ``V_full`` the full-width fundamental (``4/π V_bus``)
+    and full width for anything beyond it. A real bridge's width is this less what its
+    dead-time diodes add (:attr:`FeedForward.offset_counts`).
+    """
+    return period_counts / math.pi * math.asin(min(1.0, fundamental_v / full_v))
+
+
 def channel_loads(params: Params) -> tuple[Bvd, Bvd, Bvd, Bvd]:
     """BVD loads of channels A, B (stator groups) and A', B' (rotor groups)."""
     stator = params.plant.stator.bvd()
@@ -576,9 +586,8 @@ class EnvelopeChain:
                 first = None
                 if sibling is not None and got_amp[sibling] > 0.0 \
                         and abs(abs(wanted) / got_amp[sibling] - 1.0) < 0.05:
-                    offset = n / math.pi * math.asin(min(1.0, got_amp[sibling] / full)) \
-                        - widths[sibling]
-                    first = round(n / math.pi * math.asin(min(1.0, abs(wanted) / full)) - offset)
+                    offset = law_width(got_amp[sibling], full, n) - widths[sibling]
+                    first = round(law_width(abs(wanted), full, n) - offset)
                 widths[k], trims[k], clamped[k], got_amp[k] = self._invert_channel(
                     k, mode, direction, widths, trims, phase_deg, n, dead, bus_voltage,
                     centres[k], wanted, per_volt, first)
@@ -624,7 +633,7 @@ class EnvelopeChain:
                 command = command * wanted / got
         regs = channel_settings(mode, direction, widths, phase_deg, n, dead_counts=dead,
                                 trim_counts=trims)
-        offsets = tuple(n / math.pi * math.asin(min(1.0, a / full)) - wk if a > 0.0 else 0.0
+        offsets = tuple(law_width(a, full, n) - wk if a > 0.0 else 0.0
                         for a, wk in zip(got_amp, widths, strict=True))
         return FeedForward(regs, tuple(widths), tuple(trims), tuple(clamped), offsets)
 
@@ -674,8 +683,7 @@ class EnvelopeChain:
         def width_for(wanted: float, offset: float) -> int:
             if wanted >= full:
                 return n // 2
-            return int(min(n // 2, max(round(n / math.pi * math.asin(wanted / full) - offset),
-                                       0)))
+            return int(min(n // 2, max(round(law_width(wanted, full, n) - offset), 0)))
 
         wanted = [0.0] * N_CHANNELS
         widths = list(anchor.width_counts)
@@ -698,7 +706,7 @@ class EnvelopeChain:
             got = abs(self._channel_spectrum(k, regs, bus_voltage, w, 0j, self._per_volt(
                 k, w, complex(admittance[k]))).fundamental)
             if got > 0.0:
-                out_offsets[k] = n / math.pi * math.asin(min(1.0, got / full)) - widths[k]
+                out_offsets[k] = law_width(got, full, n) - widths[k]
                 widths[k] = width_for(wanted[k], out_offsets[k])
         regs = registers(widths)
         clamped = tuple(wk >= n // 2 and wk > 0 for wk in widths)
@@ -732,7 +740,7 @@ class EnvelopeChain:
             # the ideal bridge's width plus what the diodes take from a narrow pulse when
             # the current lags its voltage (a dead time and about a tick: 11.3 counts
             # with 10 dead, seen): it saves the search half its passes
-            first_width = round(n / math.pi * math.asin(min(1.0, target / full))) + dead + 1
+            first_width = round(law_width(target, full, n)) + dead + 1
         width = first_width
         last: ChannelRegisters | None = None
         for _ in range(FEED_FORWARD_PASSES):

@@ -689,11 +689,9 @@ class Engine:
     def _modal_admittance(self, omega: float, contact: tuple[float, float]) -> np.ndarray:
         """Each group's motional admittance with its mode settled, S, under the contact's
         extra damping of the stator's and the rotor's modes (N·s/m)."""
-        out = []
-        for vib, c in ((self.motor.stator, contact[0]), (self.motor.stator, contact[0]),
-                       (self.motor.rotor, contact[1]), (self.motor.rotor, contact[1])):
-            out.append(1j * omega * vib.theta ** 2 * vib.admittance(omega, c))
-        return np.array(out)
+        stator = self.motor.stator.motional_admittance(omega, contact[0])
+        rotor = self.motor.rotor.motional_admittance(omega, contact[1])
+        return np.array([stator, stator, rotor, rotor])
 
     def _full_solve(self, registers: PwmRegisters, bus_v: float, omega: float,
                     motional: np.ndarray, admittance: np.ndarray) -> None:

@@ -17,8 +17,9 @@ from usmdrive.protocol import Interpreter
 from usmdrive.sim.engine import Engine, Fidelity
 
 
-def _piezo_trace(params: Params, fidelity: Fidelity, setup: str, periods: int) -> np.ndarray:
-    """Piezo voltage phasors (V) after each of ``periods`` control periods from power-on."""
+def piezo_trace(params: Params, fidelity: Fidelity, setup: str, periods: int) -> np.ndarray:
+    """Piezo voltage phasors (V), shape (periods, 4): a fresh engine of ``fidelity`` runs
+    the protocol lines ``setup``, then ``periods`` control periods one at a time."""
     engine = Engine(params, fidelity=fidelity)
     host = Interpreter(engine.firmware)
     host.feed(setup.encode())
@@ -58,8 +59,8 @@ def engine_soft_start(params: Params, mode: str = "DUAL", torque_nm: float = 0.0
     ramp_s, full = settings.ramp_s, 0.5 * settings.voltage_vpp
     periods = round((ramp_s + hold_s) / probe.dt)
     setup = f"MODE {mode}\nLOAD:TORQ {torque_nm!r}\nOUTP ON\n"
-    env = _piezo_trace(params, Fidelity.ENVELOPE, setup, periods)
-    sw = _piezo_trace(params, Fidelity.SWITCH, setup, periods)
+    env = piezo_trace(params, Fidelity.ENVELOPE, setup, periods)
+    sw = piezo_trace(params, Fidelity.SWITCH, setup, periods)
     diff = np.abs(env - sw).max(axis=1) / full
     t = (np.arange(periods) + 1) * probe.dt
     ramp = t <= ramp_s + 1e-12
