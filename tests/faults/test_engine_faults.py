@@ -55,8 +55,7 @@ def test_api_inject_list_clear() -> None:
     faults.inject(SupplySag(10.0))
     faults.inject(SupplySag(9.5))  # same kind and target: replaces
     faults.inject(SensorNack(Vibrator.ROT))
-    assert faults.active() == (SensorNack(Vibrator.STAT), SupplySag(9.5),
-                               SensorNack(Vibrator.ROT))
+    assert faults.active() == (SensorNack(Vibrator.STAT), SupplySag(9.5), SensorNack(Vibrator.ROT))
     assert faults.injected_at(SupplySag(9.5)) == pytest.approx(0.3)
     assert faults.clear(FaultKind.SENSOR_NACK, Vibrator.ROT) == 1
     assert faults.clear(FaultKind.ROTOR_JAM) == 0
@@ -199,8 +198,7 @@ def test_open_rotor_group_in_dual() -> None:
 
 def test_no_open_group_alarm_in_normal_running_over_the_frequency_range() -> None:
     for freq in (40000, 44000, 47500, 52000, 60000):
-        _, interp = _running(commands=f"FREQ {freq};:MODE DUAL;:OUTP ON;:SYST:STEP 0.2\n"
-                             .encode())
+        _, interp = _running(commands=f"FREQ {freq};:MODE DUAL;:OUTP ON;:SYST:STEP 0.2\n".encode())
         assert 107 not in _errors(interp), freq
 
 
@@ -277,7 +275,8 @@ def test_resonance_jump_moves_the_phase_at_once_like_the_thermal_drift() -> None
     assert rotor == P.plant.rotor
     # ... and the plant runs on them (the thermal drift of 0.3 s is well under 1 Hz)
     assert engine.motor.stator.params.resonance_hz == pytest.approx(
-        P.plant.stator.resonance_hz - 400.0, abs=1.0)
+        P.plant.stator.resonance_hz - 400.0, abs=1.0
+    )
     interp.feed(b"SYST:STEP 0.3\n")
     assert float(_q(interp, "MEAS:SPE?")) != pytest.approx(speed, rel=0.01)
     engine.faults.clear(FaultKind.RESONANCE_JUMP)
@@ -295,9 +294,16 @@ def test_faults_survive_rst_and_react_again() -> None:
 
 
 def test_reaction_figures_for_every_fault() -> None:
-    figures = reaction_figures()
-    assert set(figures) == {"sensor_nack", "i2c_stuck", "sensor_frozen", "bridge_short",
-                            "group_open", "supply_sag_8v5", "rotor_jam"}
+    figures = reaction_figures(Engine)
+    assert set(figures) == {
+        "sensor_nack",
+        "i2c_stuck",
+        "sensor_frozen",
+        "bridge_short",
+        "group_open",
+        "supply_sag_8v5",
+        "rotor_jam",
+    }
     assert figures["bridge_short"] <= 2 * PERIOD + 1e-9
     assert figures["sensor_nack"] <= 3 * PERIOD + 1e-9
     assert figures["rotor_jam"] == pytest.approx(0.5, abs=3 * PERIOD)
@@ -319,8 +325,11 @@ def test_switch_fidelity_refuses_what_it_does_not_model() -> None:
     engine.faults.inject(SensorNack(Vibrator.STAT))  # the firmware side works in any fidelity
     engine.faults.inject(ResonanceJump(100.0))  # it retunes the vibrators: modelled there
     engine.faults.inject(SupplySag(10.0))  # the bus the bridges switch: modelled there
-    assert engine.faults.active() == (SensorNack(Vibrator.STAT), ResonanceJump(100.0),
-                                      SupplySag(10.0))
+    assert engine.faults.active() == (
+        SensorNack(Vibrator.STAT),
+        ResonanceJump(100.0),
+        SupplySag(10.0),
+    )
 
 
 def test_no_frozen_check_when_disabled() -> None:

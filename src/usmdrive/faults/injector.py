@@ -14,7 +14,6 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -30,13 +29,11 @@ from usmdrive.faults.kinds import (
     ResonanceJump,
     SupplySag,
 )
+from usmdrive.faults.ports import FaultedHardware
 from usmdrive.params.plant import VibratorParams
 from usmdrive.power.envelope import EnvelopeChain, channel_loads
 from usmdrive.power.pwm import PwmRegisters
 from usmdrive.protocol import Vibrator
-
-if TYPE_CHECKING:
-    from usmdrive.sim.engine import Engine
 
 #: capacitance left at a channel's output when its piezo group is disconnected (cable
 #: and connector), F
@@ -84,11 +81,11 @@ class FaultInjector:
 
     Parameters
     ----------
-    engine : Engine
+    engine : FaultedHardware
         The engine whose hardware the faults act on.
     """
 
-    def __init__(self, engine: Engine) -> None:
+    def __init__(self, engine: FaultedHardware) -> None:
         self._engine = engine
         self._active: dict[tuple, tuple[Fault, float]] = {}
         self._chain: EnvelopeChain | None = None
@@ -103,10 +100,11 @@ class FaultInjector:
             For a fault the engine's fidelity or clock does not model.
         """
         engine = self._engine
-        if fault.kind in ENVELOPE_ONLY and engine._switch is not None:
-            raise FaultConflictError(f"{fault.kind.value} is not modelled in the switch-exact "
-                                     "fidelity")
-        self._active[fault.key] = (fault, engine.time_s)
+        if fault.kind in ENVELOPE_ONLY and engine.switch_exact:
+            raise FaultConflictError(
+                f"{fault.kind.value} is not modelled in the switch-exact fidelity"
+            )
+        self._active[fault.key] = (fault, engine.time())
         self._apply()
 
     def clear(self, kind: FaultKind, target: object = None) -> int:
@@ -171,8 +169,13 @@ class FaultInjector:
         """The chain that really drives the groups: ``model`` unless a group is open."""
         return model if self._chain is None else self._chain
 
-    def supply_currents(self, supply: tuple[float, float], registers: PwmRegisters,
-                        bus_v: float, amplitude_vpp: float) -> tuple[float, float]:
+    def supply_currents(
+        self,
+        supply: tuple[float, float],
+        registers: PwmRegisters,
+        bus_v: float,
+        amplitude_vpp: float,
+    ) -> tuple[float, float]:
         """The bridges' mean supply currents with any shoot-through added, A.
 
         A shorted switch conducts while its bridge is driven (enabled and the firmware
@@ -191,12 +194,13 @@ class FaultInjector:
                 out[k // 2] += shoot_through_a(bus_v, r_on)
         return (out[0], out[1])
 
-    def tuned(self, stator: VibratorParams,
-              rotor: VibratorParams) -> tuple[VibratorParams, VibratorParams]:
+    def tuned(
+        self, stator: VibratorParams, rotor: VibratorParams
+    ) -> tuple[VibratorParams, VibratorParams]:
         """The vibrators' parameters with any resonance jump applied."""
         shift = {Vibrator.STAT: 0.0, Vibrator.ROT: 0.0}
         for f in self._of(ResonanceJump):
-            for which in ((f.vibrator,) if f.vibrator is not None else tuple(shift)):
+            for which in (f.vibrator,) if f.vibrator is not None else tuple(shift):
                 shift[which] += f.offset_hz
         return (_shifted(stator, shift[Vibrator.STAT]), _shifted(rotor, shift[Vibrator.ROT]))
 

@@ -9,7 +9,7 @@ period at a time until the firmware has raised the expected device error;
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 from usmdrive.errors import SimulationError
 from usmdrive.faults.kinds import (
@@ -23,18 +23,16 @@ from usmdrive.faults.kinds import (
     SensorNack,
     SupplySag,
 )
+from usmdrive.faults.ports import ErrorSource, RunningEngine
 from usmdrive.firmware_model.errors import DeviceError
 from usmdrive.params import Params
-from usmdrive.protocol import Interpreter, Vibrator
-
-if TYPE_CHECKING:
-    from usmdrive.sim.engine import Engine
+from usmdrive.protocol import Instrument, Interpreter, Vibrator
 
 #: the running start every figure is measured from (host commands)
 RUNNING = b"OUTP ON;:SYST:STEP 0.3\n"
 
 
-def time_until(engine: Engine, done: Callable[[], bool], timeout_s: float) -> float:
+def time_until(engine: RunningEngine, done: Callable[[], bool], timeout_s: float) -> float:
     """Advance ``engine`` one control period at a time until ``done()``; seconds taken.
 
     Raises
@@ -42,21 +40,23 @@ def time_until(engine: Engine, done: Callable[[], bool], timeout_s: float) -> fl
     SimulationError
         If ``done()`` is still false after ``timeout_s``.
     """
-    start = engine.time_s
+    start = engine.time()
     while not done():
-        if engine.time_s - start >= timeout_s - 1e-12:
+        if engine.time() - start >= timeout_s - 1e-12:
             raise SimulationError(f"no reaction within {timeout_s} s")
         engine.step(engine.dt)
-    return engine.time_s - start
+    return engine.time() - start
 
 
-def reaction_time(engine: Engine, fault: Fault, code: DeviceError, timeout_s: float = 5.0
-                  ) -> float:
+def reaction_time(
+    engine: RunningEngine, fault: Fault, code: DeviceError, timeout_s: float = 5.0
+) -> float:
     """Inject ``fault`` now and measure the simulated time until ``code`` is raised, s."""
     raised_before = len(engine.firmware.pending_errors())
     engine.faults.inject(fault)
-    return time_until(engine, lambda: code in engine.firmware.pending_errors()[raised_before:],
-                      timeout_s)
+    return time_until(
+        engine, lambda: code in engine.firmware.pending_errors()[raised_before:], timeout_s
+    )
 
 
 #: (name, fault, expected code) of each figure
@@ -71,15 +71,37 @@ CASES: tuple[tuple[str, Fault, DeviceError], ...] = (
 )
 
 
-def reaction_figures(params: Params | None = None) -> dict[str, float]:
-    """Simulated seconds from injection to the firmware's error, per fault (virtual clock)."""
+class HostedFirmware(Instrument, ErrorSource, Protocol):
+    """A firmware a host talks to through the protocol, whose errors are watched."""
+
+
+class HostedEngine(RunningEngine, Protocol):
+    """A running engine whose firmware a host can talk to."""
+
+    @property
+    def firmware(self) -> HostedFirmware:
+        """The engine's firmware."""
+        ...
+
+
+def reaction_figures(
+    engine_for: Callable[[Params], HostedEngine], params: Params | None = None
+) -> dict[str, float]:
+    """Simulated seconds from injection to the firmware's error, per fault (virtual clock).
+
+    Parameters
+    ----------
+    engine_for : callable
+        Builds a fresh engine on a parameter set (``usmdrive.sim.Engine``).
+    params : Params, optional
+        The parameter set (default: the published motor).
+    """
     from usmdrive import params as parameter_sets
-    from usmdrive.sim.engine import Engine
 
     p = params or parameter_sets.load()
     out: dict[str, float] = {}
     for name, fault, code in CASES:
-        engine = Engine(p)
+        engine = engine_for(p)
         Interpreter(engine.firmware).feed(RUNNING)
         out[name] = reaction_time(engine, fault, code)
     return out

@@ -5,17 +5,14 @@ from __future__ import annotations
 import os
 import sys
 from collections.abc import Callable
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from usmdrive.faults.control import ControlInterpreter
 from usmdrive.faults.line import FaultyLine
+from usmdrive.faults.ports import RunningEngine
 from usmdrive.transport import PtyPort, PtyServer
 from usmdrive.transport.pty_server import Handler
-
-if TYPE_CHECKING:
-    from usmdrive.sim.engine import Engine
 
 #: second entropy word of the line faults' random stream (the sensors use the seed alone)
 LINE_STREAM = 0x11E
@@ -28,7 +25,7 @@ class ControlPort:
     ----------
     path : str or Path
         Where the control port's link is made; refused if anything exists there.
-    engine : Engine
+    engine : RunningEngine
         The engine whose ``faults`` the port drives.
     host_handler : Handler
         The host port's interpreter.
@@ -45,10 +42,16 @@ class ControlPort:
         The control port's server, a companion of the host port's loop.
     """
 
-    def __init__(self, path: str | os.PathLike[str], engine: Engine, host_handler: Handler,
-                 seed: int, log: Callable[[str], None] | None = None) -> None:
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        engine: RunningEngine,
+        host_handler: Handler,
+        seed: int,
+        log: Callable[[str], None] | None = None,
+    ) -> None:
         def note(text: str) -> None:
-            sys.stderr.write(f"usmdrive: fault {text} at t={engine.time_s:.6g} s\n")
+            sys.stderr.write(f"usmdrive: fault {text} at t={engine.time():.6g} s\n")
 
         rng = np.random.default_rng([seed, LINE_STREAM])
         self.handler = FaultyLine(host_handler, engine.faults, engine.time, rng)

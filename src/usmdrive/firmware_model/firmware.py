@@ -11,19 +11,20 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Protocol
 
 from usmdrive import __version__
 from usmdrive.firmware_model.errors import TEXT, DeviceError
+from usmdrive.firmware_model.modulator import Modulator
 from usmdrive.firmware_model.phase_detector import phase_deg
 from usmdrive.firmware_model.readings import IDLE, BenchReadings, ChainReadings
+from usmdrive.firmware_model.request import BridgeRequest
 from usmdrive.firmware_model.sensors import SensorPoller
 from usmdrive.firmware_model.sequencer import Sequencer
 from usmdrive.firmware_model.settings import RESET, DriveSettings
 from usmdrive.firmware_model.watches import Debounced
-from usmdrive.modes import Direction, Mode
 from usmdrive.params.firmware import FirmwareParams
+from usmdrive.power.pwm import PwmRegisters
 from usmdrive.protocol import Command, CommandId, ScpiError, Vibrator
 
 IDENTITY = f"usmdrive,USM-DV emulator,0001,{__version__}"
@@ -74,32 +75,6 @@ class EnginePort(Protocol):
         ...
 
 
-@dataclass(frozen=True)
-class BridgeRequest:
-    """What the bridges must produce this control period.
-
-    Attributes
-    ----------
-    mode, direction : Mode, Direction
-        Channels driven and wave directions.
-    amplitude_vpp : float
-        Target piezo amplitude now (the ramp's level times VOLT), V peak to peak.
-    frequency_hz : float
-        Requested frequency, Hz (quantised by the PWM).
-    phase_deg : float
-        φ, degrees.
-    supply_on : bool
-        State of the 12 V hard switch.
-    """
-
-    mode: Mode
-    direction: Direction
-    amplitude_vpp: float
-    frequency_hz: float
-    phase_deg: float
-    supply_on: bool
-
-
 class Firmware:
     """Register file, command execution and the control-period logic.
 
@@ -111,13 +86,22 @@ class Firmware:
         The I2C master polling the current sensors.
     params : FirmwareParams
         Trip level and the thresholds of the supervision (undervoltage, open group).
+    modulator : Modulator, optional
+        The PWM modulator that turns each period's request into registers
+        (:meth:`registers`); without one the firmware only says what it requests.
     """
 
-    def __init__(self, engine: EnginePort, sensors: SensorPoller,
-                 params: FirmwareParams) -> None:
+    def __init__(
+        self,
+        engine: EnginePort,
+        sensors: SensorPoller,
+        params: FirmwareParams,
+        modulator: Modulator | None = None,
+    ) -> None:
         self.engine = engine
         self.sensors = sensors
         self.params = params
+        self.modulator = modulator
         self.trip_current_a = params.trip_current_a
         #: the bus is below the undervoltage threshold: bridges held off
         self.undervoltage = False
@@ -185,6 +169,18 @@ class Firmware:
             supply_on=s.supply_on,
         )
 
+    def registers(self, request: BridgeRequest, bus_v: float) -> PwmRegisters:
+        """The PWM registers for this period's ``request``, with the bus at ``bus_v`` (V).
+
+        The modulator decides them from the readings :meth:`control` took and the groups
+        the current detection reads open.
+        """
+        if self.modulator is None:
+            raise RuntimeError("this firmware has no PWM modulator")
+        return self.modulator.registers(
+            request, bus_v, self.chain, self.groups_reading_open(), self.engine.time()
+        )
+
     def _watch_stall(self, dt: float, level: float, supply_on: bool) -> None:
         # A rotor that stands still for STALL_S at full amplitude is reported once;
         # the report re-arms when it turns again or the output goes off.
@@ -213,8 +209,9 @@ class Firmware:
                 self._set(output=False)
             self.sequencer.stop_now()
 
-    def _watch_groups(self, elapsed: float, level: float, s: DriveSettings,
-                      chain: ChainReadings) -> None:
+    def _watch_groups(
+        self, elapsed: float, level: float, s: DriveSettings, chain: ChainReadings
+    ) -> None:
         # At full drive every connected group draws at least about omega*C0 times its
         # voltage; a group far below that (the bound per volt the board's sense reads on
         # it) is open. A group the bridges give no voltage (a target below the
@@ -225,8 +222,12 @@ class Firmware:
         driven = (self.sequencer.mode.drives_stator,) * 2 + (self.sequencer.mode.drives_rotor,) * 2
         for k, watch in enumerate(self._open):
             sensed = abs(chain.piezo_voltages[k])
-            low = (full and driven[k] and sensed >= self.params.voltage_sense_floor_v
-                   and abs(chain.group_currents[k]) < y_min * sensed)
+            low = (
+                full
+                and driven[k]
+                and sensed >= self.params.voltage_sense_floor_v
+                and abs(chain.group_currents[k]) < y_min * sensed
+            )
             if watch.update(elapsed, low):
                 self.raise_device_error(DeviceError.GROUP_OPEN)
 
@@ -245,17 +246,24 @@ class Firmware:
         s = self.settings
         target = 1.0 if (s.output and not self.tripped) else 0.0
         seq = self.sequencer
-        watching = (self._low_bus.pending or any(w.pending for w in self._open)
-                    or self.sensors.suspect)
-        return (seq.level == target and (seq.mode, seq.direction) == (s.mode, s.direction)
-                and not watching)
+        watching = (
+            self._low_bus.pending or any(w.pending for w in self._open) or self.sensors.suspect
+        )
+        return (
+            seq.level == target
+            and (seq.mode, seq.direction) == (s.mode, s.direction)
+            and not watching
+        )
 
     def only_ramping(self) -> bool:
         """The soft start or stop is all that moves (no mode change pending, no trip)."""
         s = self.settings
         seq = self.sequencer
-        return (not self.tripped and (seq.mode, seq.direction) == (s.mode, s.direction)
-                and seq.level != (1.0 if s.output else 0.0))
+        return (
+            not self.tripped
+            and (seq.mode, seq.direction) == (s.mode, s.direction)
+            and seq.level != (1.0 if s.output else 0.0)
+        )
 
     def reset(self) -> None:
         """``*RST``: defaults, output off at once, protection cleared."""

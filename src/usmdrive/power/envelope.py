@@ -65,7 +65,7 @@ FEED_FORWARD_PASSES = 10
 #: feed-forward searches such widths, and the amplitude loop leaves them alone
 NARROW_FRACTION = 1.0 / len(ORDERS)
 #: sum of 1/k^2 over the harmonic orders the diode rule leaves out (k > max(ORDERS))
-TAIL_SUM = math.pi ** 2 / 6.0 - sum(1.0 / k ** 2 for k in ORDERS)
+TAIL_SUM = math.pi**2 / 6.0 - sum(1.0 / k**2 for k in ORDERS)
 #: margin on the bound of the current those orders carry (the load's reactance there)
 TAIL_MARGIN = 1.25
 #: bridge layouts kept (four bridges times the register sets of a ramp or a retune)
@@ -82,6 +82,14 @@ def law_width(fundamental_v: float, full_v: float, period_counts: int) -> float:
     return period_counts / math.pi * math.asin(min(1.0, fundamental_v / full_v))
 
 
+def largest_change(new: np.ndarray, old: np.ndarray) -> float:
+    """Largest change between two sets of phasors, relative to the larger of the two."""
+    # four elements, several times a tick: plain floats are five times faster here
+    a, b = new.tolist(), old.tolist()
+    scale = max(max(map(abs, a)), max(map(abs, b)), 1e-12)
+    return max(abs(x - y) for x, y in zip(a, b, strict=True)) / scale
+
+
 def channel_loads(params: Params) -> tuple[Bvd, Bvd, Bvd, Bvd]:
     """BVD loads of channels A, B (stator groups) and A', B' (rotor groups)."""
     stator = params.plant.stator.bvd()
@@ -89,8 +97,9 @@ def channel_loads(params: Params) -> tuple[Bvd, Bvd, Bvd, Bvd]:
     return (stator, stator, rotor, rotor)
 
 
-def target_phasors(mode: Mode, direction: Direction, amplitude_v: float,
-                   phase_deg: float) -> np.ndarray:
+def target_phasors(
+    mode: Mode, direction: Direction, amplitude_v: float, phase_deg: float
+) -> np.ndarray:
     """Piezo voltage phasors the drive convention asks for (0 on channels not driven).
 
     A = V sin(theta), B = +-V cos(theta), A' = V sin(theta + phi), B' = +-V cos(theta + phi);
@@ -181,8 +190,9 @@ class EnvelopeChain:
     def __init__(self, power: PowerParams, loads: Sequence[Bvd]) -> None:
         self.power = power
         self.networks = tuple(MatchingNetwork(power.network, tuple(bvd)) for bvd in loads)
-        self.loop_resistance = power.network.winding_resistance_ohm + \
-            2.0 * power.bridge.on_resistance_ohm
+        self.loop_resistance = (
+            power.network.winding_resistance_ohm + 2.0 * power.bridge.on_resistance_ohm
+        )
         #: network amplitudes (I_L, I_m, V_c) of each channel for :meth:`step`, A and V
         self.amplitudes = np.zeros((N_CHANNELS, 3), complex)
         #: drive phase theta (rad, mod 2 pi) at the start of the next :meth:`step`
@@ -210,8 +220,9 @@ class EnvelopeChain:
         """Angular frequency produced by period counter N, rad/s."""
         return 2.0 * math.pi * produced_frequency(period_counts, self.power.pwm.clock_hz)
 
-    def solve(self, registers: PwmRegisters, bus_voltage: float,
-              motional: Sequence[complex]) -> EnvelopeState:
+    def solve(
+        self, registers: PwmRegisters, bus_voltage: float, motional: Sequence[complex]
+    ) -> EnvelopeState:
         """Piezo voltages, bridge currents and bus currents for given motional currents.
 
         Parameters
@@ -225,10 +236,13 @@ class EnvelopeChain:
         """
         return self._solve(registers, bus_voltage, motional)[0]
 
-    def _solve(self, registers: PwmRegisters, bus_voltage: float,
-               motional: Sequence[complex],
-               per_volt: Sequence[complex] | None = None) -> tuple[EnvelopeState,
-                                                                    list[BridgeSpectrum]]:
+    def _solve(
+        self,
+        registers: PwmRegisters,
+        bus_voltage: float,
+        motional: Sequence[complex],
+        per_volt: Sequence[complex] | None = None,
+    ) -> tuple[EnvelopeState, list[BridgeSpectrum]]:
         """:meth:`solve`, and the bridge spectra it settled on.
 
         ``per_volt`` (A/V per channel) adds a motional current in proportion to the
@@ -253,8 +267,15 @@ class EnvelopeChain:
             specs.append(spec)
         return EnvelopeState(v_p, i_b, v_b, i_bus), specs
 
-    def _channel_spectrum(self, k: int, registers: PwmRegisters, bus_voltage: float,
-                          w: float, i_mot: complex, gain: complex) -> BridgeSpectrum:
+    def _channel_spectrum(
+        self,
+        k: int,
+        registers: PwmRegisters,
+        bus_voltage: float,
+        w: float,
+        i_mot: complex,
+        gain: complex,
+    ) -> BridgeSpectrum:
         """Bridge k's spectrum, its dead-time diodes decided on the steady current.
 
         The motional current is ``i_mot + gain V_bridge`` (A; ``gain`` in A/V: a load
@@ -271,8 +292,12 @@ class EnvelopeChain:
         # current comes near 0 at a dead tick the periodic current decides instead,
         # starting from the harmonic rule's diodes.
         spec, current = self._harmonic_diodes(
-            k, registers, bus_voltage, w,
-            lambda v_br, h=h, z=z_out, i=i_mot, y=gain: h * v_br - z * (i + y * v_br))
+            k,
+            registers,
+            bus_voltage,
+            w,
+            lambda v_br, h=h, z=z_out, i=i_mot, y=gain: h * v_br - z * (i + y * v_br),
+        )
         assert spec.levels is not None
         guess = shares_of(layout, spec.levels)
         if self._clear_of_zero(k, spec, current, w):
@@ -280,8 +305,9 @@ class EnvelopeChain:
             return spec
         return layout.spectrum_of(*steady.decide(layout, i_mot, w, guess, gain))
 
-    def _harmonic_diodes(self, k: int, registers: PwmRegisters, bus_voltage: float, w: float,
-                         piezo_of) -> tuple[BridgeSpectrum, np.ndarray]:
+    def _harmonic_diodes(
+        self, k: int, registers: PwmRegisters, bus_voltage: float, w: float, piezo_of
+    ) -> tuple[BridgeSpectrum, np.ndarray]:
         """Bridge k's spectrum with its dead-time diodes by the harmonic rule.
 
         ``piezo_of(v_bridge) -> v_piezo`` is the channel's load seen through the network;
@@ -307,8 +333,9 @@ class EnvelopeChain:
         assert spec.layout is not None
         return spec, self._dead_current(spec.layout, current, ripple)
 
-    def _dead_current(self, layout: BridgeLayout, current: complex,
-                      ripple: np.ndarray) -> np.ndarray:
+    def _dead_current(
+        self, layout: BridgeLayout, current: complex, ripple: np.ndarray
+    ) -> np.ndarray:
         """The harmonic current (fundamental ``current``, orders 2 and up ``ripple``, A)
         at each dead tick's start, A."""
         hit = self._dead_turns.get(id(layout))
@@ -320,8 +347,9 @@ class EnvelopeChain:
             self._dead_turns[id(layout)] = hit
         return np.einsum("tk,k->t", hit[1], np.concatenate(([current], ripple))).real
 
-    def _clear_of_zero(self, k: int, spec: BridgeSpectrum, current: np.ndarray,
-                       omega: float) -> bool:
+    def _clear_of_zero(
+        self, k: int, spec: BridgeSpectrum, current: np.ndarray, omega: float
+    ) -> bool:
         """The harmonic rule's current is too far from 0 at every dead tick to be wrong.
 
         The periodic current differs from its harmonics up to order K by the rest,
@@ -342,15 +370,24 @@ class EnvelopeChain:
         variation = float(np.abs(np.diff(levels, append=levels[:1])).sum())
         inductance = self.networks[k].inductance_h
         mean = abs(float(levels @ layout.length)) / float(layout.length.sum())
-        tail = TAIL_MARGIN * variation * TAIL_SUM / (math.pi * omega * inductance) + \
-            mean / self.loop_resistance
+        tail = (
+            TAIL_MARGIN * variation * TAIL_SUM / (math.pi * omega * inductance)
+            + mean / self.loop_resistance
+        )
         dead = layout.dead_pieces
-        step = self._steady[k].kappa * float(np.abs(layout.source_neg[dead]
-                                                    - layout.source_pos[dead]).max())
+        step = self._steady[k].kappa * float(
+            np.abs(layout.source_neg[dead] - layout.source_pos[dead]).max()
+        )
         return float(np.abs(current).min()) > tail + step
 
-    def _spectrum(self, k: int, registers: PwmRegisters, bus_voltage: float,
-                  current: complex, ripple: np.ndarray) -> BridgeSpectrum:
+    def _spectrum(
+        self,
+        k: int,
+        registers: PwmRegisters,
+        bus_voltage: float,
+        current: complex,
+        ripple: np.ndarray,
+    ) -> BridgeSpectrum:
         """Bridge k's harmonics with diodes decided by fundamental plus harmonic currents."""
         layout = self._layout(k, registers, bus_voltage)
         return layout.spectrum_by_sign(self._dead_current(layout, current, ripple))
@@ -358,14 +395,14 @@ class EnvelopeChain:
     def _layout(self, k: int, registers: PwmRegisters, bus_voltage: float) -> BridgeLayout:
         """Bridge k's layout for its registers and the bus voltage (cached)."""
         # keyed by what the layout depends on: a retune often moves some channels only
-        key = (registers.channels[k], registers.period_counts, registers.dead_counts,
-               bus_voltage)
+        key = (registers.channels[k], registers.period_counts, registers.dead_counts, bus_voltage)
         layout = self._layouts.get(key)
         if layout is None:
             if len(self._layouts) >= LAYOUT_CACHE:
                 self._layouts.clear()
-            layout = BridgeLayout.build(registers.channels[k], registers, self.power.bridge,
-                                        bus_voltage, ORDERS)
+            layout = BridgeLayout.build(
+                registers.channels[k], registers, self.power.bridge, bus_voltage, ORDERS
+            )
             self._layouts[key] = layout
         return layout
 
@@ -375,8 +412,9 @@ class EnvelopeChain:
         y = self._admittance_cache.get(key)
         if y is None:
             net = self.networks[k]
-            y = np.array([1.0 / net.input_impedance(m * omega, self.loop_resistance)
-                          for m in ORDERS[1:]])
+            y = np.array(
+                [1.0 / net.input_impedance(m * omega, self.loop_resistance) for m in ORDERS[1:]]
+            )
             if len(self._admittance_cache) > 256:
                 self._admittance_cache.clear()
             self._admittance_cache[key] = y
@@ -413,8 +451,9 @@ class EnvelopeChain:
         self._step_cache[key] = maps
         return maps
 
-    def step(self, dt: float, registers: PwmRegisters, bus_voltage: float,
-             motional: Sequence[complex]) -> EnvelopeState:
+    def step(
+        self, dt: float, registers: PwmRegisters, bus_voltage: float, motional: Sequence[complex]
+    ) -> EnvelopeState:
         """Advance the network amplitudes by ``dt`` with registers and motional currents held.
 
         Parameters
@@ -453,11 +492,14 @@ class EnvelopeChain:
             r_old = residual.at(*old, self.phase) if old is not None else np.zeros(3)
             state = (self.amplitudes[k] * turn).real + r_old
             layout = self._layout(k, registers, bus_voltage)
-            levels, bus = self._walks[k].decide(layout, state, complex(motional[k]), w,
-                                                self.phase)
+            levels, bus = self._walks[k].decide(layout, state, complex(motional[k]), w, self.phase)
             spec = layout.spectrum_of(levels, bus)
-            if old is None or old[0] is not layout or old[2] != w or \
-                    not np.array_equal(old[1], levels):
+            if (
+                old is None
+                or old[0] is not layout
+                or old[2] != w
+                or not np.array_equal(old[1], levels)
+            ):
                 # a new waveform, a new residual: the real state stays where it is
                 r_new = residual.at(layout, levels, w, self.phase)
                 self.amplitudes[k] += (r_old - r_new) * turn.conjugate()
@@ -472,21 +514,24 @@ class EnvelopeChain:
         self.phase = (self.phase + w * dt) % (2.0 * math.pi)
         return EnvelopeState(v_p, i_b, v_b, i_bus)
 
-    def settle(self, registers: PwmRegisters, bus_voltage: float,
-               motional: Sequence[complex]) -> EnvelopeState:
+    def settle(
+        self, registers: PwmRegisters, bus_voltage: float, motional: Sequence[complex]
+    ) -> EnvelopeState:
         """Set the amplitudes of :meth:`step` to the quasi-static solution."""
         state, specs = self._solve(registers, bus_voltage, motional)
         w = self.omega(registers.period_counts)
         for k, net in enumerate(self.networks):
-            i_m = state.v_piezo[k] / (net.network.turns_ratio * 1j * w *
-                                      net.network.magnetizing_inductance_h)
+            i_m = state.v_piezo[k] / (
+                net.network.turns_ratio * 1j * w * net.network.magnetizing_inductance_h
+            )
             self.amplitudes[k] = (state.i_bridge[k], i_m, state.v_piezo[k])
             # the periodic state with this waveform: its residual is already in place
             self._waves[k] = (specs[k].layout, specs[k].levels, w)
         return state
 
-    def solve_load(self, registers: PwmRegisters, bus_voltage: float,
-                   motional_impedance: Sequence[complex]) -> EnvelopeState:
+    def solve_load(
+        self, registers: PwmRegisters, bus_voltage: float, motional_impedance: Sequence[complex]
+    ) -> EnvelopeState:
         """Steady state with a linear impedance as each channel's motional branch.
 
         Solves ``V = H V_bridge / (1 + Z_out / Z_mot)`` in closed form; only the dead-time
@@ -497,11 +542,13 @@ class EnvelopeChain:
         motional_impedance : sequence of 4 complex
             Impedance of each channel's motional branch, ohm.
         """
-        return self.solve_admittance(registers, bus_voltage,
-                                     [1.0 / complex(z) for z in motional_impedance])
+        return self.solve_admittance(
+            registers, bus_voltage, [1.0 / complex(z) for z in motional_impedance]
+        )
 
-    def solve_admittance(self, registers: PwmRegisters, bus_voltage: float,
-                         admittance: Sequence[complex]) -> EnvelopeState:
+    def solve_admittance(
+        self, registers: PwmRegisters, bus_voltage: float, admittance: Sequence[complex]
+    ) -> EnvelopeState:
         """Steady state with each group's motional current ``Y V`` (the motor's load).
 
         Like :meth:`solve_load` with ``Z_mot = 1 / Y``, and ``Y = 0`` allowed (no load).
@@ -528,12 +575,20 @@ class EnvelopeChain:
     def solve_linear(self, registers: PwmRegisters, bus_voltage: float) -> EnvelopeState:
         """Steady state with each load's linear BVD branch supplying the motional current."""
         w = self.omega(registers.period_counts)
-        return self.solve_load(registers, bus_voltage,
-                               [net.motional_impedance(w) for net in self.networks])
+        return self.solve_load(
+            registers, bus_voltage, [net.motional_impedance(w) for net in self.networks]
+        )
 
-    def feed_forward(self, mode: Mode, direction: Direction, targets: Sequence[complex],
-                     motional: Sequence[complex], phase_deg: float, period_counts: int,
-                     bus_voltage: float) -> FeedForward:
+    def feed_forward(
+        self,
+        mode: Mode,
+        direction: Direction,
+        targets: Sequence[complex],
+        motional: Sequence[complex],
+        phase_deg: float,
+        period_counts: int,
+        bus_voltage: float,
+    ) -> FeedForward:
         """Pulse widths and phase trims giving the target piezo voltage phasors.
 
         Inverts the network (``V_bridge = (V_target + Z_out I_m) / H``) and then the
@@ -584,13 +639,28 @@ class EnvelopeChain:
                 # took ten passes at power-on.
                 sibling = k - 1 if k % 2 else None
                 first = None
-                if sibling is not None and got_amp[sibling] > 0.0 \
-                        and abs(abs(wanted) / got_amp[sibling] - 1.0) < 0.05:
+                if (
+                    sibling is not None
+                    and got_amp[sibling] > 0.0
+                    and abs(abs(wanted) / got_amp[sibling] - 1.0) < 0.05
+                ):
                     offset = law_width(got_amp[sibling], full, n) - widths[sibling]
                     first = round(law_width(abs(wanted), full, n) - offset)
                 widths[k], trims[k], clamped[k], got_amp[k] = self._invert_channel(
-                    k, mode, direction, widths, trims, phase_deg, n, dead, bus_voltage,
-                    centres[k], wanted, per_volt, first)
+                    k,
+                    mode,
+                    direction,
+                    widths,
+                    trims,
+                    phase_deg,
+                    n,
+                    dead,
+                    bus_voltage,
+                    centres[k],
+                    wanted,
+                    per_volt,
+                    first,
+                )
                 continue
             # Wide pulses: proportional corrections with the harmonic rule's diodes (cheap)
             # until the counts stop moving, then with the diodes decided as solve() does
@@ -609,8 +679,9 @@ class EnvelopeChain:
                 widths[k] = n // 2 if clamped[k] else round(n / math.pi * math.asin(ratio))
                 centre = (-cmath.phase(command) / (2.0 * math.pi) * n) % n
                 trims[k] = (centre - centres[k] + n / 2.0) % n - n / 2.0
-                regs = channel_settings(mode, direction, widths, phase_deg, n,
-                                        dead_counts=dead, trim_counts=trims)
+                regs = channel_settings(
+                    mode, direction, widths, phase_deg, n, dead_counts=dead, trim_counts=trims
+                )
                 if regs.channels[k] == last_channel:
                     if last_exact:
                         break  # the counts no longer move: a further pass gives the same
@@ -618,8 +689,7 @@ class EnvelopeChain:
                 last_channel = regs.channels[k]
                 last_exact = exact
                 if exact:
-                    got = self._channel_spectrum(k, regs, bus_voltage, w, 0j,
-                                                 per_volt).fundamental
+                    got = self._channel_spectrum(k, regs, bus_voltage, w, 0j, per_volt).fundamental
                 else:
                     v_piezo = h * command - z_out * motional[k]
                     current = net.bridge_current(w, self.loop_resistance, command, v_piezo)
@@ -631,16 +701,26 @@ class EnvelopeChain:
                     break
                 # the fundamental is close to proportional to sin(π w / N) for wide pulses
                 command = command * wanted / got
-        regs = channel_settings(mode, direction, widths, phase_deg, n, dead_counts=dead,
-                                trim_counts=trims)
-        offsets = tuple(law_width(a, full, n) - wk if a > 0.0 else 0.0
-                        for a, wk in zip(got_amp, widths, strict=True))
+        regs = channel_settings(
+            mode, direction, widths, phase_deg, n, dead_counts=dead, trim_counts=trims
+        )
+        offsets = tuple(
+            law_width(a, full, n) - wk if a > 0.0 else 0.0
+            for a, wk in zip(got_amp, widths, strict=True)
+        )
         return FeedForward(regs, tuple(widths), tuple(trims), tuple(clamped), offsets)
 
-    def scale_feed_forward(self, anchor: FeedForward, ratio: float, mode: Mode,
-                           direction: Direction, phase_deg: float, bus_voltage: float,
-                           admittance: Sequence[complex],
-                           offsets: Sequence[float]) -> FeedForward:
+    def scale_feed_forward(
+        self,
+        anchor: FeedForward,
+        ratio: float,
+        mode: Mode,
+        direction: Direction,
+        phase_deg: float,
+        bus_voltage: float,
+        admittance: Sequence[complex],
+        offsets: Sequence[float],
+    ) -> FeedForward:
         """The anchor's registers for ``ratio`` times the amplitude it was made for.
 
         A soft start or stop moves the amplitude every control period; a full
@@ -687,37 +767,55 @@ class EnvelopeChain:
 
         wanted = [0.0] * N_CHANNELS
         widths = list(anchor.width_counts)
-        for k, (w0, off0) in enumerate(zip(anchor.width_counts, anchor.offset_counts,
-                                           strict=True)):
+        for k, (w0, off0) in enumerate(zip(anchor.width_counts, anchor.offset_counts, strict=True)):
             if w0 > 0:
                 wanted[k] = full * math.sin(math.pi * min(n / 2.0, max(w0 + off0, 0.0)) / n)
                 wanted[k] *= ratio
                 widths[k] = width_for(wanted[k], out_offsets[k])
 
         def registers(widths: list[int]) -> PwmRegisters:
-            return channel_settings(mode, direction, widths, phase_deg, n,
-                                    dead_counts=regs0.dead_counts,
-                                    trim_counts=anchor.trim_counts)
+            return channel_settings(
+                mode,
+                direction,
+                widths,
+                phase_deg,
+                n,
+                dead_counts=regs0.dead_counts,
+                trim_counts=anchor.trim_counts,
+            )
 
         regs = registers(widths)
         for k in range(N_CHANNELS):
             if widths[k] <= 0 or widths[k] >= n // 2:
                 continue
-            got = abs(self._channel_spectrum(k, regs, bus_voltage, w, 0j, self._per_volt(
-                k, w, complex(admittance[k]))).fundamental)
+            got = abs(
+                self._channel_spectrum(
+                    k, regs, bus_voltage, w, 0j, self._per_volt(k, w, complex(admittance[k]))
+                ).fundamental
+            )
             if got > 0.0:
                 out_offsets[k] = law_width(got, full, n) - widths[k]
                 widths[k] = width_for(wanted[k], out_offsets[k])
         regs = registers(widths)
         clamped = tuple(wk >= n // 2 and wk > 0 for wk in widths)
-        return FeedForward(regs, tuple(widths), anchor.trim_counts, clamped,
-                           tuple(out_offsets))
+        return FeedForward(regs, tuple(widths), anchor.trim_counts, clamped, tuple(out_offsets))
 
-    def _invert_channel(self, k: int, mode: Mode, direction: Direction, widths: list[int],
-                        trims: list[float], phase_deg: float, n: int, dead: int,
-                        bus_voltage: float, centre_nominal: float, wanted: complex,
-                        per_volt: complex,
-                        first_width: int | None = None) -> tuple[int, float, bool, float]:
+    def _invert_channel(
+        self,
+        k: int,
+        mode: Mode,
+        direction: Direction,
+        widths: list[int],
+        trims: list[float],
+        phase_deg: float,
+        n: int,
+        dead: int,
+        bus_voltage: float,
+        centre_nominal: float,
+        wanted: complex,
+        per_volt: complex,
+        first_width: int | None = None,
+    ) -> tuple[int, float, bool, float]:
         """Pulse width (counts), trim (counts), clamp flag giving bridge k's fundamental
         ``wanted`` (V), and the fundamental's amplitude at that width (V).
 
@@ -750,8 +848,9 @@ class EnvelopeChain:
             trial_w = list(widths)
             trial_t = list(trims)
             trial_w[k], trial_t[k] = width, trim
-            regs = channel_settings(mode, direction, trial_w, phase_deg, n, dead_counts=dead,
-                                    trim_counts=trial_t)
+            regs = channel_settings(
+                mode, direction, trial_w, phase_deg, n, dead_counts=dead, trim_counts=trial_t
+            )
             key = regs.channels[k]  # the counts the FPGA gets
             if key == last:
                 break  # the counts no longer move: a further pass gives the same registers
@@ -794,12 +893,19 @@ class EnvelopeChain:
         error, width, trim, amp = best
         return width, trim, False, amp
 
-    def linear_feed_forward(self, mode: Mode, direction: Direction, amplitude_v: float,
-                            phase_deg: float, period_counts: int,
-                            bus_voltage: float) -> FeedForward:
+    def linear_feed_forward(
+        self,
+        mode: Mode,
+        direction: Direction,
+        amplitude_v: float,
+        phase_deg: float,
+        period_counts: int,
+        bus_voltage: float,
+    ) -> FeedForward:
         """Feed-forward with the motional current expected from the linear BVD branch."""
         targets = target_phasors(mode, direction, amplitude_v, phase_deg)
         w = self.omega(period_counts)
         motional = [targets[k] / net.motional_impedance(w) for k, net in enumerate(self.networks)]
-        return self.feed_forward(mode, direction, targets, motional, phase_deg, period_counts,
-                                 bus_voltage)
+        return self.feed_forward(
+            mode, direction, targets, motional, phase_deg, period_counts, bus_voltage
+        )
