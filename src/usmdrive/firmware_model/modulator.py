@@ -67,11 +67,12 @@ class _Period:
 class RegisterChange(enum.Enum):
     """How the last :meth:`Modulator.registers` call left the registers."""
 
-    #: the registers of the period before
+    #: no feed-forward, ramp step or trim: the registers of the period before (or the
+    #: PWM still stopped)
     HELD = "held"
     #: a trim of the amplitude loop (moves the voltage by about a count)
     TRIMMED = "trimmed"
-    #: a feed-forward, a ramp step or the PWM stopped
+    #: a full feed-forward or a ramp step
     NEW = "new"
 
 
@@ -139,6 +140,7 @@ class Modulator:
         )
         #: angular frequency the readings were taken at (the last registers'), rad/s
         self._omega_seen: float | None = None
+        #: what the last period did to the registers (the tick length depends on it)
         self.change = RegisterChange.NEW
 
     def start_afresh(self) -> None:

@@ -553,9 +553,8 @@ class EnvelopeChain:
 
         Like :meth:`solve_load` with ``Z_mot = 1 / Y``, and ``Y = 0`` allowed (no load).
         The dead-time diodes are decided on the current the load draws *at the voltage
-        these registers give*: with narrow pulses, where the diodes make most of the
-        fundamental, deciding them on the current of another voltage missed by a factor
-        of two.
+        these registers give*: with narrow pulses the diodes make most of the
+        fundamental, and the current at another voltage decides them otherwise.
 
         Parameters
         ----------
@@ -631,12 +630,10 @@ class EnvelopeChain:
             if abs(wanted) < full * math.sin(math.pi * NARROW_FRACTION):  # a narrow width
                 # A narrow pulse: the proportional correction below overshoots there.
                 # Its fundamental is mostly the dead-time diodes', which follow the
-                # current the load draws at the voltage the pulse gives (not at the
-                # target: there the widths found gave a tenth of it, or twice).
-                # The other group of the same vibrator, if already found for about the
-                # same fundamental, starts the search near its answer (what the diodes
-                # add is much the same for both): a search from the ideal bridge's width
-                # took ten passes at power-on.
+                # current the load draws at the voltage the pulse gives, not at the
+                # target. The other group of the same vibrator, if already found for
+                # about the same fundamental, starts the search near its answer (what
+                # the diodes add is much the same for both), which saves most passes.
                 sibling = k - 1 if k % 2 else None
                 first = None
                 if (
@@ -664,8 +661,7 @@ class EnvelopeChain:
                 continue
             # Wide pulses: proportional corrections with the harmonic rule's diodes (cheap)
             # until the counts stop moving, then with the diodes decided as solve() does
-            # (where the current passes near 0 at a dead tick the harmonic rule errs: a
-            # STAT soft start's feed-forward missed by 1.3 % at 142 V with it alone).
+            # (where the current passes near 0 at a dead tick the harmonic rule errs).
             command = wanted
             ripple = np.zeros(len(ORDERS) - 1, complex)
             last_channel = None
@@ -729,9 +725,8 @@ class EnvelopeChain:
         taken as the anchor saw it). The fundamental follows the ideal bridge's
         ``sin(π (w + offset) / N)``, with ``offset`` what the dead time and on-resistance
         add. That offset moves with the width where the pulse edges pass the current's
-        zero crossings (a rotor group's went from -11 to 0 counts between 60 and 120
-        counts), so the width from the last offset is checked once: the offset found
-        there gives the width kept. The trims are the anchor's.
+        zero crossings, so the width from the last offset is checked once: the offset
+        found there gives the width kept. The trims are the anchor's.
 
         Parameters
         ----------
@@ -836,8 +831,8 @@ class EnvelopeChain:
         best = (math.inf, 0, 0.0, 0.0)
         if first_width is None:
             # the ideal bridge's width plus what the diodes take from a narrow pulse when
-            # the current lags its voltage (a dead time and about a tick: 11.3 counts
-            # with 10 dead, seen): it saves the search half its passes
+            # the current lags its voltage, about a dead time and a tick: a start close
+            # to the answer saves the search passes
             first_width = round(law_width(target, full, n)) + dead + 1
         width = first_width
         last: ChannelRegisters | None = None

@@ -23,9 +23,8 @@ from usmdrive.power.pwm import PwmRegisters, period_counts_for, produced_frequen
 from usmdrive.power.scope import ScopeResult, ScopeSettings, check_recording
 from usmdrive.power.switch_exact import SwitchChain
 
-#: relative change of a channel's motional resistance that rebuilds its circuit maps (the
-#: contact adds 1-4 % to R1: with 2 % here it was mostly never applied, and DUAL's
-#: stator groups read 1.1 % under the envelope engine's on the same registers)
+#: relative change of a channel's motional resistance that rebuilds its circuit maps:
+#: well below what the contact adds to R1 (a few %), or its damping is never applied
 RESISTANCE_TOL = 1e-3
 
 
@@ -66,8 +65,14 @@ class SwitchStage:
         for k, (c0, r1, l1, c1) in enumerate(self._loads):
             self.chain.set_load(k, (c0, r1 + self._extra[k], l1, c1))
 
-    def advance(self, until_s: float, registers: PwmRegisters, bus_v: float, omega: float,
-                load_torque: float) -> tuple[Drive, tuple[float, float]]:
+    def advance(
+        self,
+        until_s: float,
+        registers: PwmRegisters,
+        bus_v: float,
+        omega: float,
+        load_torque: float,
+    ) -> tuple[Drive, tuple[float, float]]:
         """Run the chain up to ``until_s`` (whole periods) and the rotor with it.
 
         ``bus_v`` is the bridges' supply, V (0 with the hard switch open). Returns the
@@ -95,8 +100,9 @@ class SwitchStage:
         x = self.motor.x
         for k in range(4):
             x[2 * k], x[2 * k + 1] = q[k].real, q[k].imag
-        drive = Drive(omega, complex(v[0]), complex(v[1]), complex(v[2]), complex(v[3]),
-                      load_torque)
+        drive = Drive(
+            omega, complex(v[0]), complex(v[1]), complex(v[2]), complex(v[3]), load_torque
+        )
         c_s, c_r = self.motor.step_rotor(h, drive)
         for k, c in enumerate((c_s, c_s, c_r, c_r)):
             extra = max(c, 0.0) / self._theta[k] ** 2
@@ -108,8 +114,9 @@ class SwitchStage:
         return drive, (float(bus[:2].sum()), float(bus[2:].sum()))
 
 
-def scope_with_plant(params: Params, settings: ScopeSettings,
-                     torque_nm: float) -> tuple[ScopeResult, float]:
+def scope_with_plant(
+    params: Params, settings: ScopeSettings, torque_nm: float
+) -> tuple[ScopeResult, float]:
     """``usmdrive scope`` with the motor attached: switch-exact chain, contact and rotor.
 
     Drives from rest at the setting (feed-forward registers, hard start) with the
@@ -121,8 +128,9 @@ def scope_with_plant(params: Params, settings: ScopeSettings,
     n = period_counts_for(settings.frequency_hz, pwm.clock_hz)
     bus = params.power.bridge.bus_voltage_v
     envelope = EnvelopeChain.from_params(params)
-    ff = envelope.linear_feed_forward(settings.mode, settings.direction,
-                                      settings.volt_pp / 2.0, settings.phase_deg, n, bus)
+    ff = envelope.linear_feed_forward(
+        settings.mode, settings.direction, settings.volt_pp / 2.0, settings.phase_deg, n, bus
+    )
     motor = Motor(params.plant)
     stage = SwitchStage(params, motor)
     omega = envelope.omega(n)
