@@ -25,7 +25,7 @@ import dataclasses
 import enum
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -47,8 +47,7 @@ RAMP_MOTIONAL_TOL = 0.1
 MEASURABLE_V = 1.0
 
 
-@dataclass(frozen=True)
-class _Period:
+class _Period(NamedTuple):
     """One control period's inputs to the register decision."""
 
     request: BridgeRequest
