@@ -3,8 +3,10 @@
 :class:`Firmware` is the protocol's :class:`~usmdrive.protocol.Instrument`: it keeps
 the register file (:class:`DriveSettings`), executes commands against it, and once per
 control period (:meth:`control`) runs the soft-start sequencer, the protection and the
-sensor polling and says what the bridges must produce. It never touches a file
-descriptor and knows time only through the :class:`EnginePort` it is given.
+sensor polling and says what the bridges must produce; its PWM modulator
+(:class:`~usmdrive.firmware_model.modulator.Modulator`) turns that into the registers
+(:meth:`registers`). It never touches a file descriptor and knows time only through the
+:class:`EnginePort` it is given.
 """
 
 from __future__ import annotations
