@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 from collections.abc import Sequence
 
@@ -23,12 +24,26 @@ COMMANDS: dict[str, str] = {
 }
 
 
+#: a value, not an option, though it starts with '-': a negative number, a range or a
+#: list beginning with one (``-180:180:15``, ``-1e-3``, ``-5,0,5``)
+_NEGATIVE_VALUE = re.compile(r"^-(\d|\.\d)[0-9eE.+\-:,]*$")
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse that reports a usage error as one line and exit status 2."""
+    """argparse that reports a usage error as one line and exit status 2.
+
+    Option values may start with ``-`` in the ``--opt VALUE`` form too, when they read as
+    numbers: no option of usmdrive looks like a negative number.
+    """
 
     def error(self, message: str) -> None:  # type: ignore[override]
         sys.stderr.write(f"usmdrive: error: {message}\n")
         raise SystemExit(2)
+
+    def _parse_optional(self, arg_string: str):  # type: ignore[no-untyped-def]
+        if _NEGATIVE_VALUE.match(arg_string):
+            return None  # a positional or an option's value
+        return super()._parse_optional(arg_string)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -49,6 +64,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the process exit status."""
     parser = build_parser()
+    if not (sys.argv[1:] if argv is None else argv):
+        sys.stderr.write(parser.format_usage())
+        sys.stderr.write("usmdrive: error: a command is required ('usmdrive -h' lists them)\n")
+        return 2
     args = parser.parse_args(argv)
     try:
         return int(args._run(args) or 0)

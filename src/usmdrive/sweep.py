@@ -23,6 +23,7 @@ from usmdrive.modes import Direction, Mode
 from usmdrive.params import Params, PlantParams
 from usmdrive.plant import RPM_PER_RAD_S, Drive, Motor, ideal_drive
 from usmdrive.plant.phasing import best_phase_deg
+from usmdrive.ranges import range_count, range_point
 
 #: soft start ramp before the first point, s
 RAMP_S = 0.1
@@ -235,12 +236,13 @@ def _parse_item(item: str, name: str, text: str) -> list[float]:
             raise bad from None
         if not (np.isfinite(start) and np.isfinite(stop) and np.isfinite(step)):
             raise UsageError(f"--{name}: values must be finite numbers, got {text!r}")
-        if step == 0 or (stop - start) * step < 0:
+        count = range_count(start, stop, step)
+        if count == 0:
             raise UsageError(f"--{name}: step {step:g} does not lead from {start:g} to {stop:g}")
-        count = int(np.floor((stop - start) / step + 1e-9)) + 1
         if count > 100000:
             raise UsageError(f"--{name}: {count} points is too many (at most 100000)")
-        return [start + i * step for i in range(count)]
+        # by integer index, exact in decimal: no 0.30000000000000004 in tables and files
+        return [range_point(start, step, i) for i in range(count)]
     try:
         value = float(item)
     except ValueError:

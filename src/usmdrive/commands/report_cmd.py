@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from usmdrive import params
-from usmdrive.errors import UsageError
+from usmdrive.commands.out_dir import output_directory
 from usmdrive.sweep import DriveKind
 
 HELP = "run the paper's experiments on the emulator; PNG figures and DIR/report.md"
@@ -25,22 +24,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def _directory(text: str, force: bool) -> Path:
-    path = Path(text)
-    if path.exists() and not path.is_dir():
-        raise UsageError(f"{text}: exists and is not a directory")
-    if path.is_dir() and any(path.iterdir()) and not force:
-        raise UsageError(f"{text}: directory is not empty (--force to write into it)")
-    if not path.parent.is_dir():
-        raise UsageError(f"{text}: no directory {str(path.parent)!r} to create it in")
-    return path
-
-
 def run(args: argparse.Namespace) -> int:
     from usmdrive.report.build import write_report
     from usmdrive.report.experiments import Plan
 
-    directory = _directory(args.directory, args.force)
+    directory = output_directory(args.directory, args.force)
     p = params.load(args.params)
     drive = DriveKind(args.drive)
     plan = Plan.quick(drive) if args.quick else Plan.full(drive)

@@ -121,16 +121,16 @@ def _values(args: argparse.Namespace, name: str, default: float | None) -> list[
     return values
 
 
+#: columns of a sweep's rows (the swept one is moved first)
+_COLUMNS = ("torque_nm", "freq_hz", "phase_deg", "speed_rpm", "power_w")
+
+
 def _rows(points: list[Point], first: str) -> list[dict[str, float]]:
     rows = []
     for pt in points:
-        row = {
-            "torque_nm": pt.settings.torque_nm,
-            "freq_hz": pt.settings.freq_hz,
-            "phase_deg": pt.settings.phase_deg,
-            "speed_rpm": pt.speed_rpm,
-            "power_w": pt.power_w,
-        }
+        values = (pt.settings.torque_nm, pt.settings.freq_hz, pt.settings.phase_deg,
+                  pt.speed_rpm, pt.power_w)
+        row = dict(zip(_COLUMNS, values, strict=True))
         rows.append({first: row.pop(first), **row})
     return rows
 
@@ -177,23 +177,35 @@ def _run_kind(args: argparse.Namespace) -> int:
     ]
     from usmdrive.grid.progress import progress_bar
 
+    points: list[Point] = []
+    interrupted = False
     with progress_bar(len(settings), f"sweep {args.kind}", args.quiet) as bar:
-        points = run_settings(p, settings, DriveKind(args.drive), lambda _pt: bar.update(1))
+        try:
+            run_settings(p, settings, DriveKind(args.drive),
+                         lambda pt: (points.append(pt), bar.update(1)))
+        except KeyboardInterrupt:
+            interrupted = True  # the points computed so far are still printed
     rows = _rows(points, first)
-    if plot is not None:
+    if plot is not None and not interrupted:
         from usmdrive.report.sweep_plot import plot_sweep
 
         plot_sweep(args.kind, points, p, phase_default=args.phase is None, path=plot)
     if args.format == "json":
         meta = {"mode": args.mode.value, "direction": args.direction.value, "vpp": volts[0],
                 "drive": args.drive}
-        json.dump({"sweep": args.kind, **meta, "rows": rows}, sys.stdout)
+        done = {"interrupted": True} if interrupted else {}
+        json.dump({"sweep": args.kind, **meta, **done, "rows": rows}, sys.stdout)
         sys.stdout.write("\n")
-        return 0
-    cols = list(rows[0])
-    sys.stdout.write("  ".join(f"{c:>10}" for c in cols) + "\n")
-    for row in rows:
-        sys.stdout.write("  ".join(f"{row[c]:>10.6g}" for c in cols) + "\n")
+    else:
+        cols = [first, *(c for c in _COLUMNS if c != first)]
+        sys.stdout.write("  ".join(f"{c:>10}" for c in cols) + "\n")
+        for row in rows:
+            sys.stdout.write("  ".join(f"{row[c]:>10.6g}" for c in cols) + "\n")
+    if interrupted:
+        sys.stdout.flush()
+        sys.stderr.write(f"usmdrive: interrupted: {len(rows)} of {len(settings)} points "
+                         "printed\n")
+        return 128 + signal.SIGINT
     return 0
 
 

@@ -23,6 +23,7 @@ from dataclasses import asdict, dataclass, field
 
 from usmdrive.errors import UsageError
 from usmdrive.host import DriveClient
+from usmdrive.ranges import range_point
 
 #: the PWM clock the drive's period counter divides, Hz (PROTOCOL.md 6.4)
 PWM_CLOCK_HZ = 100e6
@@ -177,7 +178,8 @@ class _Tracker:
         elapsed = 0.0
         while elapsed < duration_s - 1e-12:
             self._wait()
-            elapsed += self.period_s
+            # from the sample count, exact in decimal: 20 x 0.02 s is 0.4 s, not a float sum
+            elapsed = range_point(0.0, self.period_s, len(samples) + 1)
             sample = self._measure()
             sample["elapsed_s"] = elapsed
             samples.append(sample)
