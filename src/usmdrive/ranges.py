@@ -1,4 +1,4 @@
-"""Points of an arithmetic range, exact in decimal: ``0:0.4:0.1`` gives 0.3, not 0.30000000000000004.
+"""Points of an arithmetic range, exact in decimal: ``0:0.4:0.1`` gives 0.3 (not 0.3000…04).
 
 A point is ``start + index * step`` worked out on the decimal texts of the numbers (their
 shortest ``repr``), then rounded once to the nearest float: the value a reader parsing

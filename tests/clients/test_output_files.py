@@ -20,15 +20,30 @@ import vcdvcd
 
 CLOCK_HZ = 100e6
 #: two PWM periods of the drive at 47.5 kHz, sampled at every tick
-SCOPE = ["scope", "--mode", "DUAL", "--phase", "-30", "--torque", "0.1", "--window", "4.2e-5",
-         "--stride", "1"]
+SCOPE = [
+    "scope",
+    "--mode",
+    "DUAL",
+    "--phase",
+    "-30",
+    "--torque",
+    "0.1",
+    "--window",
+    "4.2e-5",
+    "--stride",
+    "1",
+]
 
 
 @pytest.fixture(scope="module")
 def capture(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("scope") / "run"
-    done = subprocess.run([sys.executable, "-m", "usmdrive", *SCOPE, "--out", str(out)],
-                          capture_output=True, text=True, timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-m", "usmdrive", *SCOPE, "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 0, done.stderr
     return out
 

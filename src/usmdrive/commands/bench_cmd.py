@@ -6,6 +6,7 @@ import argparse
 import json
 import os
 import sys
+import time
 from collections.abc import Callable
 
 from usmdrive import params
@@ -74,11 +75,31 @@ AVAILABLE: dict[str, Callable[[params.Params, str | None], dict[str, float]]] = 
 }
 
 
+#: what each section does (its progress line)
+PURPOSE = {
+    "plant": "plant integrator against the Radau reference",
+    "switch": "switch-exact chain speed and fidelity",
+    "chain": "the whole engine (envelope chain and plant) against the wall clock",
+    "latency": "2000 commands through a real-clock server's pty",
+    "tracking": "10 simulated minutes of a reference tracker on a served drive",
+    "sweep": "a 1000-point grid, in-process, on a pool and on dask",
+}
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--only", nargs="+", choices=SECTIONS, metavar="NAME",
-                        help=f"sections to run ({'|'.join(SECTIONS)}); default all available")
-    parser.add_argument("--json", action="store_true",
-                        help="accepted for compatibility: the output is always one JSON object")
+    parser.add_argument(
+        "--only",
+        nargs="+",
+        choices=SECTIONS,
+        metavar="NAME",
+        help=f"sections to run ({'|'.join(SECTIONS)}); default all available",
+    )
+    parser.add_argument(
+        "--json",
+        action="store_true",
+        help="accepted for compatibility: the output is always one JSON object",
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -88,8 +109,18 @@ def run(args: argparse.Namespace) -> int:
     if missing:
         raise UsageError(f"bench section(s) not available in this version: {', '.join(missing)}")
     out: dict[str, object] = {"cpu_count": os.cpu_count()}
-    for name in names:
+    for k, name in enumerate(names, start=1):
+        # progress on stderr: stdout holds the JSON object alone
+        if not args.quiet:
+            sys.stderr.write(f"usmdrive bench: [{k}/{len(names)}] {name}: {PURPOSE[name]} ...\n")
+            sys.stderr.flush()
+        started = time.monotonic()
         out.update(AVAILABLE[name](p, args.params))
+        if not args.quiet:
+            sys.stderr.write(
+                f"usmdrive bench: [{k}/{len(names)}] {name}: done in "
+                f"{time.monotonic() - started:.1f} s\n"
+            )
     json.dump(out, sys.stdout)
     sys.stdout.write("\n")
     return 0

@@ -67,7 +67,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="phase of A', B' against A, B, -180..180 deg",
     )
     parser.add_argument(
-        "--volt", type=float, default=300.0, metavar="VPP", help="target piezo amplitude, 0..350 Vpp"
+        "--volt",
+        type=float,
+        default=300.0,
+        metavar="VPP",
+        help="target piezo amplitude, 0..350 Vpp",
     )
     parser.add_argument(
         "--torque",

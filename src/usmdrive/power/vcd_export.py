@@ -12,9 +12,14 @@ from usmdrive.power.pwm import CHANNELS
 GATES = ("a_hi", "a_lo", "b_hi", "b_lo")
 
 
-def write_gates_vcd(path: Path, edges: Iterable[tuple[int, int, int, bool]],
-                    clock_hz: float, *, end_tick: int | None = None,
-                    date: str | None = None) -> None:
+def write_gates_vcd(
+    path: Path,
+    edges: Iterable[tuple[int, int, int, bool]],
+    clock_hz: float,
+    *,
+    end_tick: int | None = None,
+    date: str | None = None,
+) -> None:
     """Write gate transitions ``(tick, channel, gate, level)`` to a VCD file.
 
     The timescale is the FPGA clock period, so dead time shows as whole ticks between a
@@ -43,9 +48,13 @@ def write_gates_vcd(path: Path, edges: Iterable[tuple[int, int, int, bool]],
     if end_tick is not None and ordered and end_tick < ordered[-1][0]:
         raise ValueError(f"end tick {end_tick} is before the last edge ({ordered[-1][0]})")
     with open(path, "w", encoding="ascii") as fh:
-        writer = VCDWriter(fh, timescale=f"{round(period_ns)} ns", date=date,
-                           comment="usmdrive PWM gates, one time unit per FPGA clock tick "
-                                   "from the start of the run")
+        writer = VCDWriter(
+            fh,
+            timescale=f"{round(period_ns)} ns",
+            date=date,
+            comment="usmdrive PWM gates, one time unit per FPGA clock tick "
+            "from the start of the run",
+        )
         wires = {}
         for c, name in enumerate(CHANNELS):
             for g, gate in enumerate(GATES):

@@ -1,0 +1,210 @@
+"""The command line itself: usage, option values starting with '-', and what each
+command tells the user (sources, progress, rows kept on Ctrl-C)."""
+
+from __future__ import annotations
+
+import argparse
+import fcntl
+import io
+import json
+import os
+import re
+import select
+import signal
+import struct
+import subprocess
+import sys
+import termios
+import threading
+import time
+
+import pytest
+
+from usmdrive import cli
+
+#: values a range or list option may start with '-'
+DASHED = ["-180:180:15", "-1e-3", "-5,0,5", "-.5", "-3"]
+#: what each command needs besides the option under test
+REQUIRED = {
+    "sweep": ["load"],
+    "host": ["PORT"],
+    "track": ["PORT"],
+    "report": ["DIR"],
+    "scope": ["--out", "DIR"],
+}
+
+
+def _value_options() -> list[tuple[str, str, str]]:
+    """(command, option, dest) of every option of every command that takes one value."""
+    parser = cli.build_parser()
+    (sub,) = (a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    out = []
+    for name, p in sub.choices.items():
+        for action in p._actions:
+            if action.option_strings and action.nargs is None and action.dest != "help":
+                out.append((name, action.option_strings[-1], action.dest))
+    return out
+
+
+def test_no_arguments_print_the_usage_and_exit_2() -> None:
+    done = subprocess.run(
+        [sys.executable, "-m", "usmdrive"], capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 2 and done.stdout == ""
+    assert done.stderr.startswith("usage: usmdrive ")
+    assert "serve" in done.stderr and "sweep" in done.stderr
+    assert done.stderr.splitlines()[-1].startswith("usmdrive: error: ")
+
+
+@pytest.mark.parametrize(("command", "option", "dest"), _value_options())
+def test_every_option_takes_a_value_starting_with_a_dash(command, option, dest, capsys) -> None:
+    parser = cli.build_parser()
+    for value in DASHED:
+        for argv in (
+            [command, *REQUIRED.get(command, []), option, value],
+            [command, *REQUIRED.get(command, []), f"{option}={value}"],
+        ):
+            try:
+                args = parser.parse_args(argv)
+            except SystemExit:
+                err = capsys.readouterr().err
+                # a type or choice may refuse the value; never as a missing value
+                assert "expected one argument" not in err, argv
+                assert f"argument {option}" in err or option in err, (argv, err)
+                continue
+            got = getattr(args, dest)
+            got = got[-1] if isinstance(got, list) else got
+            assert str(got) == value or float(got) == float(value), argv
+
+
+def test_the_readme_phase_sweep_runs(capsys) -> None:
+    argv = [
+        "sweep",
+        "phase",
+        "--mode",
+        "DUAL",
+        "--drive",
+        "ideal",
+        "--phase",
+        "-180:180:90",
+        "--format",
+        "json",
+        "--quiet",
+    ]
+    assert cli.main(argv) == 0
+    rows = json.loads(capsys.readouterr().out)["rows"]
+    assert [r["phase_deg"] for r in rows] == [-180.0, -90.0, 0.0, 90.0, 180.0]
+
+
+def test_params_credits_an_overridden_value_to_the_file(tmp_path, capsys) -> None:
+    path = tmp_path / "mine.toml"
+    path.write_text("[plant.contact]\npreload_n = 120.0\n")
+    assert cli.main(["params", "--json"]) == 0
+    published = {r["name"]: r for r in json.loads(capsys.readouterr().out)["parameters"]}
+    assert cli.main(["params", "--json", "--params", str(path)]) == 0
+    rows = {r["name"]: r for r in json.loads(capsys.readouterr().out)["parameters"]}
+    assert rows["plant.contact.preload_n"]["value"] == 120.0
+    assert rows["plant.contact.preload_n"]["source"] == f"--params {path}"
+    assert published["plant.contact.preload_n"]["source"] != f"--params {path}"
+    changed = [n for n in rows if rows[n]["source"] != published[n]["source"]]
+    assert changed == ["plant.contact.preload_n"]
+    assert cli.main(["params", "--params", str(path)]) == 0
+    (line,) = [ln for ln in capsys.readouterr().out.splitlines() if "preload_n" in ln]
+    assert line.endswith(f"--params {path}")
+
+
+def test_bench_reports_progress_on_stderr_before_each_section(monkeypatch, capsys) -> None:
+    from usmdrive.commands import bench_cmd
+
+    err = io.StringIO()
+    seen: dict[str, str] = {}
+
+    def section(name: str):
+        def run(_p, _file):
+            seen[name] = err.getvalue()  # what the user had seen when it started
+            return {f"{name}_figure": 1.0}
+
+        return run
+
+    monkeypatch.setattr(bench_cmd, "AVAILABLE", {n: section(n) for n in ("plant", "latency")})
+    monkeypatch.setattr(sys, "stderr", err)
+    assert cli.main(["bench", "--only", "plant", "latency"]) == 0
+    out = capsys.readouterr().out
+    assert json.loads(out) == {
+        "cpu_count": os.cpu_count(),
+        "plant_figure": 1.0,
+        "latency_figure": 1.0,
+    }
+    assert out.count("\n") == 1  # the JSON object alone on stdout
+    assert "[2/2] latency" in seen["latency"] and "[1/2] plant" in seen["plant"]
+    assert "plant: done in" in seen["latency"]
+    assert err.getvalue().count("\n") == 4
+    monkeypatch.setattr(sys, "stderr", err := io.StringIO())
+    assert cli.main(["bench", "--only", "plant", "--quiet"]) == 0
+    assert err.getvalue() == ""
+
+
+#: a differential sweep of 301 points (ideal drive): seconds, stopped after a few
+SLOW_SWEEP = ["sweep", "freq", "--mode", "DIFF", "--drive", "ideal", "--freq", "46000:49000:10"]
+
+
+def _interrupt_after(argv: list[str], points: int) -> subprocess.CompletedProcess:
+    """Run ``usmdrive argv`` with stderr on a terminal (its progress bar shows the points
+    done), send SIGINT once ``points`` are done; stdout and the exit status."""
+    master, slave = os.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 80, 0, 0))  # a terminal's size
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "usmdrive", *argv], stdout=subprocess.PIPE, stderr=slave, text=True
+    )
+    os.close(slave)
+    shown = bytearray()
+    done = re.compile(rb"(\d+)/301")
+    deadline = time.monotonic() + 120
+    try:
+        while not any(int(n) >= points for n in done.findall(bytes(shown))):
+            assert proc.poll() is None, "finished before it was interrupted"
+            assert time.monotonic() < deadline
+            if select.select([master], [], [], 0.05)[0]:
+                shown += os.read(master, 4096)
+        proc.send_signal(signal.SIGINT)
+        drain = threading.Thread(target=_drain, args=(master,), daemon=True)
+        drain.start()
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    drain.join(5)
+    return subprocess.CompletedProcess(argv, proc.returncode, out, "")
+
+
+def _drain(fd: int) -> None:
+    try:
+        while os.read(fd, 4096):
+            pass
+    except OSError:
+        pass  # the child closed the terminal
+    finally:
+        os.close(fd)
+
+
+def test_ctrl_c_during_a_sweep_prints_the_rows_computed(capsys) -> None:
+    stopped = _interrupt_after(SLOW_SWEEP, 3)
+    assert stopped.returncode == 130
+    lines = stopped.stdout.splitlines()
+    assert lines[0].split()[:2] == ["freq_hz", "torque_nm"]
+    n = len(lines) - 1
+    assert 3 <= n < 301
+    # the same points computed uninterrupted: the same rows
+    first = ",".join(str(46000 + 10 * k) for k in range(n))
+    assert cli.main([*SLOW_SWEEP[:-1], first, "--quiet"]) == 0
+    assert capsys.readouterr().out.splitlines() == lines
+
+
+def test_ctrl_c_during_a_json_sweep_prints_a_complete_object() -> None:
+    stopped = _interrupt_after([*SLOW_SWEEP, "--format", "json"], 2)
+    assert stopped.returncode == 130
+    result = json.loads(stopped.stdout)
+    assert result["interrupted"] is True
+    freqs = [r["freq_hz"] for r in result["rows"]]
+    assert len(freqs) >= 2 and freqs == [46000.0 + 10 * k for k in range(len(freqs))]
