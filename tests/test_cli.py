@@ -77,25 +77,6 @@ def test_every_option_takes_a_value_starting_with_a_dash(command, option, dest, 
             assert str(got) == value or float(got) == float(value), argv
 
 
-def test_the_readme_phase_sweep_runs(capsys) -> None:
-    argv = [
-        "sweep",
-        "phase",
-        "--mode",
-        "DUAL",
-        "--drive",
-        "ideal",
-        "--phase",
-        "-180:180:90",
-        "--format",
-        "json",
-        "--quiet",
-    ]
-    assert cli.main(argv) == 0
-    rows = json.loads(capsys.readouterr().out)["rows"]
-    assert [r["phase_deg"] for r in rows] == [-180.0, -90.0, 0.0, 90.0, 180.0]
-
-
 def test_params_credits_an_overridden_value_to_the_file(tmp_path, capsys) -> None:
     path = tmp_path / "mine.toml"
     path.write_text("[plant.contact]\npreload_n = 120.0\n")

@@ -44,23 +44,31 @@ def test_range_count_is_exact() -> None:
     assert range_point(0.0, 0.02, 20) == 0.4  # 20 float additions of 0.02 give 0.4000000000000001
 
 
-def test_sweep_json_holds_the_typed_torques(capsys) -> None:
+@pytest.mark.parametrize(
+    ("kind", "option", "text", "values"),
+    [
+        ("load", "--torque", "0:0.4:0.1", [0.0, 0.1, 0.2, 0.3, 0.4]),
+        ("phase", "--phase", "-180:180:90", [-180.0, -90.0, 0.0, 90.0, 180.0]),
+    ],
+)
+def test_sweep_json_holds_the_typed_values(kind, option, text, values, capsys) -> None:
     argv = [
         "sweep",
-        "load",
+        kind,
         "--mode",
-        "STAT",
+        "DUAL",
         "--drive",
         "ideal",
-        "--torque",
-        "0:0.4:0.1",
+        option,
+        text,
         "--format",
         "json",
         "--quiet",
     ]
     assert cli.main(argv) == 0
     rows = json.loads(capsys.readouterr().out)["rows"]
-    assert [r["torque_nm"] for r in rows] == [0.0, 0.1, 0.2, 0.3, 0.4]
+    column = {"--torque": "torque_nm", "--phase": "phase_deg"}[option]
+    assert [r[column] for r in rows] == values
 
 
 def test_grid_csv_rows_and_header_hold_the_typed_values(tmp_path) -> None:
