@@ -4,22 +4,18 @@ command tells the user (sources, progress, rows kept on Ctrl-C)."""
 from __future__ import annotations
 
 import argparse
-import fcntl
 import io
 import json
 import os
 import re
-import select
 import signal
-import struct
 import subprocess
 import sys
-import termios
-import threading
-import time
+from pathlib import Path
 
 import pytest
 
+from tests.cli_process import CliProcess
 from usmdrive import cli
 
 #: values a range or list option may start with '-'
@@ -129,50 +125,19 @@ def test_bench_reports_progress_on_stderr_before_each_section(monkeypatch, capsy
 SLOW_SWEEP = ["sweep", "freq", "--mode", "DIFF", "--drive", "ideal", "--freq", "46000:49000:10"]
 
 
-def _interrupt_after(argv: list[str], points: int) -> subprocess.CompletedProcess:
-    """Run ``usmdrive argv`` with stderr on a terminal (its progress bar shows the points
-    done), send SIGINT once ``points`` are done; stdout and the exit status."""
-    master, slave = os.openpty()
-    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 80, 0, 0))  # a terminal's size
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "usmdrive", *argv], stdout=subprocess.PIPE, stderr=slave, text=True
-    )
-    os.close(slave)
-    shown = bytearray()
-    done = re.compile(rb"(\d+)/301")
-    deadline = time.monotonic() + 120
-    try:
-        while not any(int(n) >= points for n in done.findall(bytes(shown))):
-            assert proc.poll() is None, "finished before it was interrupted"
-            assert time.monotonic() < deadline
-            if select.select([master], [], [], 0.05)[0]:
-                shown += os.read(master, 4096)
-        proc.send_signal(signal.SIGINT)
-        drain = threading.Thread(target=_drain, args=(master,), daemon=True)
-        drain.start()
-        out, _ = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-    drain.join(5)
-    return subprocess.CompletedProcess(argv, proc.returncode, out, "")
+def _interrupt_after(argv: list[str], points: int, cwd: Path) -> tuple[int, str]:
+    """Run ``usmdrive argv``, press Ctrl-C once its progress bar shows ``points`` done;
+    the exit status and stdout."""
+    run = CliProcess(argv, cwd)
+    count = re.compile(r"(\d+)/301")
+    run.wait_for(lambda r: any(int(n) >= points for n in count.findall(r.stderr)))
+    return run.stop(signal.SIGINT), run.stdout
 
 
-def _drain(fd: int) -> None:
-    try:
-        while os.read(fd, 4096):
-            pass
-    except OSError:
-        pass  # the child closed the terminal
-    finally:
-        os.close(fd)
-
-
-def test_ctrl_c_during_a_sweep_prints_the_rows_computed(capsys) -> None:
-    stopped = _interrupt_after(SLOW_SWEEP, 3)
-    assert stopped.returncode == 130
-    lines = stopped.stdout.splitlines()
+def test_ctrl_c_during_a_sweep_prints_the_rows_computed(tmp_path, capsys) -> None:
+    status, out = _interrupt_after(SLOW_SWEEP, 3, tmp_path)
+    assert status == 130
+    lines = out.splitlines()
     assert lines[0].split()[:2] == ["freq_hz", "torque_nm"]
     n = len(lines) - 1
     assert 3 <= n < 301
@@ -182,10 +147,10 @@ def test_ctrl_c_during_a_sweep_prints_the_rows_computed(capsys) -> None:
     assert capsys.readouterr().out.splitlines() == lines
 
 
-def test_ctrl_c_during_a_json_sweep_prints_a_complete_object() -> None:
-    stopped = _interrupt_after([*SLOW_SWEEP, "--format", "json"], 2)
-    assert stopped.returncode == 130
-    result = json.loads(stopped.stdout)
+def test_ctrl_c_during_a_json_sweep_prints_a_complete_object(tmp_path) -> None:
+    status, out = _interrupt_after([*SLOW_SWEEP, "--format", "json"], 2, tmp_path)
+    assert status == 130
+    result = json.loads(out)
     assert result["interrupted"] is True
     freqs = [r["freq_hz"] for r in result["rows"]]
     assert len(freqs) >= 2 and freqs == [46000.0 + 10 * k for k in range(len(freqs))]
