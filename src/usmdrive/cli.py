@@ -54,8 +54,12 @@ def build_parser() -> argparse.ArgumentParser:
     for name, module_name in COMMANDS.items():
         module = importlib.import_module(module_name)
         p = sub.add_parser(name, help=module.HELP, description=module.HELP)
-        p.add_argument("--params", metavar="FILE", default=None,
-                       help="TOML parameter file overlaid on the published motor")
+        p.add_argument(
+            "--params",
+            metavar="FILE",
+            default=None,
+            help="TOML parameter file overlaid on the published motor",
+        )
         module.add_arguments(p)
         p.set_defaults(_run=module.run)
     return parser

@@ -31,8 +31,11 @@ from usmdrive.sweep import (
 HELP = "run the motor to steady state over a grid of load, frequency, phase or parameters"
 
 #: swept kind -> (option, row key)
-KINDS = {"load": ("torque", "torque_nm"), "freq": ("freq", "freq_hz"),
-         "phase": ("phase", "phase_deg")}
+KINDS = {
+    "load": ("torque", "torque_nm"),
+    "freq": ("freq", "freq_hz"),
+    "phase": ("phase", "phase_deg"),
+}
 
 
 def _mode(text: str) -> Mode:
@@ -69,45 +72,86 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mode", type=_mode, default=Mode.STAT, help="STAT|ROT|DUAL|DIFF")
     parser.add_argument("--torque", default=None, help="load torque(s), N*m")
     parser.add_argument("--freq", default=None, help="drive frequency(ies), Hz (default 47500)")
-    parser.add_argument("--phase", default=None,
-                        help="phase(s) of the rotor signals, deg (default: the motor's best "
-                             "phase in DUAL/DIFF, 0 otherwise)")
+    parser.add_argument(
+        "--phase",
+        default=None,
+        help="phase(s) of the rotor signals, deg (default: the motor's best "
+        "phase in DUAL/DIFF, 0 otherwise)",
+    )
     parser.add_argument("--volt", default=None, help="drive amplitude(s), Vpp (default 300)")
     parser.add_argument("--direction", type=_direction, default=Direction.FWD, help="FWD|REV")
-    parser.add_argument("--drive", choices=["chain", "ideal"], default="chain",
-                        help="chain: voltages from the PWM, bridges and matching network "
-                             "(default); ideal: perfect sinusoids at the piezo")
+    parser.add_argument(
+        "--drive",
+        choices=["chain", "ideal"],
+        default="chain",
+        help="chain: voltages from the PWM, bridges and matching network "
+        "(default); ideal: perfect sinusoids at the piezo",
+    )
     parser.add_argument("--format", choices=["table", "json"], default="table")
-    parser.add_argument("--quiet", action="store_true",
-                        help="no progress bar (it is on stderr, and only on a terminal)")
-    parser.add_argument("--plot", metavar="FILE.png", default=None,
-                        help="also draw the sweep as a PNG (published points overlaid where "
-                             "the sweep repeats a published experiment)")
+    parser.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress bar (it is on stderr, and only on a terminal)",
+    )
+    parser.add_argument(
+        "--plot",
+        metavar="FILE.png",
+        default=None,
+        help="also draw the sweep as a PNG (published points overlaid where "
+        "the sweep repeats a published experiment)",
+    )
     grid = parser.add_argument_group("grid", "options of 'sweep grid'")
-    grid.add_argument("--preload", default=None,
-                      help="axial preload(s), N (short for --param contact.preload_n=...)")
-    grid.add_argument("--param", action="append", default=[], metavar="SECTION.NAME=RANGE",
-                      help="an axis over any parameter (names as 'usmdrive params'; "
-                           "'plant.' may be left out), e.g. contact.friction_coefficient="
-                           "0.08:0.1:0.01; repeatable, outermost first")
-    grid.add_argument("--out", metavar="FILE.csv", default=None,
-                      help="results file, one row per point as it finishes (required)")
-    grid.add_argument("--resume", action="store_true",
-                      help="skip the points FILE already has (same grid only)")
+    grid.add_argument(
+        "--preload",
+        default=None,
+        help="axial preload(s), N (short for --param contact.preload_n=...)",
+    )
+    grid.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="SECTION.NAME=RANGE",
+        help="an axis over any parameter (names as 'usmdrive params'; "
+        "'plant.' may be left out), e.g. contact.friction_coefficient="
+        "0.08:0.1:0.01; repeatable, outermost first",
+    )
+    grid.add_argument(
+        "--out",
+        metavar="FILE.csv",
+        default=None,
+        help="results file, one row per point as it finishes (required)",
+    )
+    grid.add_argument(
+        "--resume", action="store_true", help="skip the points FILE already has (same grid only)"
+    )
     grid.add_argument("--force", action="store_true", help="overwrite an existing FILE")
-    grid.add_argument("--executor", choices=["inproc", "pool", "dask"], default=None,
-                      help="inproc: serially here; pool: local processes (the default "
-                           "where there is more than one core: the plant cannot be "
-                           "vectorised across points); dask: a dask.distributed cluster "
-                           "(--scheduler)")
-    grid.add_argument("--workers", type=_count, default=None,
-                      help="pool size (default: every core)")
-    grid.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                      help="dask scheduler address, e.g. tcp://127.0.0.1:8786")
-    grid.add_argument("--batch", type=_count, default=1,
-                      help="points per task sent to a worker (default 1)")
-    grid.add_argument("--log", metavar="FILE", default=None,
-                      help="append 'index<TAB>seconds' for every point this run computes")
+    grid.add_argument(
+        "--executor",
+        choices=["inproc", "pool", "dask"],
+        default=None,
+        help="inproc: serially here; pool: local processes (the default "
+        "where there is more than one core: the plant cannot be "
+        "vectorised across points); dask: a dask.distributed cluster "
+        "(--scheduler)",
+    )
+    grid.add_argument(
+        "--workers", type=_count, default=None, help="pool size (default: every core)"
+    )
+    grid.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="dask scheduler address, e.g. tcp://127.0.0.1:8786",
+    )
+    grid.add_argument(
+        "--batch", type=_count, default=1, help="points per task sent to a worker (default 1)"
+    )
+    grid.add_argument(
+        "--log",
+        metavar="FILE",
+        default=None,
+        help="append 'index<TAB>seconds' for every point this run computes",
+    )
 
 
 def _values(args: argparse.Namespace, name: str, default: float | None) -> list[float]:
@@ -128,8 +172,13 @@ _COLUMNS = ("torque_nm", "freq_hz", "phase_deg", "speed_rpm", "power_w")
 def _rows(points: list[Point], first: str) -> list[dict[str, float]]:
     rows = []
     for pt in points:
-        values = (pt.settings.torque_nm, pt.settings.freq_hz, pt.settings.phase_deg,
-                  pt.speed_rpm, pt.power_w)
+        values = (
+            pt.settings.torque_nm,
+            pt.settings.freq_hz,
+            pt.settings.phase_deg,
+            pt.speed_rpm,
+            pt.power_w,
+        )
         row = dict(zip(_COLUMNS, values, strict=True))
         rows.append({first: row.pop(first), **row})
     return rows
@@ -141,8 +190,11 @@ def _default_executor() -> str:
 
 
 def _refuse_grid_options(args: argparse.Namespace) -> None:
-    given = [f"--{n}" for n in ("preload", "out", "scheduler", "workers", "log")
-             if getattr(args, n) is not None]
+    given = [
+        f"--{n}"
+        for n in ("preload", "out", "scheduler", "workers", "log")
+        if getattr(args, n) is not None
+    ]
     given += [f"--{n}" for n in ("resume", "force") if getattr(args, n)]
     if args.param:
         given.append("--param")
@@ -172,17 +224,16 @@ def _run_kind(args: argparse.Namespace) -> int:
         "freq": [(f, phases[0], torques[0]) for f in freqs],
         "phase": [(freqs[0], ph, torques[0]) for ph in phases],
     }[option]
-    settings = [
-        Settings(args.mode, f, volts[0], ph, t, args.direction) for f, ph, t in grid
-    ]
+    settings = [Settings(args.mode, f, volts[0], ph, t, args.direction) for f, ph, t in grid]
     from usmdrive.grid.progress import progress_bar
 
     points: list[Point] = []
     interrupted = False
     with progress_bar(len(settings), f"sweep {args.kind}", args.quiet) as bar:
         try:
-            run_settings(p, settings, DriveKind(args.drive),
-                         lambda pt: (points.append(pt), bar.update(1)))
+            run_settings(
+                p, settings, DriveKind(args.drive), lambda pt: (points.append(pt), bar.update(1))
+            )
         except KeyboardInterrupt:
             interrupted = True  # the points computed so far are still printed
     rows = _rows(points, first)
@@ -191,8 +242,12 @@ def _run_kind(args: argparse.Namespace) -> int:
 
         plot_sweep(args.kind, points, p, phase_default=args.phase is None, path=plot)
     if args.format == "json":
-        meta = {"mode": args.mode.value, "direction": args.direction.value, "vpp": volts[0],
-                "drive": args.drive}
+        meta = {
+            "mode": args.mode.value,
+            "direction": args.direction.value,
+            "vpp": volts[0],
+            "drive": args.drive,
+        }
         done = {"interrupted": True} if interrupted else {}
         json.dump({"sweep": args.kind, **meta, **done, "rows": rows}, sys.stdout)
         sys.stdout.write("\n")
@@ -203,8 +258,7 @@ def _run_kind(args: argparse.Namespace) -> int:
             sys.stdout.write("  ".join(f"{row[c]:>10.6g}" for c in cols) + "\n")
     if interrupted:
         sys.stdout.flush()
-        sys.stderr.write(f"usmdrive: interrupted: {len(rows)} of {len(settings)} points "
-                         "printed\n")
+        sys.stderr.write(f"usmdrive: interrupted: {len(rows)} of {len(settings)} points printed\n")
         return 128 + signal.SIGINT
     return 0
 
@@ -233,8 +287,9 @@ def _run_grid(args: argparse.Namespace) -> int:
     if not out.parent.is_dir():
         raise UsageError(f"--out: no directory {str(out.parent)!r}")
     if out.exists() and out.stat().st_size > 0 and not (args.resume or args.force):
-        raise UsageError(f"--out: {args.out} exists; --resume to continue it, --force to "
-                         "overwrite it")
+        raise UsageError(
+            f"--out: {args.out} exists; --resume to continue it, --force to overwrite it"
+        )
     if args.resume and args.force:
         raise UsageError("--resume and --force exclude each other")
     executor = grid.ExecutorKind(args.executor or _default_executor())
@@ -249,27 +304,42 @@ def _run_grid(args: argparse.Namespace) -> int:
     axes = list(args.param)
     if args.preload is not None:
         axes.insert(0, f"plant.contact.preload_n={args.preload}")
-    settings = {"freq": args.freq, "phase": args.phase, "volt": args.volt,
-                "torque": args.torque}
-    spec = grid.build(p, args.mode, direction=args.direction, drive=DriveKind(args.drive),
-                      settings=settings, param_axes=axes)
+    settings = {"freq": args.freq, "phase": args.phase, "volt": args.volt, "torque": args.torque}
+    spec = grid.build(
+        p,
+        args.mode,
+        direction=args.direction,
+        drive=DriveKind(args.drive),
+        settings=settings,
+        param_axes=axes,
+    )
     if plot is not None:
         from usmdrive.report.sweep_plot import check_grid_plot
 
         check_grid_plot(spec)
     with grid.stop_on_signals(grid.StopFlag()) as stop:
-        run = grid.run_grid(spec, out, resume=args.resume, executor=executor,
-                            workers=args.workers, scheduler=args.scheduler, batch=args.batch,
-                            log=Path(args.log) if args.log else None, quiet=args.quiet,
-                            stop=stop)
+        run = grid.run_grid(
+            spec,
+            out,
+            resume=args.resume,
+            executor=executor,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            batch=args.batch,
+            log=Path(args.log) if args.log else None,
+            quiet=args.quiet,
+            stop=stop,
+        )
     have = run.skipped + run.computed
     if run.interrupted:
-        sys.stderr.write(f"usmdrive: interrupted: {have} of {run.total} points in {out} "
-                         "(--resume continues)\n")
+        sys.stderr.write(
+            f"usmdrive: interrupted: {have} of {run.total} points in {out} (--resume continues)\n"
+        )
         return 128 + (run.signum or signal.SIGINT)
     if not args.quiet:
-        sys.stderr.write(f"usmdrive: {run.computed} points computed, {run.skipped} already "
-                         f"in {out}\n")
+        sys.stderr.write(
+            f"usmdrive: {run.computed} points computed, {run.skipped} already in {out}\n"
+        )
     if plot is not None:
         from usmdrive.report.sweep_plot import plot_grid
 
