@@ -210,6 +210,10 @@ class Harness:
         self.last_replies = replies
         if replies and not replies.endswith(b"\n"):
             raise BrokenPropertyError("a reply is not ended by LF")
+        # IEEE 488.2 8.4: at most one response message per line; a line ends at an LF
+        # or a CR, so there are never more messages than those.
+        if replies.count(b"\n") > data.count(b"\n") + data.count(b"\r"):
+            raise BrokenPropertyError("more response messages than lines")
         if replies.replace(b"\n", b"").translate(None, bytes(range(0x20, 0x7F))):
             raise BrokenPropertyError(f"a reply is not printable ASCII: {replies[:80]!r}")
         if count > 16:

@@ -23,7 +23,14 @@ from usmdrive.protocol import Command, CommandId, Limit
 from usmdrive.protocol.arguments import NumericParam
 from usmdrive.protocol.commands import SPECS
 from usmdrive.protocol.errors import STANDARD_TEXT, ErrorCode
-from usmdrive.protocol.status import EventBit, StatusBit, event_bit_for
+from usmdrive.protocol.status import (
+    REGISTER_MASK,
+    EventBit,
+    OperationBit,
+    QuestionableBit,
+    StatusBit,
+    event_bit_for,
+)
 
 #: device-specific codes the firmware may raise on its own (PROTOCOL.md section 8.3)
 DEVICE_CODES = frozenset({101, 102, 104})
@@ -109,6 +116,9 @@ class DriveModel:
         self.ese = 0
         self.sre = 0
         self.esr = 0
+        #: SCPI-99 operation and questionable enable masks (events are the firmware's)
+        self.operation_enable = 0
+        self.questionable_enable = 0
         #: highest temperature read, degC (for the report)
         self.max_temp_c = -math.inf
         #: most negative and most positive speed read, rpm
@@ -200,6 +210,12 @@ class DriveModel:
             self.sre = int(args[0]) & ~int(StatusBit.MSS)  # type: ignore[call-overload]
         elif cid is CommandId.SYST_STEP:
             self.step(float(args[0]))  # type: ignore[arg-type]
+        elif cid is CommandId.STAT_OPER_ENAB:
+            self.operation_enable = int(args[0])  # type: ignore[call-overload]
+        elif cid is CommandId.STAT_QUES_ENAB:
+            self.questionable_enable = int(args[0])  # type: ignore[call-overload]
+        elif cid is CommandId.STAT_PRES:
+            self.operation_enable = self.questionable_enable = 0
         elif cid in FIELDS:
             self._change(**{FIELDS[cid]: args[0]})
         else:
@@ -303,6 +319,24 @@ def _stb(model: DriveModel, command: Command, reply: str, pending: bool) -> None
     if not model.ese & int(EventBit.DDE) and not model.esr & model.ese:
         assert not value & StatusBit.ESB, (value, model.esr, model.ese)
     assert bool(value & StatusBit.MSS) == bool(value & model.sre & ~int(StatusBit.MSS)), value
+    # The summaries of the SCPI registers are only set by events their masks let through.
+    if not model.operation_enable:
+        assert not value & StatusBit.OPER, (value, model.operation_enable)
+    if not model.questionable_enable:
+        assert not value & StatusBit.QUES, (value, model.questionable_enable)
+
+
+def _register_bits(defined: type[OperationBit] | type[QuestionableBit]):
+    def check(model: DriveModel, command: Command, reply: str, pending: bool) -> None:
+        value = int(reply)
+        assert 0 <= value <= REGISTER_MASK, reply
+        assert not value & ~sum(int(b) for b in defined), (command.id, value)
+
+    return check
+
+
+def _echo(model: DriveModel, command: Command, reply: str, pending: bool) -> None:
+    assert reply == str(int(command.args[0]) if command.args else 0), (command, reply)  # type: ignore[call-overload]
 
 
 def _mask(name: str):
@@ -355,6 +389,16 @@ _CHECKS = {
     CommandId.SYST_VERS: _exact("1999.0"),
     CommandId.SYST_TIME: _time,
     CommandId.SYST_OVER: _exact("0"),
+    CommandId.SYST_CLOC: _exact("VIRT"),
+    CommandId.SYST_ECHO: _echo,
+    # no faults are injected: sensors answer, and the bus is 12 V behind a closed switch
+    CommandId.TST: _exact("0"),
+    CommandId.STAT_OPER: _register_bits(OperationBit),
+    CommandId.STAT_OPER_COND: _register_bits(OperationBit),
+    CommandId.STAT_OPER_ENAB: _mask("operation_enable"),
+    CommandId.STAT_QUES: _register_bits(QuestionableBit),
+    CommandId.STAT_QUES_COND: _register_bits(QuestionableBit),
+    CommandId.STAT_QUES_ENAB: _mask("questionable_enable"),
     CommandId.MEAS_SPE: lambda m, c, r, p: m.check_speed(r),
     CommandId.MEAS_VOLT: lambda m, c, r, p: m.check_voltage(r),
     CommandId.MEAS_FREQ: lambda m, c, r, p: _check_produced(m, r),

@@ -8,10 +8,13 @@ from pathlib import Path
 
 import serial
 
+from usmdrive.host.replies import split_units
 from usmdrive.testing.plugin import stop_process
 
 #: reply timeout; the longest line the fuzz tests send steps a second of simulated time, s
 REPLY_TIMEOUT_S = 30.0
+#: digits after the count of a resynchronisation marker, so no other reply equals one
+MARKER_SUFFIX = "7310591"
 
 
 class LiveDrive:
@@ -36,6 +39,8 @@ class LiveDrive:
         self.serial = self._open()
         #: lines sent since start, for the report of a failing example
         self.sent = 0
+        #: resynchronisation markers used so far
+        self.markers = 0
 
     def _open(self) -> serial.Serial:
         return serial.Serial(self.port, 115200, timeout=REPLY_TIMEOUT_S)
@@ -59,6 +64,16 @@ class LiveDrive:
             lines.append(raw[:-1].decode("ascii"))
         return lines
 
+    def read_units(self, count: int) -> list[str]:
+        """Read the response message of one line whose ``count`` queries all succeed:
+        one line (none when ``count`` is 0), its units split at ``;`` (IEEE 488.2 8.4)."""
+        if count == 0:
+            return []
+        (message,) = self.read_replies(1)
+        units = split_units(message)
+        assert len(units) == count, f"{count} response units expected, got {message!r}"
+        return units
+
     def sync(self) -> None:
         """``*OPC?`` on a line of its own: every earlier reply must have been read already."""
         self.send(b"*OPC?\n")
@@ -67,12 +82,14 @@ class LiveDrive:
 
     def resync(self) -> None:
         """Skip whatever replies are still unread (an example that failed mid-line)."""
-        self.send(b"\n*OPC?;:SYST:VERS?;*OPC?\n")
-        last: list[bytes] = []
-        while last[-3:] != [b"1\n", b"1999.0\n", b"1\n"]:
+        self.markers += 1
+        marker = f"{self.markers}{MARKER_SUFFIX}".encode("ascii")
+        self.send(b"\n:SYST:ECHO? " + marker + b"\n")
+        while True:
             raw = self.serial.readline()
             assert raw.endswith(b"\n"), f"no reply while resynchronising: {raw!r}"
-            last.append(raw)
+            if raw == marker + b"\n":
+                return
 
     def alive(self) -> bool:
         """Whether the emulator process still runs."""

@@ -14,6 +14,7 @@ from tests.fuzz.instruments import RecordingInstrument
 from tests.fuzz.profiles import budget
 from usmdrive.protocol import CommandId, FrameKind, Interpreter, Limit, ScpiError, parse_line
 from usmdrive.protocol.framer import MAX_LINE, decode_all
+from usmdrive.protocol.interpreter import LOCAL_COMMANDS
 from usmdrive.protocol.lexer import lex_line
 from usmdrive.testing import strategies as usm
 
@@ -127,9 +128,7 @@ def test_a_valid_line_after_garbage_runs_as_if_alone(garbage: bytes, units: list
             ] == alone.commands
 
 
-_LOCAL = frozenset({CommandId.CLS, CommandId.OPC, CommandId.WAI, CommandId.ESR, CommandId.STB,
-                    CommandId.ESE, CommandId.SRE, CommandId.SYST_ERR, CommandId.SYST_ERR_COUN,
-                    CommandId.SYST_ERR_ALL, CommandId.SYST_VERS})
+_LOCAL = LOCAL_COMMANDS
 
 
 def _run(make, stream: bytes, pieces: list[bytes]) -> tuple[bytes, list[tuple[int, str]], int]:

@@ -28,7 +28,9 @@ def test_each_target_runs_what_its_selector_byte_names() -> None:
     harness = tool.Harness(None)
     harness(b"\x02\x05*IDN?;:FREQ?\n")  # 2: interpreter, 5: the chunking
     assert harness.last_replies.startswith(b"usmdrive,")
-    assert harness.last_replies.endswith(b"\n47505.93824228029\n")
+    # one response message for the line: the units joined by ";"
+    assert harness.last_replies.endswith(b";47505.93824228029\n")
+    assert harness.last_replies.count(b"\n") == 1
     harness(b"\x00\x01" + b"X" * 400 + b"\n")  # framer
     harness(b"\x01FREQ?*IDN?")  # parser
     assert harness.runs == 3 and harness.findings == 0

@@ -112,7 +112,7 @@ class Session:
         # What the last example left: a firmware failure (error 100) or heat.
         self.drive.resync()
         self.drive.send(b"SYST:ERR:ALL?;:MEAS:TEMP? STAT;:MEAS:TEMP? ROT\n")
-        errors, stat, rot = self.drive.read_replies(3)
+        errors, stat, rot = self.drive.read_units(3)
         failed = any(code == FIRMWARE_ERROR for code, _ in parse_errors(errors))
         temps = (float(stat), float(rot))
         if failed or not all(math.isfinite(t) and t <= self.ambient_c + WARM_K for t in temps):
@@ -187,7 +187,8 @@ class DriveMachine(RuleBasedStateMachine):
         units = self._guarded(units)
         line = usm.join_units([u.text for u in units]).encode("ascii")
         self.live.send(line + terminator)
-        replies = iter(self.live.read_replies(_reply_count(units)))
+        # One response message for the line, one unit per query (IEEE 488.2 8.4).
+        replies = iter(self.live.read_units(_reply_count(units)))
         self._expect(units, replies)
         self.live.sync()
 

@@ -42,7 +42,7 @@ def test_the_emulator_survives_a_boolean_beyond_the_decimal_context(tmp_path: Pa
     live = LiveDrive(tmp_path)
     try:
         live.send(b"OUTP 1E+999999999\n*IDN?;:OUTP?\n")
-        identity, output = live.read_replies(2)
+        identity, output = live.read_units(2)
         assert identity.startswith("usmdrive,") and output == "1"
         assert live.alive()
     finally:
@@ -66,8 +66,9 @@ def test_an_idle_dual_drive_survives_a_long_step(
         engine_interpreter: Callable[[], tuple[Engine, Interpreter]], setup: str) -> None:
     _, interp = engine_interpreter()
     interp.feed(f"{setup}\nSYST:STEP 1\n".encode())
-    speed, temp, elapsed = (float(x) for x in
-                            interp.feed(b"MEAS:SPE?;TEMP?;:SYST:TIME?\n").split())
+    reply = interp.feed(b"MEAS:SPE?;TEMP?;:SYST:TIME?\n")
+    assert reply.count(b"\n") == 1  # one response message
+    speed, temp, elapsed = (float(x) for x in reply.split(b";"))
     # at 3 mVpp with the output on the rotor stands still at full amplitude: the stall
     # report (104) is the firmware's right answer, a model failure (100) is not
     stalled = "OUTP ON" in setup
@@ -112,7 +113,7 @@ def test_a_partial_line_is_discarded_when_the_host_closes_the_port(tmp_path: Pat
         time.sleep(0.2)  # the bytes reach the emulator before the port closes
         live.reconnect()
         live.send(b"0000\nFREQ?;:SYST:ERR?\n")
-        frequency, error = live.read_replies(2)
+        frequency, error = live.read_units(2)
         # "0000" alone is a syntax error; "FREQ 50000" must not have run.
         assert error.startswith("-102,") or error.startswith("-113,"), error
         assert float(frequency) != 50000.0

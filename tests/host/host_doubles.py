@@ -20,8 +20,10 @@ class ScriptedDrive:
         Exact command text -> (code, text) pushed onto the queue; no reply.
 
     Any other query is an undefined header (-113); any other set command is
-    accepted silently. ``SYST:ERR?`` pops the queue. ``MUTE`` makes the double
-    stop answering anything (a hung drive) until ``UNMUTE``.
+    accepted silently. ``SYST:ERR?`` pops the queue, ``SYST:ECHO? <n>`` replies ``n``.
+    The replies of one line form one response message, joined by ``;`` (IEEE 488.2
+    section 8.4). ``MUTE`` makes the double stop answering anything (a hung drive)
+    until ``UNMUTE``.
     """
 
     def __init__(self, replies: dict[str, str | None] | None = None,
@@ -38,10 +40,13 @@ class ScriptedDrive:
         *lines, self._partial = self._partial.split(b"\n")
         out = []
         for raw in lines:
+            units = []
             for command in raw.decode("ascii").strip("\r").split(";"):
                 reply = self._execute(command.strip())
-                if reply is not None and not self.muted:
-                    out.append(reply.encode("ascii") + b"\n")
+                if reply is not None:
+                    units.append(reply)
+            if units and not self.muted:
+                out.append(";".join(units).encode("ascii") + b"\n")
         return b"".join(out)
 
     def _execute(self, command: str) -> str | None:
@@ -51,6 +56,9 @@ class ScriptedDrive:
         if command in ("MUTE", "UNMUTE"):
             self.muted = command == "MUTE"
             return None
+        words = command.lstrip(":").split()
+        if len(words) == 2 and words[0].upper() == "SYST:ECHO?":
+            return words[1]
         if command.upper() == "SYST:ERR?":
             code, text = self.queue.popleft() if self.queue else NO_ERROR
             quoted = text.replace('"', '""')  # SCPI doubles quotes inside strings

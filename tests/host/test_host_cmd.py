@@ -36,15 +36,54 @@ def test_end_of_input_exits_cleanly(drive_on_pty, monkeypatch, capsys) -> None:
     assert capsys.readouterr().out == "1\n"
 
 
+class _Recovering(io.StringIO):
+    """Typed lines; the hung drive double recovers before the second line is read."""
+
+    def __init__(self, text: str, double) -> None:
+        super().__init__(text)
+        self.double = double
+        self.read = 0
+
+    def readline(self, *args) -> str:  # type: ignore[override]
+        self.read += 1
+        if self.read == 2:
+            self.double.muted = False
+        return super().readline(*args)
+
+
 def test_timeout_is_reported_and_the_session_goes_on(drive_on_pty) -> None:
-    path, _ = drive_on_pty({"*OPC?": "1"})
+    path, double = drive_on_pty({"*OPC?": "1"})
     out, err = io.StringIO(), io.StringIO()
-    with DriveClient(path, timeout=0.2) as drive:
-        status = host_cmd.session(drive, io.StringIO("MUTE\nUNMUTE;*OPC?\n"), out, err,
+    with DriveClient(path, timeout=0.2, resync_timeout=0.3) as drive:
+        status = host_cmd.session(drive, _Recovering("MUTE\n*OPC?\n", double), out, err,
                                   interactive=False)
     assert status == 0
     assert err.getvalue().startswith("timeout: no reply to 'MUTE'")
     assert out.getvalue() == "1\n"
+    # After the timeout the client resynchronised with a marker before the next line.
+    assert any(c.startswith(":SYST:ECHO? ") for c in double.commands)
+
+
+def test_a_drive_that_stays_hung_gets_no_line_sent(drive_on_pty) -> None:
+    path, double = drive_on_pty({"*OPC?": "1"})
+    out, err = io.StringIO(), io.StringIO()
+    with DriveClient(path, timeout=0.2, resync_timeout=0.3) as drive:
+        host_cmd.session(drive, io.StringIO("MUTE\n*OPC?\n"), out, err, interactive=False)
+    assert out.getvalue() == ""
+    assert "could not resynchronise" in err.getvalue()
+    assert "*OPC?" not in double.commands  # nothing is sent while out of step
+
+
+def test_missing_params_file_exits_2_with_one_line(tmp_path) -> None:
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-m", "usmdrive", "host", "loop://", "--params",
+                           str(tmp_path / "missing.toml")], capture_output=True, text=True,
+                          stdin=subprocess.DEVNULL, timeout=60)
+    assert done.returncode == 2
+    assert done.stderr.count("\n") == 1
+    assert "missing.toml" in done.stderr and "no such parameter file" in done.stderr
 
 
 def test_query_that_got_no_reply_and_no_error_is_flagged(drive_on_pty) -> None:

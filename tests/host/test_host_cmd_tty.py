@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import select
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 
 import pytest
 
@@ -47,17 +49,29 @@ def _read_until(fd: int, expected: bytes, limit: float = 10.0) -> bytes:
     return seen
 
 
-@pytest.mark.parametrize("ending", [b"\x03", b"\x04", b"quit\r"])
-def test_terminal_session_prompts_recalls_history_and_exits_cleanly(drive_on_pty, tmp_path,
-                                                                    ending) -> None:
-    path, _ = drive_on_pty({"*IDN?": "ACME,USM,1,2"})
-    history = tmp_path / "history"
+@contextlib.contextmanager
+def _host_on_a_terminal(*argv: str) -> Iterator[tuple[int, subprocess.Popen]]:
+    """``usmdrive host ARGV`` with a pty as its controlling terminal: (our end, process)."""
     terminal, person = os.openpty()
-    proc = subprocess.Popen([sys.executable, "-c", HOST_MAIN, path, "--history", str(history)],
+    proc = subprocess.Popen([sys.executable, "-c", HOST_MAIN, *argv],
                             stdin=person, stdout=person, stderr=person,
                             start_new_session=True)
     os.close(person)
     try:
+        yield terminal, proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        os.close(terminal)
+
+
+@pytest.mark.parametrize("ending", [b"\x04", b"quit\r"])
+def test_terminal_session_prompts_recalls_history_and_exits_cleanly(drive_on_pty, tmp_path,
+                                                                    ending) -> None:
+    path, _ = drive_on_pty({"*IDN?": "ACME,USM,1,2"})
+    history = tmp_path / "history"
+    with _host_on_a_terminal(path, "--history", str(history)) as (terminal, proc):
         assert b"usmdrive> " in _read_until(terminal, b"usmdrive> ")
         os.write(terminal, b"*IDN?\r")
         reply_then_prompt = b"ACME,USM,1,2\r\nusmdrive> "
@@ -68,9 +82,23 @@ def test_terminal_session_prompts_recalls_history_and_exits_cleanly(drive_on_pty
         _settle(terminal)
         os.write(terminal, ending)
         assert proc.wait(timeout=10) == 0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        os.close(terminal)
     assert "*IDN?" in history.read_text()
+
+
+def test_ctrl_c_at_the_prompt_cancels_the_line_and_ctrl_d_quits(drive_on_pty) -> None:
+    path, double = drive_on_pty({"*IDN?": "ACME,USM,1,2"})
+    with _host_on_a_terminal(path) as (terminal, proc):
+        assert b"usmdrive> " in _read_until(terminal, b"usmdrive> ")
+        os.write(terminal, b"*RST")  # typed, never entered
+        _settle(terminal)
+        os.write(terminal, b"\x03")
+        # a fresh prompt, and the session still answers
+        assert b"usmdrive> " in _read_until(terminal, b"usmdrive> ")
+        _settle(terminal)
+        assert proc.poll() is None
+        os.write(terminal, b"*IDN?\r")
+        assert b"ACME,USM,1,2" in _read_until(terminal, b"ACME,USM,1,2")
+        _settle(terminal)
+        os.write(terminal, b"\x04")
+        assert proc.wait(timeout=10) == 0
+    assert "*RST" not in double.commands

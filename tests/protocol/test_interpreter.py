@@ -34,10 +34,23 @@ def test_set_commands_reach_the_instrument_and_reply_nothing(
     assert codes() == []
 
 
-def test_one_reply_line_per_query_in_order(interp: Interpreter, instrument: FakeInstrument) -> None:
+def test_one_response_message_per_line_units_in_order(
+    interp: Interpreter, instrument: FakeInstrument
+) -> None:
+    # IEEE 488.2 section 8.4: the queries of one line reply one message, units by ';'.
     instrument.replies = {CommandId.FREQ: 47505.93824228029, CommandId.MODE: Mode.DIFF,
                           CommandId.OUTP: True, CommandId.SYST_OVER: 3}
-    assert interp.feed(b"FREQ?;MODE?\nOUTP?;SYST:OVER?\r\n") == b"47505.93824228029\nDIFF\n1\n3\n"
+    assert interp.feed(b"FREQ?;MODE?\nOUTP?;SYST:OVER?\r\n") == b"47505.93824228029;DIFF\n1;3\n"
+
+
+def test_a_query_that_errors_contributes_no_unit(
+    interp: Interpreter, instrument: FakeInstrument, codes: Codes
+) -> None:
+    instrument.replies = {CommandId.MEAS_SPE: 25.5, CommandId.MEAS_POW: 0.5}
+    assert interp.feed(b"MEAS:SPE?;FOO?;:MEAS:POW?\n") == b"25.5;0.5\n"
+    assert interp.feed(b"FOO?;BAR?\n") == b""  # no unit: no message, not an empty line
+    assert interp.feed(b"FREQ 47000;PHAS 10\n") == b""
+    assert codes() == [-113, -113, -113]
 
 
 def test_partial_lines_are_kept_until_their_lf(interp: Interpreter,
@@ -62,7 +75,7 @@ def test_local_commands_never_reach_the_instrument(
     interp: Interpreter, instrument: FakeInstrument
 ) -> None:
     out = interp.feed(b"*CLS;*ESE 4;*ESE?;*SRE 4;*SRE?;*ESR?;*STB?;*OPC?;*OPC;*WAI;SYST:VERS?\n")
-    assert out == b"4\n4\n0\n16\n1\n1999.0\n"  # *STB?: MAV, replies wait
+    assert out == b"4;4;0;16;1;1999.0\n"  # *STB?: MAV, replies wait
     assert instrument.commands == []
 
 
@@ -191,7 +204,7 @@ def test_limit_queries_are_answered_from_the_table(
 ) -> None:
     out = interp.feed(b"FREQ? MIN;FREQ? MAX;FREQ? DEF;PHAS? MIN;VOLT? DEF;OUTP:RAMP? DEF;"
                       b":LOAD:TORQ? MAX\n")
-    assert out == b"40000.0\n60000.0\n47500.0\n-180.0\n300.0\n0.1\n2.0\n"
+    assert out == b"40000.0;60000.0;47500.0;-180.0;300.0;0.1;2.0\n"
     assert instrument.commands == []
 
 
@@ -225,7 +238,7 @@ def test_device_errors_are_drained_before_each_line(
     instrument.raised = [(101, "Overcurrent trip")]
     interp.feed(b"FOO\n")
     assert interp.feed(b"SYST:ERR?;ERR?\n") == (
-        b'101,"Overcurrent trip"\n-113,"Undefined header"\n')
+        b'101,"Overcurrent trip";-113,"Undefined header"\n')
 
 
 def test_device_errors_are_drained_on_syst_err(
@@ -240,14 +253,14 @@ def test_device_errors_are_drained_on_syst_err(
 
     instrument.execute = raise_midline  # type: ignore[method-assign]
     assert interp.feed(b"OUTP ON;:SYST:ERR?;:SYST:ERR?\n") == (
-        b'104,"Rotor stalled"\n103,"Bridge supply off"\n')
+        b'104,"Rotor stalled";103,"Bridge supply off"\n')
     assert interp.feed(b"*ESR?\n") == b"8\n"  # DDE
 
 
 def test_push_device_error(interp: Interpreter) -> None:
     interp.push_device_error(101, "Overcurrent trip")
     interp.push_device_error(0, "ignored")
-    assert interp.feed(b"SYST:ERR:COUN?;*STB?\n") == b"1\n20\n"  # EAV | MAV
+    assert interp.feed(b"SYST:ERR:COUN?;*STB?\n") == b"1;20\n"  # EAV | MAV
     assert interp.feed(b"SYST:ERR?\n") == b'101,"Overcurrent trip"\n'
 
 
@@ -290,9 +303,9 @@ def test_status_byte_summary_bits(interp: Interpreter) -> None:
     assert interp.feed(b"*STB?\n") == b"36\n"  # EAV | ESB
     interp.feed(b"*SRE 32\n")
     assert interp.feed(b"*STB?\n") == b"100\n"  # EAV | ESB | MSS
-    assert interp.feed(b"*OPC?;*STB?\n") == b"1\n116\n"  # MAV: a reply of this line waits
+    assert interp.feed(b"*OPC?;*STB?\n") == b"1;116\n"  # MAV: a reply of this line waits
     interp.feed(b"*CLS\n")
-    assert interp.feed(b"*STB?;*ESE?;*SRE?\n") == b"0\n32\n32\n"  # *CLS keeps the masks
+    assert interp.feed(b"*STB?;*ESE?;*SRE?\n") == b"0;32;32\n"  # *CLS keeps the masks
 
 
 def test_sre_bit_6_is_ignored(interp: Interpreter) -> None:
@@ -305,7 +318,7 @@ def test_cls_clears_queue_esr_and_pending_device_errors(
 ) -> None:
     interp.feed(b"FOO\nBAR\n")
     instrument.raised = [(101, "Overcurrent trip")]
-    assert interp.feed(b"*CLS;SYST:ERR?;*ESR?\n") == b'0,"No error"\n0\n'
+    assert interp.feed(b"*CLS;SYST:ERR?;*ESR?\n") == b'0,"No error";0\n'
 
 
 def test_queue_overflow_through_the_wire(interp: Interpreter) -> None:

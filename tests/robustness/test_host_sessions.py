@@ -99,17 +99,19 @@ def _flood(server: ServeProcess, count: int) -> None:
         writer = threading.Thread(target=host.write, args=(lines,), daemon=True)
         writer.start()
         received = bytearray()
-        expected_lines = 2 * count
+        expected_lines = count  # one response message per line (IEEE 488.2 8.4)
         while received.count(b"\n") < expected_lines:
             chunk = host.read(max(1, host.in_waiting or 1))
             if not chunk:
                 break
             received += chunk
         writer.join(timeout=30)
-        replies = received.decode("ascii").splitlines()
-        assert len(replies) == expected_lines, f"{len(replies)} of {expected_lines} replies"
-        mask = [int(r) for r in replies[0::2]]
-        torque = np.array([float(r) for r in replies[1::2]])
+        messages = received.decode("ascii").splitlines()
+        assert len(messages) == expected_lines, f"{len(messages)} of {expected_lines} replies"
+        units = [m.split(";") for m in messages]
+        assert all(len(u) == 2 for u in units)
+        mask = [int(u[0]) for u in units]
+        torque = np.array([float(u[1]) for u in units])
         assert mask == [i % 256 for i in range(count)]
         np.testing.assert_allclose(torque, np.arange(count) * 1e-4, rtol=0, atol=1e-9)
         assert errors(host) == [0]

@@ -9,9 +9,10 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import TextIO
 
+from usmdrive import params
 from usmdrive.errors import UsageError
 from usmdrive.host.client import DriveClient
-from usmdrive.host.errors import DriveConnectionError, DriveTimeout
+from usmdrive.host.errors import DriveConnectionError, DriveProtocolError, DriveTimeout
 
 HELP = "interactive prompt: send SCPI lines to a drive's serial port, print replies and errors"
 
@@ -53,7 +54,11 @@ def _line_history(path: str | None, interactive: bool) -> Iterator[None]:
 
 
 def _lines(stdin: TextIO, interactive: bool) -> Iterator[str]:
-    """Typed lines until EOF; a prompt only for a person at a terminal."""
+    """Typed lines until EOF; a prompt only for a person at a terminal.
+
+    At the prompt Ctrl-C cancels the line being typed (a fresh prompt follows), as in
+    a shell; Ctrl-D (end of input) quits.
+    """
     while True:
         if interactive:
             try:
@@ -61,6 +66,9 @@ def _lines(stdin: TextIO, interactive: bool) -> Iterator[str]:
             except EOFError:
                 sys.stdout.write("\n")
                 return
+            except KeyboardInterrupt:
+                sys.stdout.write("\n")
+                continue
         else:
             line = stdin.readline()
             if not line:
@@ -82,15 +90,22 @@ def session(drive: DriveClient, stdin: TextIO, stdout: TextIO, stderr: TextIO,
         except UsageError as exc:
             stderr.write(f"{exc}\n")
             continue
-        except DriveTimeout as exc:
-            stderr.write(f"timeout: {exc}\n")
-            drive.serial.reset_input_buffer()  # a late reply must not answer the next line
+        except (DriveTimeout, DriveProtocolError) as exc:
+            # The client has resynchronised (or will before the next line): a late
+            # reply to this line is never printed as the next line's.
+            stderr.write(f"timeout: {exc}\n" if isinstance(exc, DriveTimeout)
+                         else f"error: {exc}\n")
             continue
         except DriveConnectionError as exc:
             stderr.write(f"usmdrive: error: {exc}\n")
             return 1
-        for reply in result.replies:
-            stdout.write(f"{reply}\n")
+        except KeyboardInterrupt:
+            # Ctrl-C while waiting for the drive cancels this line; the client is out
+            # of step and resynchronises before the next one.
+            stderr.write("cancelled\n")
+            continue
+        if result.message is not None:
+            stdout.write(f"{result.message}\n")
         for code, text in result.errors:
             stderr.write(f'error {code},"{text}"\n')
         missing = result.queries - len(result.replies)
@@ -103,6 +118,9 @@ def session(drive: DriveClient, stdin: TextIO, stdout: TextIO, stderr: TextIO,
 
 
 def run(args: argparse.Namespace) -> int:
+    params_file = getattr(args, "params", None)
+    if params_file is not None:
+        params.load(params_file)  # a bad --params file is refused (exit 2), as everywhere
     interactive = sys.stdin.isatty()
     with DriveClient(args.port, timeout=args.timeout) as drive, \
             _line_history(args.history, interactive):

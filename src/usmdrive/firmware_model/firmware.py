@@ -15,6 +15,12 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from usmdrive import __version__
+from usmdrive.firmware_model.conditions import (
+    DriveState,
+    operation_condition,
+    questionable_condition,
+    self_test,
+)
 from usmdrive.firmware_model.errors import TEXT, DeviceError
 from usmdrive.firmware_model.phase_detector import phase_deg
 from usmdrive.firmware_model.readings import IDLE, BenchReadings, ChainReadings
@@ -25,6 +31,8 @@ from usmdrive.firmware_model.watches import Debounced
 from usmdrive.modes import Direction, Mode
 from usmdrive.params.firmware import FirmwareParams
 from usmdrive.protocol import Command, CommandId, ScpiError, Vibrator
+from usmdrive.protocol.status import ConditionRegister
+from usmdrive.protocol.units import whole_steps
 
 IDENTITY = f"usmdrive,USM-DV emulator,0001,{__version__}"
 #: a rotor slower than this at full amplitude counts as standing still, rpm
@@ -51,7 +59,21 @@ SETTINGS_OF: dict[CommandId, tuple[str, Callable[[object], object]]] = {
 
 
 class EnginePort(Protocol):
-    """What the firmware may ask of the engine that runs it."""
+    """What the firmware may ask of the engine that runs it.
+
+    Attributes
+    ----------
+    ticks : int
+        Control periods run since start or ``*RST``.
+    dt : float
+        The control period, s.
+    clock : object or None
+        The real-time pacer; None on the virtual clock.
+    """
+
+    ticks: int
+    dt: float
+    clock: object | None
 
     def time(self) -> float:
         """Simulated time since start or ``*RST``, s."""
@@ -134,6 +156,16 @@ class Firmware:
         self._errors: list[tuple[int, str]] = []
         self._stalled_s = 0.0
         self._stall_reported = False
+        #: how long the output has been at full amplitude with the supply on, s
+        self._full_s = 0.0
+        self._bus_read = False
+        #: SCPI-99 operation and questionable registers; their conditions are set here
+        self.operation = ConditionRegister()
+        self.questionable = ConditionRegister()
+
+    def condition_registers(self) -> tuple[ConditionRegister, ConditionRegister]:
+        """The operation and the questionable status register (for the protocol layer)."""
+        return self.operation, self.questionable
 
     # -------------------------------------------------------------- errors
     def raise_device_error(self, code: DeviceError) -> None:
@@ -150,9 +182,14 @@ class Firmware:
 
     # ------------------------------------------------------ control period
     def observe(self, chain: ChainReadings, bench: BenchReadings) -> None:
-        """Take the hardware's readings at the end of a tick (what queries report)."""
+        """Take the hardware's readings at the end of a tick (what queries report).
+
+        The status conditions are judged on them, so a condition that held only
+        inside one ``SYST:STEP`` still latches its event.
+        """
         self.chain = chain
         self.bench = bench
+        self._update_conditions()
 
     def control(self, dt: float, chain: ChainReadings, bench: BenchReadings) -> BridgeRequest:
         """One control period of ``dt`` seconds with the latest readings."""
@@ -176,6 +213,9 @@ class Firmware:
         level = self.sequencer.tick(dt, s, enabled=not (self.tripped or self.undervoltage))
         self._watch_stall(dt, level, s.supply_on)
         self._watch_groups(elapsed, level, s, chain)
+        self._full_s = self._full_s + dt if level >= 1.0 and s.supply_on else 0.0
+        #: the readings this period ends with are of a bus behind a closed switch
+        self._bus_read = s.supply_on
         return BridgeRequest(
             mode=self.sequencer.mode,
             direction=self.sequencer.direction,
@@ -230,6 +270,25 @@ class Firmware:
             if watch.update(elapsed, low):
                 self.raise_device_error(DeviceError.GROUP_OPEN)
 
+    def _update_conditions(self) -> None:
+        """Set the status registers' conditions from the state at the end of a period."""
+        s = self.settings
+        target = 1.0 if (s.output and not self.tripped) else 0.0
+        seq = self.sequencer
+        state = DriveState(
+            ramping=(seq.level != target and not self.tripped and not self.undervoltage)
+            or (seq.mode, seq.direction) != (s.mode, s.direction),
+            full_for_s=self._full_s,
+            tripped=self.tripped,
+            bus_low=self.undervoltage,
+            hottest_c=max(self.bench.stator_temp_c, self.bench.rotor_temp_c),
+            sensor_fault=self.sensors.faulty,
+            pulled_out=self._stall_reported,
+            turning=abs(self.bench.speed_rpm) >= STALL_RPM,
+        )
+        self.operation.update(operation_condition(state))
+        self.questionable.update(questionable_condition(state))
+
     def groups_reading_open(self) -> tuple[bool, bool, bool, bool]:
         """Per group A, B, A′, B′: its current detection reads it open at the latest
         observation (a driven group drawing far less than its voltage implies), whether
@@ -268,6 +327,10 @@ class Firmware:
             watch.reset()
         self.chain = IDLE
         self.bench = BenchReadings()
+        self._full_s = 0.0
+        self._bus_read = False
+        self._stalled_s = 0.0
+        self._stall_reported = False
 
     # ------------------------------------------------------------ commands
     def _set(self, **changes: object) -> None:
@@ -284,7 +347,15 @@ class Firmware:
             self.engine.reset()
             return None
         if cid is CommandId.SYST_TIME:
-            return self.engine.time()
+            # From the integer tick count: a whole number of periods, no float noise.
+            return whole_steps(self.engine.ticks, self.engine.dt)
+        if cid is CommandId.SYST_CLOC:
+            return "VIRT" if self.engine.clock is None else "REAL"
+        if cid is CommandId.TST:
+            # The bus is judged on the last reading behind the closed switch; before
+            # the first control period after start or *RST there is none.
+            return self_test(self.sensors.probe(), s.supply_on and self._bus_read,
+                             self.chain.bus_voltage_v, self.params.undervoltage_v)
         if cid is CommandId.SYST_STEP:
             self.engine.step(float(args[0]))  # type: ignore[arg-type]
             return None

@@ -119,6 +119,23 @@ class SensorPoller:
                 frozen.append(i)
         return PollEvents(tuple(lost), tuple(frozen))
 
+    def probe(self) -> tuple[bool, bool]:
+        """Whether each sensor acknowledges a read of its configuration register now.
+
+        The self-test's presence check (``*TST?``): it reads, never writes, and does not
+        touch the polling state. A bus with SDA held low answers for neither.
+        """
+        if not self.bus.sda_high():
+            return (False, False)
+        stator, rotor = (read_register(self.bus, a, REG_CONFIG) is not None
+                         for a in self.addresses)
+        return (stator, rotor)
+
+    @property
+    def faulty(self) -> bool:
+        """A sensor does not answer, or its reading is judged frozen."""
+        return not all(self.answering) or any(self.frozen)
+
     @property
     def suspect(self) -> bool:
         """A sensor has repeated its reading and may be on its way to being judged frozen."""

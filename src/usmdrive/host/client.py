@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import enum
+import itertools
 import math
-import re
+import random
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from types import TracebackType
 from typing import TypeVar
@@ -26,19 +29,25 @@ from usmdrive.host.replies import (
     parse_float,
     parse_identity,
     parse_int,
+    split_units,
 )
 from usmdrive.modes import Direction, Mode
 
 #: the query that pops the oldest entry of the drive's error queue
 ERROR_QUERY = "SYST:ERR?"
+#: the query that replies the marker it is given (resynchronisation, PROTOCOL.md 6.2)
+ECHO_QUERY = ":SYST:ECHO?"
 #: pause after opening the port before the first command, s (see __init__)
 SETTLE_AFTER_OPEN_S = 0.005
+#: the drive's clock kinds as ``SYST:CLOC?`` names them
+CLOCK_REAL, CLOCK_VIRTUAL = "REAL", "VIRT"
 
 #: the drive's error queue holds at least 16 entries; drain no more than this per call
 _MAX_DRAIN = 64
-
-#: header of an error-queue query in any accepted spelling
-_ERROR_HEADER = re.compile(r"^:?SYST(EM)?:ERR(OR)?(:NEXT)?\?$", re.IGNORECASE)
+#: markers are drawn above this, so none equals a small reply such as ``1``
+_MARKER_FLOOR = 100_000_000
+#: and stay below the drive's largest marker
+_MARKER_CEILING = 2_147_483_647
 
 _E = TypeVar("_E", bound=enum.Enum)
 
@@ -52,9 +61,23 @@ class Vibrator(enum.Enum):
 
 @dataclass
 class Exchange:
-    """What one typed line produced: its reply lines and the errors it queued."""
+    """What one typed line produced: its response message and the errors it queued.
 
-    queries: int = 0  #: queries the line contained (each owes one reply unless it errored)
+    Attributes
+    ----------
+    queries : int
+        Queries the line contained (each gives one unit unless it errored).
+    message : str or None
+        The line's response message as the drive sent it (units joined by ``;``);
+        None when no query of the line produced a value.
+    replies : list of str
+        The message's response units, in the order of the queries that succeeded.
+    errors : list of (int, str)
+        Errors the line queued (and any queued before it), oldest first.
+    """
+
+    queries: int = 0
+    message: str | None = None
     replies: list[str] = field(default_factory=list)
     errors: list[tuple[int, str]] = field(default_factory=list)
 
@@ -94,6 +117,35 @@ def _query_headers(line: str) -> list[str]:
     return headers
 
 
+def _may_reply_like_the_error_queue(line: str) -> bool:
+    """Whether a reply of ``line`` could have the form ``<int>,"<text>"`` (an ERRor query,
+    in any spelling or through the header path)."""
+    return "ERR" in line.upper()
+
+
+def clock_mismatch(drive_clock: str, virtual: bool, flag: str) -> str | None:
+    """The sentence that refuses a run whose clock is not the drive's, or None if they agree.
+
+    Parameters
+    ----------
+    drive_clock : str
+        What ``SYST:CLOC?`` replied: ``REAL`` or ``VIRT``.
+    virtual : bool
+        Whether the run expects the virtual clock (advanced with ``SYST:STEP``).
+    flag : str
+        The option that selects the virtual clock for this run (``--virtual``).
+    """
+    drive_virtual = drive_clock == CLOCK_VIRTUAL
+    if drive_virtual == virtual:
+        return None
+    if drive_virtual:
+        return (f"the drive runs the virtual clock (SYST:CLOC? {drive_clock}) but this run "
+                f"expects the real clock: simulated time would never advance; add {flag}")
+    return (f"the drive runs the real clock (SYST:CLOC? {drive_clock}) but this run expects "
+            f"the virtual clock: SYST:STEP would be refused; drop {flag}, or serve the "
+            "drive with --clock virtual")
+
+
 class DriveClient:
     """The drive controller as a host sees it through its serial port.
 
@@ -109,18 +161,34 @@ class DriveClient:
     check : bool
         Default for every call's ``check``: follow each command with ``SYST:ERR?``
         and raise :class:`DriveError` if the drive queued an error.
+    resync_timeout : float, optional
+        Seconds to wait for the marker's reply when resynchronising (default five
+        reply timeouts, at least 1 s).
 
     Notes
     -----
+    The drive replies one response message per line that contains a query that
+    succeeded (IEEE 488.2 section 8.4): the units joined by ``;``. :meth:`query`
+    returns that message, :meth:`query_units` its units.
+
     A query that errors sends no reply, so a checked query sends the query and
     ``SYST:ERR?`` back to back: if the first line back has the error-reply form
-    ``<int>,"<text>"`` the query produced nothing and that line is the error.
-    A stale error queued by an earlier unchecked command surfaces at the next
-    checked call, since the queue pops oldest first.
+    ``<int>,"<text>"`` the query produced nothing and that line is the error. A line
+    that itself asks the error queue is followed by ``SYST:ERR?;:SYST:ECHO? <marker>``
+    instead, whose reply no reply of the line can look like. A stale error queued by
+    an earlier unchecked command surfaces at the next checked call, since the queue
+    pops oldest first.
+
+    After a timeout, a reply that cannot be matched, or any interruption while a
+    reply is owed, the client is out of step with the reply stream: it drops what
+    has arrived, sends ``:SYST:ECHO? <marker>`` with a fresh marker and discards
+    every line up to the marker's reply (:meth:`resync`). Until that succeeds it
+    returns nothing: every call first tries again and raises :class:`DriveTimeout`
+    if the marker does not come back.
     """
 
     def __init__(self, port: str, *, timeout: float = 2.0, baudrate: int = 115200,
-                 check: bool = True) -> None:
+                 check: bool = True, resync_timeout: float | None = None) -> None:
         try:
             link = serial.serial_for_url(port, baudrate=baudrate, timeout=timeout,
                                          write_timeout=timeout)
@@ -130,18 +198,26 @@ class DriveClient:
         # close; a host that writes within a millisecond of reopening could still be
         # glued to it (PROTOCOL.md section 1): give it that moment.
         time.sleep(SETTLE_AFTER_OPEN_S)
-        self._attach(link, check)
+        self._attach(link, check, resync_timeout)
 
     @classmethod
-    def over(cls, link: serial.SerialBase, *, check: bool = True) -> DriveClient:
+    def over(cls, link: serial.SerialBase, *, check: bool = True,
+             resync_timeout: float | None = None) -> DriveClient:
         """A client over an already open pyserial port (its timeout is used)."""
         client = cls.__new__(cls)
-        client._attach(link, check)
+        client._attach(link, check, resync_timeout)
         return client
 
-    def _attach(self, link: serial.SerialBase, check: bool) -> None:
+    def _attach(self, link: serial.SerialBase, check: bool,
+                resync_timeout: float | None) -> None:
         self._serial = link
         self.check = check
+        if resync_timeout is None:
+            resync_timeout = max(1.0, 5.0 * (link.timeout or 0.0))
+        self.resync_timeout = resync_timeout
+        #: whether every reply owed so far has been read (False: resync before anything)
+        self._in_step = True
+        self._markers = itertools.count(random.randrange(_MARKER_FLOOR, _MARKER_CEILING // 2))
         link.reset_input_buffer()  # stale replies from an earlier session
 
     # -- lifecycle ------------------------------------------------------------------
@@ -155,6 +231,11 @@ class DriveClient:
     def timeout(self) -> float | None:
         """Seconds to wait for a reply line."""
         return self._serial.timeout
+
+    @property
+    def in_step(self) -> bool:
+        """False while the client owes a resynchronisation (after a timeout, say)."""
+        return self._in_step
 
     def close(self) -> None:
         """Close the serial port; idempotent."""
@@ -172,10 +253,12 @@ class DriveClient:
     def _send(self, *lines: str) -> None:
         payload = "".join(f"{line}\n" for line in lines)
         try:
-            self._serial.write(payload.encode("ascii"))
-            self._serial.flush()
+            data = payload.encode("ascii")
         except UnicodeEncodeError as exc:
             raise UsageError(f"commands are ASCII only: {lines!r}") from exc
+        try:
+            self._serial.write(data)
+            self._serial.flush()
         except serial.SerialTimeoutException as exc:
             raise DriveTimeout(f"could not send {lines!r} within {self.timeout} s") from exc
         except (serial.SerialException, OSError) as exc:
@@ -207,6 +290,95 @@ class DriveClient:
     def _checks(self, check: bool | None) -> bool:
         return self.check if check is None else check
 
+    # -- staying in step with the reply stream --------------------------------------
+
+    def resync(self) -> None:
+        """Find the client's place in the reply stream again.
+
+        Drops what has arrived, sends ``:SYST:ECHO? <marker>`` with a marker never
+        used before and discards every line until the marker comes back, so every
+        reply still owed to an earlier line is gone.
+
+        Raises
+        ------
+        DriveTimeout
+            The marker did not come back within ``resync_timeout`` seconds (the drive
+            is busy or gone); the client stays out of step and tries again at its
+            next call.
+        """
+        self._in_step = False
+        self._serial.reset_input_buffer()
+        marker = str(next(self._markers))
+        self._send(f"{ECHO_QUERY} {marker}")
+        deadline = time.monotonic() + self.resync_timeout
+        pending = b""
+        while time.monotonic() < deadline:
+            try:
+                pending += self._serial.read_until(b"\n")
+            except (serial.SerialException, OSError) as exc:
+                raise DriveConnectionError(f"reading from the port failed: {exc}") from exc
+            if pending.endswith(b"\n"):
+                if pending.strip() == marker.encode("ascii"):
+                    self._in_step = True
+                    return
+                pending = b""  # a reply owed to an earlier line: dropped
+        raise DriveTimeout(f"could not resynchronise with the drive: the marker {marker} "
+                           f"did not come back within {self.resync_timeout} s")
+
+    @contextlib.contextmanager
+    def _owed(self) -> Iterator[None]:
+        """Around one command and the replies it is owed: in step before and after.
+
+        A timeout or a reply that cannot be matched leaves the client out of step; it
+        tries to resynchronise at once (and again at the next call if that fails),
+        then raises the original error. Any other interruption (Ctrl-C, a broken
+        port) leaves it out of step for the next call to repair.
+        """
+        if not self._in_step:
+            self.resync()
+        self._in_step = False
+        try:
+            yield
+        except (DriveTimeout, DriveProtocolError):
+            with contextlib.suppress(DriveTimeout, DriveConnectionError):
+                self.resync()
+            raise
+        self._in_step = True
+
+    def _transact(self, command: str, check: bool) -> tuple[str | None, tuple[int, str]]:
+        """Send ``command``; return its response message (None: none) and, if ``check``,
+        the error-queue sentinel's answer (``(0, "No error")`` unchecked)."""
+        with self._owed():
+            if not check:
+                self._send(command)
+                return self._readline(command), (0, "No error")
+            if _may_reply_like_the_error_queue(command):
+                return self._transact_marked(command)
+            self._send(command, ERROR_QUERY)
+            first = self._readline(command)
+            if parse_error_reply(first) is not None:
+                return None, self._error_reply(first, command)
+            return first, self._error_reply(self._readline(ERROR_QUERY), command)
+
+    def _transact_marked(self, command: str) -> tuple[str | None, tuple[int, str]]:
+        """A checked line whose replies may look like the error queue's: the sentinel
+        carries a marker, ``SYST:ERR?;:SYST:ECHO? <marker>``."""
+        marker = str(next(self._markers))
+        self._send(command, f"{ERROR_QUERY};{ECHO_QUERY} {marker}")
+        lines: list[str] = []
+        while True:
+            line = self._readline(command)
+            head, sep, tail = line.rpartition(";")
+            if sep and tail == marker and parse_error_reply(head) is not None:
+                break
+            lines.append(line)
+        if len(lines) > 1:
+            raise DriveProtocolError(f"{command!r} was answered by {len(lines)} lines, "
+                                     f"one response message expected: {lines!r}")
+        return (lines[0] if lines else None), self._error_reply(head, ERROR_QUERY)
+
+    # -- commands -------------------------------------------------------------------
+
     def write(self, command: str, *, check: bool | None = None) -> None:
         """Send a set command (no reply expected).
 
@@ -217,39 +389,53 @@ class DriveClient:
         if _query_headers(command):
             raise UsageError(f"{command!r} contains a query; use query() or exchange()")
         if not self._checks(check):
-            self._send(command)
+            with self._owed():
+                self._send(command)
             return
-        self._send(command, ERROR_QUERY)
-        self._raise_for(self._error_reply(self._readline(ERROR_QUERY), command))
+        with self._owed():
+            self._send(command, ERROR_QUERY)
+            sentinel = self._error_reply(self._readline(ERROR_QUERY), command)
+        self._raise_for(sentinel)
 
     def query(self, command: str, *, check: bool | None = None) -> str:
-        """Send a query and return its reply line (without the LF).
+        """Send a line with one or more queries; return its response message (no LF).
+
+        A line with several queries (``MEAS:SPE?;TORQ?``) is answered by one message,
+        its units joined by ``;`` (:meth:`query_units` splits them).
 
         Raises
         ------
         DriveError
-            With ``check``: the query errored (it replied nothing) or an earlier
+            With ``check``: a query errored (it replied nothing) or an earlier
             error was still queued.
         DriveTimeout
-            No complete reply line within the timeout.
+            No complete reply line within the timeout (the client resynchronises).
         """
-        if not self._checks(check):
-            self._send(command)
-            return self._readline(command)
-        self._send(command, ERROR_QUERY)
-        first = self._readline(command)
-        if parse_error_reply(first) is not None and not _ERROR_HEADER.match(command.strip()):
-            # The query replied nothing: this line is SYST:ERR?'s answer.
-            code, text = self._error_reply(first, command)
-            if code == 0:
-                raise DriveProtocolError(f"{command!r} sent no reply yet queued no error")
-            raise DriveError(code, text, self.drain_errors())
-        self._raise_for(self._error_reply(self._readline(ERROR_QUERY), command))
-        return first
+        check = self._checks(check)
+        message, sentinel = self._transact(command, check)
+        if sentinel[0] != 0:
+            raise DriveError(sentinel[0], sentinel[1], self.drain_errors())
+        if message is None:
+            raise DriveProtocolError(f"{command!r} sent no reply yet queued no error")
+        return message
+
+    def query_units(self, command: str, *, check: bool | None = None) -> list[str]:
+        """The response units of a line of queries, one per query, in order.
+
+        With ``check`` a query that errored raises :class:`DriveError`, so the list
+        has one unit per query of the line.
+        """
+        return split_units(self.query(command, check=check))
+
+    def query_floats(self, command: str, *, check: bool | None = None) -> list[float]:
+        """The units of a line of numeric queries as numbers (``MEAS:SPE?;TORQ?``)."""
+        return [parse_float(unit) for unit in self.query_units(command, check=check)]
 
     def next_error(self) -> tuple[int, str]:
         """Pop the oldest error: ``(0, "No error")`` when the queue is empty."""
-        return self._error_reply(self.query(ERROR_QUERY, check=False), ERROR_QUERY)
+        with self._owed():
+            self._send(ERROR_QUERY)
+            return self._error_reply(self._readline(ERROR_QUERY), ERROR_QUERY)
 
     def drain_errors(self) -> list[tuple[int, str]]:
         """Pop every queued error (oldest first) until the drive says ``0``."""
@@ -264,26 +450,40 @@ class DriveClient:
     def exchange(self, line: str) -> Exchange:
         """Send one line as typed (any commands, ``;``-separated) and collect the outcome.
 
-        The line is followed by ``SYST:ERR?``; replies are read until that query's
-        answer, which is told apart from the line's own replies by counting the
-        error-queue queries the line itself contains. Remaining errors are drained.
+        The line is followed by ``SYST:ERR?;:SYST:ECHO? <marker>``; what arrives before
+        that sentinel's reply is the line's response message. Remaining errors are
+        drained.
         """
-        headers = _query_headers(line)
-        own_error_queries = sum(1 for h in headers if _ERROR_HEADER.match(h))
-        self._send(line, ERROR_QUERY)
-        result = Exchange(queries=len(headers))
-        seen_error_replies = 0
-        while True:
-            reply = self._readline(line)
-            if parse_error_reply(reply) is not None:
-                seen_error_replies += 1
-                if seen_error_replies > own_error_queries:
-                    sentinel = self._error_reply(reply, ERROR_QUERY)
-                    break
-            result.replies.append(reply)
+        with self._owed():
+            message, sentinel = self._transact_marked(line)
+        result = Exchange(queries=len(_query_headers(line)), message=message,
+                          replies=split_units(message or ""))
         if sentinel[0] != 0:
             result.errors = [sentinel, *self.drain_errors()]
         return result
+
+    def clock(self) -> str:
+        """``SYST:CLOC?``: how the drive's simulated time advances, ``REAL`` or ``VIRT``."""
+        kind = self.query("SYST:CLOC?").strip().upper()
+        if kind not in (CLOCK_REAL, CLOCK_VIRTUAL):
+            raise DriveProtocolError(f"expected REAL or VIRT from SYST:CLOC?, got {kind!r}")
+        return kind
+
+    def require_clock(self, *, virtual: bool, flag: str = "--virtual") -> None:
+        """Refuse a run whose clock is not the drive's.
+
+        Raises
+        ------
+        UsageError
+            With a sentence that names both clocks and the flag to use.
+        """
+        refusal = clock_mismatch(self.clock(), virtual, flag)
+        if refusal is not None:
+            raise UsageError(refusal)
+
+    def self_test(self) -> int:
+        """``*TST?``: 0 when the firmware's self-test passes, else its failure bits."""
+        return parse_int(self.query("*TST?"))
 
     # -- IEEE 488.2 common commands -------------------------------------------------
 

@@ -31,6 +31,25 @@ def parse_error_reply(line: str) -> tuple[int, str] | None:
     return int(match.group(1)), match.group(2).replace('""', '"')
 
 
+def split_units(message: str) -> list[str]:
+    """The response units of one response message (IEEE 488.2 section 8.4).
+
+    Units are separated by ``;``; a ``;`` inside a quoted string (``"..."``, with
+    doubled quotes inside) belongs to the string. An empty message has no unit.
+    """
+    if not message:
+        return []
+    units, start, quoted = [], 0, False
+    for i, char in enumerate(message):
+        if char == '"':
+            quoted = not quoted  # a doubled quote toggles twice: still inside
+        elif char == ";" and not quoted:
+            units.append(message[start:i])
+            start = i + 1
+    units.append(message[start:])
+    return units
+
+
 def parse_float(line: str) -> float:
     """A number reply (decimal or scientific); 9.9e37 is SCPI for non-finite."""
     try:

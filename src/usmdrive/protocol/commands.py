@@ -51,6 +51,16 @@ class CommandId(enum.Enum):
     SYST_STEP = "SYST:STEP"
     SYST_POW = "SYST:POW"
     SYST_OVER = "SYST:OVER"
+    SYST_CLOC = "SYST:CLOC"
+    SYST_ECHO = "SYST:ECHO"
+    TST = "*TST"
+    STAT_OPER = "STAT:OPER"
+    STAT_OPER_COND = "STAT:OPER:COND"
+    STAT_OPER_ENAB = "STAT:OPER:ENAB"
+    STAT_QUES = "STAT:QUES"
+    STAT_QUES_COND = "STAT:QUES:COND"
+    STAT_QUES_ENAB = "STAT:QUES:ENAB"
+    STAT_PRES = "STAT:PRES"
     FREQ = "FREQ"
     PHAS = "PHAS"
     VOLT = "VOLT"
@@ -143,11 +153,28 @@ def _spec(
     )
 
 
+def _status_register(ids: tuple[CommandId, CommandId, CommandId], root: str,
+                     name: str) -> tuple[CommandSpec, ...]:
+    """The event, condition and enable commands of one SCPI-99 status register."""
+    event, condition, enable = ids
+    return (
+        _spec(event, f"{root}[:EVENt]", f"read and clear the {name} event register",
+              query_form=True),
+        _spec(condition, f"{root}:CONDition", f"{name} condition register", query_form=True),
+        _spec(enable, f"{root}:ENABle", f"{name} event enable mask", param=_ENABLE,
+              query_form=True),
+    )
+
+
 _BOOL = BooleanParam()
 _VIBRATOR = ChoiceParam.of(Vibrator, STAT="STATor", ROT="ROTor")
 _MODE = ChoiceParam.of(Mode, STAT="STATor", ROT="ROTor", DUAL="DUAL", DIFF="DIFFerential")
 _DIRECTION = ChoiceParam.of(Direction, FWD="FWD", REV="REV")
 _MASK = NumericParam(None, 0, 255, default=0, integer=True)
+#: SCPI-99 status enable registers are 16 bits wide, bit 15 always 0
+_ENABLE = NumericParam(None, 0, 32767, default=0, integer=True)
+#: the marker a host echoes to find its place in the reply stream
+_MARKER = NumericParam(None, 0, 2147483647, integer=True)
 
 #: the protocol, one entry per command
 COMMAND_TABLE: tuple[CommandSpec, ...] = (
@@ -172,6 +199,18 @@ COMMAND_TABLE: tuple[CommandSpec, ...] = (
           param=_BOOL, query_form=True),
     _spec(CommandId.SYST_OVER, "SYSTem:OVERrun", "engine steps that missed their deadline",
           query_form=True),
+    _spec(CommandId.SYST_CLOC, "SYSTem:CLOCk", "how simulated time advances: REAL or VIRT",
+          query_form=True),
+    _spec(CommandId.SYST_ECHO, "SYSTem:ECHO", "reply the marker given (resynchronisation)",
+          query_form=True, query_param=_MARKER),
+    _spec(CommandId.TST, "*TST", "firmware self-test: 0 passed, else the failure bits",
+          query_form=True),
+    *_status_register((CommandId.STAT_OPER, CommandId.STAT_OPER_COND, CommandId.STAT_OPER_ENAB),
+                      "STATus:OPERation", "operation"),
+    *_status_register((CommandId.STAT_QUES, CommandId.STAT_QUES_COND, CommandId.STAT_QUES_ENAB),
+                      "STATus:QUEStionable", "questionable"),
+    _spec(CommandId.STAT_PRES, "STATus:PRESet",
+          "operation and questionable enable masks to 0", set_form=True),
     _spec(CommandId.FREQ, "[SOURce:]FREQuency", "drive frequency",
           param=NumericParam(HERTZ, 40000.0, 60000.0, default=47500.0),
           query_form=True, query_param=LIMIT_QUERY),

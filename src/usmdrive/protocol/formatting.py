@@ -4,6 +4,9 @@ ints as ints, booleans ``1``/``0``, enums by their short form in upper case, flo
 the shortest text that reads back to the same float (``47505.93824228028``),
 non-finite floats as SCPI's ``9.9e37`` (``-9.9e37``; NaN ``9.91e37``), strings as
 they are (they must be printable ASCII), tuples as comma-separated lists.
+
+The replies to the queries of one line form one response message (IEEE 488.2
+section 8.4): the response units in order, separated by ``;``, one LF at the end.
 """
 
 from __future__ import annotations
@@ -18,6 +21,10 @@ import numpy as np
 SCPI_INFINITY = "9.9e37"
 #: SCPI-99 representation of not-a-number
 SCPI_NAN = "9.91e37"
+#: IEEE 488.2 response message unit separator
+UNIT_SEPARATOR = ";"
+#: IEEE 488.2 response message terminator (the contract's line end)
+RESPONSE_TERMINATOR = "\n"
 
 
 def format_float(value: float) -> str:
@@ -60,3 +67,22 @@ def format_reply(value: object) -> str:
 def format_error(code: int, text: str) -> str:
     """An error queue entry as SCPI sends it: ``-113,"Undefined header"``."""
     return f'{int(code)},"{text.replace(chr(34), chr(34) * 2)}"'
+
+
+def format_response_message(units: list[str]) -> bytes:
+    """The response message of one line: its query replies joined by ``;``, then LF.
+
+    Parameters
+    ----------
+    units : list of str
+        The reply text of every query of the line that produced a value, in order.
+
+    Returns
+    -------
+    bytes
+        ``b""`` when there is no unit (a line without a query, or whose every query
+        errored, sends nothing), else ``b"unit;unit;...\\n"``.
+    """
+    if not units:
+        return b""
+    return (UNIT_SEPARATOR.join(units) + RESPONSE_TERMINATOR).encode("ascii")

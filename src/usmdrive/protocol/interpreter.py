@@ -14,10 +14,10 @@ from typing import Protocol, runtime_checkable
 from usmdrive.protocol.arguments import Limit, NumericParam
 from usmdrive.protocol.commands import SPECS, Command, CommandId
 from usmdrive.protocol.errors import ErrorCode, ErrorQueue, ScpiError
-from usmdrive.protocol.formatting import format_error, format_reply
+from usmdrive.protocol.formatting import format_error, format_reply, format_response_message
 from usmdrive.protocol.framer import MAX_LINE, Frame, FrameKind, decode
 from usmdrive.protocol.parser import parse_line
-from usmdrive.protocol.status import StatusBit, StatusRegisters
+from usmdrive.protocol.status import ConditionRegister, StatusBit, StatusRegisters
 
 _log = logging.getLogger(__name__)
 
@@ -26,6 +26,13 @@ _PIECE = 1024
 
 #: the SCPI version ``SYST:VERS?`` reports
 SCPI_VERSION = "1999.0"
+
+#: the SCPI-99 STATus subsystem (the registers' conditions come from the instrument)
+_STATUS_REGISTER_COMMANDS = frozenset(
+    {CommandId.STAT_OPER, CommandId.STAT_OPER_COND, CommandId.STAT_OPER_ENAB,
+     CommandId.STAT_QUES, CommandId.STAT_QUES_COND, CommandId.STAT_QUES_ENAB,
+     CommandId.STAT_PRES}
+)
 
 #: commands about the interpreter's own state, never passed to the instrument
 LOCAL_COMMANDS = frozenset(
@@ -41,8 +48,9 @@ LOCAL_COMMANDS = frozenset(
         CommandId.SYST_ERR_COUN,
         CommandId.SYST_ERR_ALL,
         CommandId.SYST_VERS,
+        CommandId.SYST_ECHO,
     }
-)
+) | _STATUS_REGISTER_COMMANDS
 
 
 @runtime_checkable
@@ -67,6 +75,15 @@ class Instrument(Protocol):
 
     def device_errors(self) -> list[tuple[int, str]]:
         """Device-specific errors raised since the last call, oldest first (taken away)."""
+        ...
+
+
+@runtime_checkable
+class ReportsConditions(Protocol):
+    """An instrument that keeps the SCPI operation and questionable conditions."""
+
+    def condition_registers(self) -> tuple[ConditionRegister, ConditionRegister]:
+        """The operation and the questionable register, whose conditions it updates."""
         ...
 
 
@@ -102,7 +119,9 @@ class Interpreter:
         self._on_frame = on_frame
         self._max_line = max_line
         self._queue = ErrorQueue(queue_size)
-        self._status = StatusRegisters()
+        registers = (instrument.condition_registers()
+                     if isinstance(instrument, ReportsConditions) else (None, None))
+        self._status = StatusRegisters(*registers)
         self._pending = bytearray()
 
     @property
@@ -173,15 +192,17 @@ class Interpreter:
         if frame.kind is FrameKind.INVALID:
             self._push(ScpiError(int(ErrorCode.INVALID_CHARACTER)))
             return []
-        replies: list[bytes] = []
+        # IEEE 488.2 section 8.4: the replies of one line are one response message.
+        units: list[str] = []
         for item in parse_line(frame.text):
             if isinstance(item, ScpiError):
                 self._push(item)
                 continue
-            reply = self._run_command(item, replies_pending=bool(replies))
+            reply = self._run_command(item, replies_pending=bool(units))
             if reply is not None:
-                replies.append(reply.encode("ascii") + b"\n")
-        return replies
+                units.append(reply)
+        message = format_response_message(units)
+        return [message] if message else []
 
     def _run_command(self, command: Command, *, replies_pending: bool) -> str | None:
         try:
@@ -247,4 +268,28 @@ class Interpreter:
             return ",".join(format_error(code, text) for code, text in entries)
         elif cid is CommandId.SYST_VERS:
             return SCPI_VERSION
+        elif cid is CommandId.SYST_ECHO:
+            return int(command.args[0]) if command.args else 0  # type: ignore[call-overload]
+        elif cid in _STATUS_REGISTER_COMMANDS:
+            return self._run_status(command)
         return None  # *WAI: every earlier command is already done
+
+    def _run_status(self, command: Command) -> int | None:
+        """The SCPI-99 ``STATus`` subsystem: event, condition, enable, preset."""
+        cid = command.id
+        if cid is CommandId.STAT_PRES:
+            self._status.operation.preset()
+            self._status.questionable.preset()
+            return None
+        operation = cid in (CommandId.STAT_OPER, CommandId.STAT_OPER_COND,
+                            CommandId.STAT_OPER_ENAB)
+        register = self._status.operation if operation else self._status.questionable
+        if cid in (CommandId.STAT_OPER, CommandId.STAT_QUES):
+            return register.read_event()
+        if cid in (CommandId.STAT_OPER_COND, CommandId.STAT_QUES_COND):
+            return register.condition
+        if command.query:
+            return register.enable
+        register.enable = int(command.args[0])  # type: ignore[call-overload]
+        return None
+

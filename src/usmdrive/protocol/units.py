@@ -43,3 +43,13 @@ DEGREE = _unit("deg", DEG=Decimal(1), RAD=Decimal(repr(180.0 / math.pi)))
 VOLT_PP = _unit("Vpp", V=Decimal(1), MV=Decimal("1e-3"), KV=Decimal("1e3"))
 NEWTON_METRE = _unit("N*m", NM=Decimal(1), MNM=Decimal("1e-3"))
 SECOND = _unit("s", S=Decimal(1), MS=Decimal("1e-3"), US=Decimal("1e-6"))
+
+
+def whole_steps(count: int, step: float) -> float:
+    """``count`` steps of ``step`` as the decimal product gives it, rounded once.
+
+    ``60001 * 0.001`` in floats is ``60.001000000000005``; in decimal it is ``60.001``,
+    the float nearest the true value, so a time kept as an integer count of periods
+    reads back as the whole number of periods it is.
+    """
+    return float(Decimal(int(count)) * Decimal(repr(float(step))))
