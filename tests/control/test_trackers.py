@@ -11,6 +11,7 @@ import pytest
 
 from usmdrive import params
 from usmdrive.control import PhaseTracker, SpeedTracker, motional_phase_deg
+from usmdrive.control.trackers import SAMPLE_QUERY, TrackingError
 
 C0 = params.load().plant.stator.clamped_capacitance_f
 
@@ -63,6 +64,12 @@ class _Flank:
         return self.phase0 - 0.09 * (self.produced() - 47700.0)
 
     phase0 = -30.0  #: motional phase at 47.7 kHz, deg
+
+    def query_floats(self, line: str) -> list[float]:
+        # the trackers' one-line sample, answered unit by unit as the drive does
+        assert line == SAMPLE_QUERY, line
+        return [self.measure_frequency(), self.measure_voltage(), self.measure_speed(),
+                self.measure_phase(), self.measure_ac_current(), self.time()]
 
 
 @pytest.mark.parametrize("step_pct", [1.5, 2.5, 3.5])
@@ -163,3 +170,56 @@ def test_track_command_prints_one_json_object(tmp_path) -> None:
     finally:
         proc.terminate()
         proc.wait(timeout=20)
+
+
+def _serve(clock: str) -> tuple[subprocess.Popen, str]:
+    proc = subprocess.Popen([sys.executable, "-m", "usmdrive", "serve", "--clock", clock],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    assert proc.stdout is not None
+    return proc, proc.stdout.readline().strip()
+
+
+@pytest.mark.parametrize(("clock", "flags", "names"), [
+    # a virtual-clock drive tracked in real time: the motor would never move
+    ("virtual", [], ("virtual clock", "real clock", "add --virtual")),
+    # a real-clock drive tracked with SYST:STEP: every step would be refused
+    ("real", ["--virtual"], ("real clock", "virtual clock", "drop --virtual")),
+])
+def test_track_refuses_a_drive_whose_clock_is_not_the_runs(clock, flags, names) -> None:
+    proc, port = _serve(clock)
+    try:
+        done = subprocess.run([sys.executable, "-m", "usmdrive", "track", port, "--duration",
+                               "0.2", "--json", *flags], capture_output=True, text=True,
+                              timeout=120)
+        assert done.returncode == 2, done.stdout
+        assert done.stdout == ""  # no result
+        line = done.stderr.strip()
+        assert "\n" not in line
+        for name in names:
+            assert name in line, line
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
+
+
+class _FrozenClock(_Flank):
+    """A drive whose simulated time never moves (a virtual clock nobody steps)."""
+
+    def step(self, seconds: float) -> None:
+        pass
+
+
+@pytest.mark.parametrize("virtual", [True, False])
+def test_a_run_in_which_simulated_time_stands_still_is_an_error(virtual: bool) -> None:
+    drive = _FrozenClock(target=23.0, slope=0.1, drift=0.0)
+    tracker = PhaseTracker(drive, c0_f=0.0, virtual=virtual,  # type: ignore[arg-type]
+                           sleep=lambda s: None)
+    with pytest.raises(TrackingError, match="simulated time did not advance"):
+        tracker.run(1.0)
+
+
+def test_tracker_times_are_whole_periods_without_float_noise() -> None:
+    drive = _Flank(target=23.0, slope=0.1, drift=0.0)
+    result = PhaseTracker(drive, c0_f=0.0, period_s=0.1).run(1.0)  # type: ignore[arg-type]
+    assert [s["elapsed_s"] for s in result.samples] == [
+        0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0]

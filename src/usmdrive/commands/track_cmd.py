@@ -38,6 +38,9 @@ def run(args: argparse.Namespace) -> int:
     # The clamped capacitance is the motor's datasheet value: the parameter set's.
     c0 = params.load(args.params).plant.stator.clamped_capacitance_f
     with DriveClient(args.port, timeout=max(10.0, 5 * args.period + 5.0)) as drive:
+        # A virtual-clock drive tracked in real time never moves; the other way round
+        # every SYST:STEP is refused: say so before anything is switched on.
+        drive.require_clock(virtual=args.virtual, flag="--virtual")
         if not args.no_start:
             drive.set_output(True)
         common = {"c0_f": c0, "period_s": args.period, "virtual": args.virtual}

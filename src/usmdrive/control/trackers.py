@@ -21,11 +21,19 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
-from usmdrive.errors import UsageError
+from usmdrive.errors import UsageError, UsmdriveError
 from usmdrive.host import DriveClient
+from usmdrive.protocol.units import whole_steps
 
 #: the PWM clock the drive's period counter divides, Hz (PROTOCOL.md 6.4)
 PWM_CLOCK_HZ = 100e6
+#: one sample, one line: every reading of one instant in one response message
+#: (PROTOCOL.md 2); the order is that of the sample's fields below
+SAMPLE_QUERY = "MEAS:FREQ?;VOLT?;SPE?;PHAS?;CURR:AC?;:SYST:TIME?"
+
+
+class TrackingError(UsmdriveError):
+    """A tracking run that gives no result (simulated time did not advance, say)."""
 
 
 def motional_phase_deg(voltage_vpp: float, current_a: float, phase_deg: float,
@@ -77,7 +85,8 @@ class TrackResult:
         below it. Phase tracker: never locked, or the rotor lost half the speed it had
         at the lock.
     samples : list of dict
-        Every sample: ``t``, ``elapsed_s`` (s), ``freq_hz``, ``speed_rpm``,
+        Every sample: ``t`` (the drive's simulated time, ``SYST:TIME?``), ``elapsed_s``
+        (whole tracker periods since the start), s; ``freq_hz``, ``speed_rpm``,
         ``voltage_vpp``, ``motional_phase_deg``.
     """
 
@@ -154,32 +163,45 @@ class _Tracker:
         self.drive.set_frequency(self.frequency)
 
     def _measure(self) -> dict[str, float]:
-        d = self.drive
-        f = d.measure_frequency()
-        volts = d.measure_voltage()
-        sample = {
-            "t": d.time() if self.virtual else time.monotonic(),
+        f, volts, speed, phase, current, t = self.drive.query_floats(SAMPLE_QUERY)
+        return {
+            "t": t,
             "freq_hz": f,
-            "speed_rpm": d.measure_speed(),
+            "speed_rpm": speed,
             "voltage_vpp": volts,
-            "motional_phase_deg": motional_phase_deg(
-                volts, d.measure_ac_current(), d.measure_phase(), f, self.c0_f),
+            "motional_phase_deg": motional_phase_deg(volts, current, phase, f, self.c0_f),
         }
-        return sample
+
+    def _stalled_clock(self, start_s: float, now_s: float) -> TrackingError:
+        how = ("its SYST:STEP did not move it" if self.virtual else
+               "the drive runs the virtual clock and needs SYST:STEP (track with --virtual)")
+        return TrackingError(f"simulated time did not advance ({start_s:g} s before the first "
+                             f"period, {now_s:g} s after it): {how}; no result")
 
     def update(self, sample: dict[str, float]) -> float:  # pragma: no cover - abstract
         """The next frequency, Hz, from one sample of measurements."""
         raise NotImplementedError
 
     def run(self, duration_s: float) -> TrackResult:
-        """Track for ``duration_s`` seconds (simulated on a virtual clock)."""
+        """Track for ``duration_s`` seconds (simulated on a virtual clock).
+
+        Raises
+        ------
+        TrackingError
+            The drive's simulated time did not advance over the first period (a
+            virtual-clock drive tracked without stepping it, or a step refused): a
+            run on a motor whose time stands still would report a lock it never had.
+        """
+        periods = max(1, math.ceil(duration_s / self.period_s - 1e-9))
+        start_s = self.drive.time()
         samples = []
-        elapsed = 0.0
-        while elapsed < duration_s - 1e-12:
+        for count in range(1, periods + 1):
             self._wait()
-            elapsed += self.period_s
             sample = self._measure()
-            sample["elapsed_s"] = elapsed
+            if count == 1 and not sample["t"] > start_s:
+                raise self._stalled_clock(start_s, sample["t"])
+            # whole periods from the integer count, so no float noise accumulates
+            sample["elapsed_s"] = whole_steps(count, self.period_s)
             samples.append(sample)
             self._set(self.update(sample))
         return self._result(samples, duration_s)

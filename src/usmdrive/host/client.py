@@ -123,7 +123,8 @@ def _may_reply_like_the_error_queue(line: str) -> bool:
     return "ERR" in line.upper()
 
 
-def clock_mismatch(drive_clock: str, virtual: bool, flag: str) -> str | None:
+def clock_mismatch(drive_clock: str, virtual: bool, flag: str = "--virtual",
+                   advice: str | None = None) -> str | None:
     """The sentence that refuses a run whose clock is not the drive's, or None if they agree.
 
     Parameters
@@ -134,16 +135,19 @@ def clock_mismatch(drive_clock: str, virtual: bool, flag: str) -> str | None:
         Whether the run expects the virtual clock (advanced with ``SYST:STEP``).
     flag : str
         The option that selects the virtual clock for this run (``--virtual``).
+    advice : str, optional
+        What to do instead of the default (add or drop ``flag``).
     """
     drive_virtual = drive_clock == CLOCK_VIRTUAL
     if drive_virtual == virtual:
         return None
     if drive_virtual:
         return (f"the drive runs the virtual clock (SYST:CLOC? {drive_clock}) but this run "
-                f"expects the real clock: simulated time would never advance; add {flag}")
+                "expects the real clock: simulated time would never advance; "
+                f"{advice or 'add ' + flag}")
     return (f"the drive runs the real clock (SYST:CLOC? {drive_clock}) but this run expects "
-            f"the virtual clock: SYST:STEP would be refused; drop {flag}, or serve the "
-            "drive with --clock virtual")
+            "the virtual clock: SYST:STEP would be refused; "
+            f"{advice or 'drop ' + flag + ', or serve the drive with --clock virtual'}")
 
 
 class DriveClient:
@@ -469,15 +473,16 @@ class DriveClient:
             raise DriveProtocolError(f"expected REAL or VIRT from SYST:CLOC?, got {kind!r}")
         return kind
 
-    def require_clock(self, *, virtual: bool, flag: str = "--virtual") -> None:
-        """Refuse a run whose clock is not the drive's.
+    def require_clock(self, *, virtual: bool, flag: str = "--virtual",
+                      advice: str | None = None) -> None:
+        """Refuse a run whose clock is not the drive's (see :func:`clock_mismatch`).
 
         Raises
         ------
         UsageError
             With a sentence that names both clocks and the flag to use.
         """
-        refusal = clock_mismatch(self.clock(), virtual, flag)
+        refusal = clock_mismatch(self.clock(), virtual, flag, advice)
         if refusal is not None:
             raise UsageError(refusal)
 
