@@ -183,8 +183,9 @@ class DriveClient:
     an earlier unchecked command surfaces at the next checked call, since the queue
     pops oldest first.
 
-    After a timeout, a reply that cannot be matched, or any interruption while a
-    reply is owed, the client is out of step with the reply stream: it drops what
+    After a timeout, a reply that cannot be matched, bytes that arrived while no reply
+    was owed, or any interruption while a reply is owed, the client is out of step
+    with the reply stream: it drops what
     has arrived, sends ``:SYST:ECHO? <marker>`` with a fresh marker and discards
     every line up to the marker's reply (:meth:`resync`). Until that succeeds it
     returns nothing: every call first tries again and raises :class:`DriveTimeout`
@@ -329,16 +330,25 @@ class DriveClient:
         raise DriveTimeout(f"could not resynchronise with the drive: the marker {marker} "
                            f"did not come back within {self.resync_timeout} s")
 
+    def _unread(self) -> bool:
+        """Bytes have arrived that no call asked for (a port without the count: none)."""
+        try:
+            return self._serial.in_waiting > 0
+        except (serial.SerialException, OSError, AttributeError):
+            return False
+
     @contextlib.contextmanager
-    def _owed(self) -> Iterator[None]:
+    def _owed(self, *, reads: bool = True) -> Iterator[None]:
         """Around one command and the replies it is owed: in step before and after.
 
         A timeout or a reply that cannot be matched leaves the client out of step; it
         tries to resynchronise at once (and again at the next call if that fails),
         then raises the original error. Any other interruption (Ctrl-C, a broken
-        port) leaves it out of step for the next call to repair.
+        port) leaves it out of step for the next call to repair. A call that ``reads``
+        replies first resynchronises if bytes are waiting that no call asked for.
         """
-        if not self._in_step:
+        if not self._in_step or (reads and self._unread()):
+            # a line waiting before anything was sent belongs to no call of ours
             self.resync()
         self._in_step = False
         try:
@@ -393,7 +403,7 @@ class DriveClient:
         if _query_headers(command):
             raise UsageError(f"{command!r} contains a query; use query() or exchange()")
         if not self._checks(check):
-            with self._owed():
+            with self._owed(reads=False):
                 self._send(command)
             return
         with self._owed():
