@@ -26,8 +26,12 @@ SHORT_TIMEOUT_S = 0.05
 @pytest.fixture
 def port() -> Iterator[str]:
     """The pty of a live virtual-clock emulator."""
-    proc = subprocess.Popen([sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual"],
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
     try:
         assert proc.stdout is not None
         yield proc.stdout.readline().strip()

@@ -73,10 +73,25 @@ def test_missing_file(usm_drive):
 
 def _pytest(tmp_path: Path, *args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-rA",
-         "-o", "addopts=", *args],
-        cwd=tmp_path, capture_output=True, text=True, timeout=240, stdin=subprocess.DEVNULL,
-        env={**os.environ, "COLUMNS": "400"})  # the summary lines are cut to the width
+        [
+            sys.executable,
+            "-m",
+            "pytest",
+            "-q",
+            "-p",
+            "no:cacheprovider",
+            "-rA",
+            "-o",
+            "addopts=",
+            *args,
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=240,
+        stdin=subprocess.DEVNULL,
+        env={**os.environ, "COLUMNS": "400"},
+    )  # the summary lines are cut to the width
 
 
 def test_marker_takes_a_toml_file_and_refuses_what_it_does_not_know(tmp_path: Path) -> None:
@@ -104,13 +119,18 @@ def test_marker_takes_a_toml_file_and_refuses_what_it_does_not_know(tmp_path: Pa
 
 
 def test_fixture_refuses_a_drive_on_the_real_clock(tmp_path: Path) -> None:
-    serve = subprocess.Popen([sys.executable, "-m", "usmdrive", "serve", "--clock", "real"],
-                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    serve = subprocess.Popen(
+        [sys.executable, "-m", "usmdrive", "serve", "--clock", "real"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
     try:
         assert serve.stdout is not None
         port = serve.stdout.readline().strip()
         (tmp_path / "test_user.py").write_text(
-            "def test_steps(usm_drive):\n    usm_drive.step(0.1)\n")
+            "def test_steps(usm_drive):\n    usm_drive.step(0.1)\n"
+        )
         done = _pytest(tmp_path, "test_user.py", "--usm-port", port)
     finally:
         serve.terminate()
