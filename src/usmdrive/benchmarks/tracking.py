@@ -39,6 +39,7 @@ def run(params: Params, params_file: str | None) -> dict[str, object]:
             assert proc.stdout is not None
             port = proc.stdout.readline().strip()
             with DriveClient(port, timeout=60.0) as drive:
+                drive.require_clock(virtual=True)
                 drive.set_output(True)
                 drive.step(0.3)
                 start = time.perf_counter()
