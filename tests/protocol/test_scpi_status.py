@@ -10,10 +10,11 @@ import pytest
 from protocol_fakes import FakeInstrument
 
 from usmdrive import params
-from usmdrive.faults.kinds import SensorNack, SupplySag
+from usmdrive.faults.kinds import RotorJam, SensorNack, SupplySag
 from usmdrive.protocol import Interpreter, Vibrator
 from usmdrive.protocol.status import ConditionRegister, OperationBit, QuestionableBit
 from usmdrive.sim import ClockKind, Engine
+from usmdrive.sim.scenario import from_mapping
 
 
 class ConditionedInstrument(FakeInstrument):
@@ -146,3 +147,23 @@ def test_supply_off_is_no_bus_sag_and_not_judged_by_the_self_test(engine_wire) -
     _, wire = engine_wire
     wire.feed(b"SYST:POW OFF;STEP 0.05\n")
     assert wire.feed(b"STAT:QUES:COND?;*TST?\n") == b"0;0\n"
+
+
+def test_a_jammed_rotor_is_pulled_out_until_the_output_goes_off(engine_wire) -> None:
+    engine, wire = engine_wire
+    wire.feed(b"OUTP ON;:SYST:STEP 0.3\n")
+    engine.faults.inject(RotorJam())
+    wire.feed(b"SYST:STEP 0.3\n")
+    assert wire.feed(b"STAT:QUES:COND?\n") == b"0\n"  # standing still, not yet 0.5 s
+    wire.feed(b"SYST:STEP 0.3\n")
+    assert wire.feed(b"STAT:QUES:COND?;:STAT:OPER:COND?\n") == b"1024;0\n"
+    wire.feed(b"OUTP OFF;:SYST:STEP 0.2\n")
+    assert wire.feed(b"STAT:QUES:COND?;EVEN?\n") == b"0;1024\n"
+
+
+def test_a_hot_vibrator_is_questionable_temperature() -> None:
+    hot = from_mapping({"start": {"initial_temp_c": 85.0}})
+    wire = Interpreter(Engine(params.load(), ClockKind.VIRTUAL, scenario=hot).firmware)
+    wire.feed(b"SYST:STEP 0.01\n")
+    temp, questionable = wire.feed(b"MEAS:TEMP?;:STAT:QUES:COND?\n").split(b";")
+    assert float(temp) > 80.0 and questionable == b"16\n"

@@ -2,6 +2,7 @@
 
 from usmdrive.host.client import DriveClient, Exchange, Vibrator
 from usmdrive.host.errors import (
+    ClockMismatchError,
     DriveConnectionError,
     DriveError,
     DriveProtocolError,
@@ -11,6 +12,7 @@ from usmdrive.host.latency import bench_latency
 from usmdrive.host.replies import Identity, parse_error_reply
 
 __all__ = [
+    "ClockMismatchError",
     "DriveClient",
     "DriveConnectionError",
     "DriveError",

@@ -17,6 +17,7 @@ import serial
 
 from usmdrive.errors import UsageError
 from usmdrive.host.errors import (
+    ClockMismatchError,
     DriveConnectionError,
     DriveError,
     DriveProtocolError,
@@ -533,8 +534,22 @@ class DriveClient:
         return parse_float(self.query("SYST:TIME?"))
 
     def step(self, seconds: float) -> None:
-        """``SYST:STEP``: advance virtual time by ``seconds`` (0 < s ≤ 60; virtual clock)."""
-        self.write(f"SYST:STEP {_number(seconds)}")
+        """``SYST:STEP``: advance virtual time by ``seconds`` (0 < s ≤ 60; virtual clock).
+
+        Raises
+        ------
+        ClockMismatchError
+            The drive refused the step (-221) because it runs the real clock; the
+            message names both clocks and the server option to use.
+        """
+        try:
+            self.write(f"SYST:STEP {_number(seconds)}")
+        except DriveError as exc:
+            if exc.code != -221 or self.clock() != CLOCK_REAL:
+                raise
+            sentence = clock_mismatch(CLOCK_REAL, True, advice="serve the drive with "
+                                      "--clock virtual to step its time")
+            raise ClockMismatchError(str(sentence), exc.queued) from exc
 
     def set_power(self, on: bool) -> None:
         """``SYST:POW ON|OFF``: the 12 V bridge supply hard switch."""

@@ -27,6 +27,25 @@ class DriveError(UsmdriveError):
         super().__init__(f'{code},"{text}"{more}')
 
 
+class ClockMismatchError(DriveError):
+    """``SYST:STEP`` refused (-221) because the drive runs the real clock.
+
+    Parameters
+    ----------
+    sentence : str
+        What happened, naming both clocks and what to do (the exception's text).
+    queued : list of (int, str), optional
+        Further errors that were waiting behind the -221.
+    """
+
+    def __init__(self, sentence: str, queued: list[tuple[int, str]] | None = None) -> None:
+        super().__init__(-221, "Settings conflict", queued)
+        self.sentence = sentence
+
+    def __str__(self) -> str:
+        return self.sentence
+
+
 # The name is the public API's (it reads as the condition, like TimeoutError).
 class DriveTimeout(UsmdriveError, TimeoutError):  # noqa: N818
     """The drive did not send a complete reply line within the timeout."""
