@@ -40,7 +40,8 @@ def test_example_session_replays() -> None:
     instrument = FakeInstrument()
     instrument.replies = {CommandId.IDN: "manufacturer,model,serial,version",
                           CommandId.FREQ: 47505.93824228029, CommandId.MEAS_SPE: 48.1,
-                          CommandId.MEAS_TORQ: 0.0, CommandId.MODE: Mode.DUAL}
+                          CommandId.MEAS_TORQ: 0.0, CommandId.MODE: Mode.DUAL,
+                          CommandId.SYST_TIME: 1.0}
     interp = Interpreter(instrument)
     text = DOC.read_text()
     session = text[text.index("## 9. Example session"):text.index("## 10.")]
@@ -48,5 +49,7 @@ def test_example_session_replays() -> None:
     expected = [ln.strip()[2:] for ln in session.splitlines() if ln.strip().startswith("< ")]
     got: list[str] = []
     for line in sent:
-        got.extend(interp.feed(line.encode() + b"\n").decode().splitlines())
+        reply = interp.feed(line.encode() + b"\n")
+        assert reply.count(b"\n") <= 1  # at most one response message per line
+        got.extend(reply.decode().splitlines())
     assert got == expected
