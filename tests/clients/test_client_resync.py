@@ -13,6 +13,7 @@ import time
 from collections.abc import Iterator
 
 import pytest
+import serial
 
 from usmdrive.commands import host_cmd
 from usmdrive.host import DriveClient, DriveTimeout
@@ -23,9 +24,9 @@ SLOW_STEP_S = 10
 SHORT_TIMEOUT_S = 0.05
 
 
-@pytest.fixture
-def port() -> Iterator[str]:
-    """The pty of a live virtual-clock emulator."""
+@pytest.fixture(scope="module")
+def served() -> Iterator[str]:
+    """The pty of a live virtual-clock emulator, shared by the module's tests."""
     proc = subprocess.Popen(
         [sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual"],
         stdout=subprocess.PIPE,
@@ -38,6 +39,15 @@ def port() -> Iterator[str]:
     finally:
         proc.terminate()
         proc.wait(timeout=20)
+
+
+@pytest.fixture
+def port(served: str) -> str:
+    """The shared emulator at *RST with an empty error queue (time back at 0)."""
+    with serial.Serial(served, timeout=60) as link:
+        link.write(b"*RST;*CLS;*OPC?\n")
+        assert link.readline() == b"1\n"
+    return served
 
 
 def _first_answer(drive: DriveClient, command: str, limit_s: float = 120.0) -> str:

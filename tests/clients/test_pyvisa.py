@@ -63,13 +63,23 @@ class Served:
         self.proc.wait(timeout=20)
 
 
-@pytest.fixture
-def served(tmp_path: Path) -> Iterator[Served]:
-    server = Served(tmp_path)
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
+    running = Served(tmp_path_factory.mktemp("pyvisa"))
     try:
-        yield server
+        yield running
     finally:
-        server.stop()
+        running.stop()
+
+
+@pytest.fixture
+def served(server: Served) -> Served:
+    """The module's emulator with no fault, at *RST, empty queue, status preset."""
+    server.inject("FAULT:CLE ALL")
+    with serial.Serial(server.port, timeout=60) as link:
+        link.write(b"*RST;*CLS;STAT:PRES;*OPC?\n")
+        assert link.readline() == b"1\n"
+    return server
 
 
 @pytest.fixture

@@ -182,8 +182,10 @@ def _serve(clock: str) -> tuple[subprocess.Popen, str]:
 @pytest.mark.parametrize(("clock", "flags", "names"), [
     # a virtual-clock drive tracked in real time: the motor would never move
     ("virtual", [], ("virtual clock", "real clock", "add --virtual")),
-    # a real-clock drive tracked with SYST:STEP: every step would be refused
-    ("real", ["--virtual"], ("real clock", "virtual clock", "drop --virtual")),
+    # a real-clock drive tracked with SYST:STEP: every step would be refused (a real
+    # clock server is slow to share two cores with)
+    pytest.param("real", ["--virtual"], ("real clock", "virtual clock", "drop --virtual"),
+                 marks=pytest.mark.slow),
 ])
 def test_track_refuses_a_drive_whose_clock_is_not_the_runs(clock, flags, names) -> None:
     proc, port = _serve(clock)

@@ -29,28 +29,23 @@ def served(request: pytest.FixtureRequest) -> Iterator[tuple[str, str]]:
         proc.wait(timeout=20)
 
 
-def test_clock_names_the_servers_clock_and_require_clock_refuses_the_other(served) -> None:
+def test_clock_helpers_name_the_servers_clock_and_refuse_the_other(served) -> None:
     clock, port = served
     with DriveClient(port) as drive:
         assert drive.clock() == {"real": "REAL", "virtual": "VIRT"}[clock]
         drive.require_clock(virtual=clock == "virtual")  # agrees: nothing raised
         with pytest.raises(UsageError) as info:
             drive.require_clock(virtual=clock != "virtual", flag="--virtual")
-    sentence = str(info.value)
-    assert "real clock" in sentence and "virtual clock" in sentence
-    assert ("add --virtual" if clock == "virtual" else "drop --virtual") in sentence
-
-
-def test_step_on_the_real_clock_says_which_clock_and_what_to_do(served) -> None:
-    clock, port = served
-    with DriveClient(port) as drive:
+        sentence = str(info.value)
+        assert "real clock" in sentence and "virtual clock" in sentence
+        assert ("add --virtual" if clock == "virtual" else "drop --virtual") in sentence
         if clock == "virtual":
             drive.step(0.01)
             assert drive.time() == 0.01
             return
-        with pytest.raises(ClockMismatchError) as info:
+        with pytest.raises(ClockMismatchError) as step:
             drive.step(0.01)
-        assert isinstance(info.value, DriveError) and info.value.code == -221
-        assert "runs the real clock (SYST:CLOC? REAL)" in str(info.value)
-        assert "--clock virtual" in str(info.value)
+        assert isinstance(step.value, DriveError) and step.value.code == -221
+        assert "runs the real clock (SYST:CLOC? REAL)" in str(step.value)
+        assert "--clock virtual" in str(step.value)
         assert drive.next_error() == (0, "No error")  # the -221 was taken off the queue

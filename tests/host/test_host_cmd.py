@@ -111,3 +111,29 @@ def test_parser_takes_port_timeout_and_history() -> None:
     args = _parse(["/dev/pts/9", "--timeout", "0.5", "--history", "~/.usm_history"])
     assert (args.port, args.timeout, args.history) == ("/dev/pts/9", 0.5, "~/.usm_history")
     assert _parse(["loop://"]).history is None
+
+
+class _Interrupted:
+    """A drive whose first exchange is interrupted by Ctrl-C (a person giving up)."""
+
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+
+    def exchange(self, line: str):
+        from usmdrive.host import Exchange
+
+        self.lines.append(line)
+        if len(self.lines) == 1:
+            raise KeyboardInterrupt
+        return Exchange(queries=1, message="1", replies=["1"])
+
+
+def test_ctrl_c_while_waiting_cancels_that_line_and_the_session_goes_on() -> None:
+    drive = _Interrupted()
+    out, err = io.StringIO(), io.StringIO()
+    status = host_cmd.session(drive, io.StringIO("SYST:STEP 60\n*OPC?\n"), out, err,  # type: ignore[arg-type]
+                              interactive=False)
+    assert status == 0
+    assert err.getvalue() == "cancelled\n"
+    assert out.getvalue() == "1\n"
+    assert drive.lines == ["SYST:STEP 60", "*OPC?"]

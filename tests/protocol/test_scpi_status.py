@@ -104,15 +104,17 @@ def engine_wire() -> tuple[Engine, Interpreter]:
 def test_clock_kind_and_time_as_whole_periods(engine_wire) -> None:
     engine, wire = engine_wire
     assert wire.feed(b"SYST:CLOC?\n") == b"VIRT\n"
-    # 60001 periods of 1 ms: the float product is 60.001000000000005
-    assert 60001 * 0.001 != 60.001
-    assert wire.feed(b"SYST:STEP 60;STEP 0.001;TIME?\n") == b"60.001\n"
-    assert wire.feed(b"SYST:STEP 0.003;TIME?\n") == b"60.004\n"
-    assert engine.ticks == 60004
-    assert (
-        Interpreter(Engine(params.load(), ClockKind.REAL).firmware).feed(b"SYST:CLOC?\n")
-        == b"REAL\n"
-    )
+    # 9 and 60001 periods of 1 ms: the float products are 0.009000000000000001 and
+    # 60.001000000000005 (the reported case; 60 s of stepping is too slow for here)
+    assert 9 * 0.001 != 0.009 and 60001 * 0.001 != 60.001
+    assert wire.feed(b"SYST:STEP 0.009;TIME?\n") == b"0.009\n"
+    assert wire.feed(b"SYST:STEP 0.004;TIME?\n") == b"0.013\n"
+    assert engine.ticks == 13
+    engine.ticks = 60001  # the count a minute and a millisecond of stepping leaves
+    assert wire.feed(b"SYST:TIME?\n") == b"60.001\n"
+    assert Interpreter(Engine(params.load(), ClockKind.REAL).firmware).feed(
+        b"SYST:CLOC?\n"
+    ) == b"REAL\n"
 
 
 def test_soft_start_ramps_settles_then_is_ready_for_tracking(engine_wire) -> None:

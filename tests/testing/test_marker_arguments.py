@@ -11,6 +11,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+from usmdrive.testing import plugin
+
 SCENARIO = """\
 [start]
 resonance_offset_hz = 0.0
@@ -118,24 +122,30 @@ def test_marker_takes_a_toml_file_and_refuses_what_it_does_not_know(tmp_path: Pa
     assert done.returncode == 1
 
 
-def test_fixture_refuses_a_drive_on_the_real_clock(tmp_path: Path) -> None:
-    serve = subprocess.Popen(
-        [sys.executable, "-m", "usmdrive", "serve", "--clock", "real"],
+def _serve(clock: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "usmdrive", "serve", "--clock", clock],
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
         text=True,
     )
+
+
+def test_fixture_takes_a_virtual_drive_and_refuses_one_on_the_real_clock() -> None:
+    # what usm_drive does with the drive it is given (--usm-port): check SYST:CLOC?
+    real, virtual = _serve("real"), _serve("virtual")
     try:
-        assert serve.stdout is not None
-        port = serve.stdout.readline().strip()
-        (tmp_path / "test_user.py").write_text(
-            "def test_steps(usm_drive):\n    usm_drive.step(0.1)\n"
-        )
-        done = _pytest(tmp_path, "test_user.py", "--usm-port", port)
+        assert real.stdout is not None and virtual.stdout is not None
+        real_port, virtual_port = real.stdout.readline().strip(), virtual.stdout.readline().strip()
+        with pytest.raises(pytest.UsageError) as info:
+            plugin._virtual_client(real_port)
+        with plugin._virtual_client(virtual_port) as drive:
+            drive.step(0.01)
+            assert drive.time() == 0.01
     finally:
-        serve.terminate()
-        serve.wait(timeout=20)
-    report = done.stdout
-    assert "ERROR test_user.py::test_steps - pytest.UsageError: usm_scenario:" in report, report
-    for words in ("real clock (SYST:CLOC? REAL)", "virtual clock", "--clock virtual"):
-        assert words in report, report
+        for proc in (real, virtual):
+            proc.terminate()
+            proc.wait(timeout=20)
+    sentence = str(info.value)
+    assert sentence.startswith("usm_scenario: the drive runs the real clock (SYST:CLOC? REAL)")
+    assert "virtual clock" in sentence and "--clock virtual" in sentence
