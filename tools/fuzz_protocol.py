@@ -86,8 +86,9 @@ class Harness:
         Raise on a firmware finding instead of counting it.
     """
 
-    def __init__(self, target: str | None, finding_dir: Path | None = None,
-                 strict_firmware: bool = False) -> None:
+    def __init__(
+        self, target: str | None, finding_dir: Path | None = None, strict_firmware: bool = False
+    ) -> None:
         # Imported here so that --coverage can start measuring before they load.
         from usmdrive import params
         from usmdrive.protocol import Interpreter
@@ -110,7 +111,10 @@ class Harness:
         #: the replies of the last interpreter input (for --replay and tests)
         self.last_replies = b""
         self._targets: dict[str, Callable[[bytes], None]] = {
-            "framer": self._framer, "parser": self._parser, "interpreter": self._interpreter}
+            "framer": self._framer,
+            "parser": self._parser,
+            "interpreter": self._interpreter,
+        }
 
     # ------------------------------------------------------------ inputs
     def __call__(self, data: bytes) -> None:
@@ -237,15 +241,21 @@ def seed_inputs(count: int) -> list[bytes]:
 
     from usmdrive.testing import strategies as usm
 
-    lines = st.lists(st.one_of(usm.valid_commands(), usm.invalid_commands()), min_size=1,
-                     max_size=5).map(lambda us: usm.join_units([u.text for u in us]).encode()
-                                     + b"\n")
-    stream = st.lists(st.one_of(lines, usm.garbage_line(max_size=60)), min_size=1,
-                      max_size=4).map(b"".join)
+    lines = st.lists(
+        st.one_of(usm.valid_commands(), usm.invalid_commands()), min_size=1, max_size=5
+    ).map(lambda us: usm.join_units([u.text for u in us]).encode() + b"\n")
+    stream = st.lists(st.one_of(lines, usm.garbage_line(max_size=60)), min_size=1, max_size=4).map(
+        b"".join
+    )
     seeds: list[bytes] = []
 
-    @settings(max_examples=count, database=None, deadline=None, derandomize=True,
-              suppress_health_check=list(HealthCheck))
+    @settings(
+        max_examples=count,
+        database=None,
+        deadline=None,
+        derandomize=True,
+        suppress_health_check=list(HealthCheck),
+    )
     @given(selector=st.integers(0, len(TARGETS) - 1), cut=st.integers(0, 255), data=stream)
     def draw(selector: int, cut: int, data: bytes) -> None:
         seeds.append(bytes([selector, cut]) + data)
@@ -271,8 +281,32 @@ def dictionary_tokens() -> list[str]:
     from usmdrive.protocol import COMMAND_TABLE
     from usmdrive.protocol.arguments import ChoiceParam, NumericParam
 
-    tokens = {";", ";:", ":", "?", "*", ",", " ", "\t", "\n", "\r\n", "#H", "#Q", "#B", "'",
-              '"', "ON", "OFF", "MIN", "MAX", "DEF", "MINIMUM", "MAXIMUM", "DEFAULT", "1e400"}
+    tokens = {
+        ";",
+        ";:",
+        ":",
+        "?",
+        "*",
+        ",",
+        " ",
+        "\t",
+        "\n",
+        "\r\n",
+        "#H",
+        "#Q",
+        "#B",
+        "'",
+        '"',
+        "ON",
+        "OFF",
+        "MIN",
+        "MAX",
+        "DEF",
+        "MINIMUM",
+        "MAXIMUM",
+        "DEFAULT",
+        "1e400",
+    }
     for spec in COMMAND_TABLE:
         tokens.add(spec.header.short_form())
         tokens.update(node.long for node in spec.header.nodes)
@@ -291,8 +325,9 @@ def write_dictionary(path: Path) -> None:
     """Write :func:`dictionary_tokens` in libFuzzer's dictionary format."""
     lines = []
     for token in dictionary_tokens():
-        escaped = "".join(c if c.isalnum() or c in " :;?*,#.+-_" else f"\\x{ord(c):02x}"
-                          for c in token)
+        escaped = "".join(
+            c if c.isalnum() or c in " :;?*,#.+-_" else f"\\x{ord(c):02x}" for c in token
+        )
         lines.append(f'"{escaped}"')
     path.write_text("\n".join(lines) + "\n", encoding="ascii")
 
@@ -315,10 +350,17 @@ def run_child(args: argparse.Namespace) -> None:
         import usmdrive.protocol
         import usmdrive.sim  # noqa: F401
     harness = Harness(args.target, Path(args.crash_dir), args.strict_firmware)
-    argv = [sys.argv[0], str(args.corpus), f"-artifact_prefix={args.crash_dir}/",
-            f"-dict={args.dict}",
-            f"-timeout={args.timeout}", f"-seed={args.seed}", "-rss_limit_mb=4096",
-            f"-max_len={args.max_len}", "-print_final_stats=1"]
+    argv = [
+        sys.argv[0],
+        str(args.corpus),
+        f"-artifact_prefix={args.crash_dir}/",
+        f"-dict={args.dict}",
+        f"-timeout={args.timeout}",
+        f"-seed={args.seed}",
+        "-rss_limit_mb=4096",
+        f"-max_len={args.max_len}",
+        "-print_final_stats=1",
+    ]
     if args.runs is not None:
         argv.append(f"-runs={args.runs}")
     if args.max_seconds is not None:
@@ -336,9 +378,23 @@ _DONE = re.compile(r"Done (\d+) runs in (\d+) second")
 
 def run_atheris(args: argparse.Namespace) -> dict[str, object]:
     """Fuzz in a child process (libFuzzer exits when done); the figures from its log."""
-    cmd = [sys.executable, os.path.abspath(__file__), "--child", "--corpus", str(args.corpus),
-           "--crash-dir", str(args.crash_dir), "--timeout", str(args.timeout),
-           "--seed", str(args.seed), "--max-len", str(args.max_len), "--dict", str(args.dict)]
+    cmd = [
+        sys.executable,
+        os.path.abspath(__file__),
+        "--child",
+        "--corpus",
+        str(args.corpus),
+        "--crash-dir",
+        str(args.crash_dir),
+        "--timeout",
+        str(args.timeout),
+        "--seed",
+        str(args.seed),
+        "--max-len",
+        str(args.max_len),
+        "--dict",
+        str(args.dict),
+    ]
     if args.target:
         cmd += ["--target", args.target]
     if args.runs is not None:
@@ -378,16 +434,20 @@ def run_hypothesis(args: argparse.Namespace) -> dict[str, object]:
     start = time.monotonic()
     corpus = Path(args.corpus)
     seeds = [p.read_bytes() for p in sorted(corpus.iterdir())]
-    data = st.one_of(st.sampled_from(seeds), st.binary(max_size=args.max_len),
-                     st.tuples(st.integers(0, 255), st.integers(0, 255),
-                               usm.garbage_bytes(max_size=args.max_len)).map(
-                                   lambda t: bytes(t[:2]) + t[2]))
+    data = st.one_of(
+        st.sampled_from(seeds),
+        st.binary(max_size=args.max_len),
+        st.tuples(
+            st.integers(0, 255), st.integers(0, 255), usm.garbage_bytes(max_size=args.max_len)
+        ).map(lambda t: bytes(t[:2]) + t[2]),
+    )
 
     crash: list[bytes] = []
 
     @seed(args.seed)  # as libFuzzer's -seed: the same run again
-    @settings(max_examples=runs, database=None, deadline=None,
-              suppress_health_check=list(HealthCheck))
+    @settings(
+        max_examples=runs, database=None, deadline=None, suppress_health_check=list(HealthCheck)
+    )
     @given(data=data)
     def one(data: bytes) -> None:
         if time.monotonic() - start > limit:
@@ -450,10 +510,12 @@ def measure_coverage(paths: list[Path], target: str | None) -> dict[str, object]
         totals = json.loads(out.read_text())["totals"]
     return {
         "inputs_replayed": len(paths),
-        "line_percent": round(100.0 * totals["covered_lines"] / max(totals["num_statements"], 1),
-                              1),
-        "branch_percent": round(100.0 * totals["covered_branches"]
-                                / max(totals["num_branches"], 1), 1),
+        "line_percent": round(
+            100.0 * totals["covered_lines"] / max(totals["num_statements"], 1), 1
+        ),
+        "branch_percent": round(
+            100.0 * totals["covered_branches"] / max(totals["num_branches"], 1), 1
+        ),
         "lines": f"{totals['covered_lines']}/{totals['num_statements']}",
         "branches": f"{totals['covered_branches']}/{totals['num_branches']}",
     }
@@ -463,29 +525,64 @@ def measure_coverage(paths: list[Path], target: str | None) -> dict[str, object]
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=None, help="stop after N inputs")
-    parser.add_argument("--max-seconds", type=int, default=None,
-                        help="stop after S seconds (neither: 10 s)")
-    parser.add_argument("--target", choices=TARGETS, default=None,
-                        help="fuzz one target only (default: the first byte chooses)")
-    parser.add_argument("--corpus", type=Path, default=None,
-                        help="corpus directory, kept and grown (default: a temporary one)")
-    parser.add_argument("--crash-dir", type=Path, default=None,
-                        help="where crash-, timeout- and firmware- inputs land "
-                             "(default: a temporary one, printed)")
-    parser.add_argument("--coverage", action="store_true",
-                        help="replay the corpus under coverage.py; print line/branch %%")
-    parser.add_argument("--replay", type=Path, nargs="+", default=None, metavar="INPUT",
-                        help="run these inputs (files or directories) once and stop")
+    parser.add_argument(
+        "--max-seconds", type=int, default=None, help="stop after S seconds (neither: 10 s)"
+    )
+    parser.add_argument(
+        "--target",
+        choices=TARGETS,
+        default=None,
+        help="fuzz one target only (default: the first byte chooses)",
+    )
+    parser.add_argument(
+        "--corpus",
+        type=Path,
+        default=None,
+        help="corpus directory, kept and grown (default: a temporary one)",
+    )
+    parser.add_argument(
+        "--crash-dir",
+        type=Path,
+        default=None,
+        help="where crash-, timeout- and firmware- inputs land (default: a temporary one, printed)",
+    )
+    parser.add_argument(
+        "--coverage",
+        action="store_true",
+        help="replay the corpus under coverage.py; print line/branch %%",
+    )
+    parser.add_argument(
+        "--replay",
+        type=Path,
+        nargs="+",
+        default=None,
+        metavar="INPUT",
+        help="run these inputs (files or directories) once and stop",
+    )
     parser.add_argument("--seed", type=int, default=1, help="libFuzzer's seed")
-    parser.add_argument("--timeout", type=int, default=20,
-                        help="seconds one input may take before it counts as a hang")
+    parser.add_argument(
+        "--timeout",
+        type=int,
+        default=20,
+        help="seconds one input may take before it counts as a hang",
+    )
     parser.add_argument("--max-len", type=int, default=1024, help="longest input, bytes")
-    parser.add_argument("--seeds", type=int, default=SEED_COUNT,
-                        help="seed inputs drawn from the Hypothesis strategies")
-    parser.add_argument("--fallback", action="store_true",
-                        help="use the Hypothesis fallback even where atheris imports")
-    parser.add_argument("--strict-firmware", action="store_true",
-                        help="a firmware failure (error 100) is a crash, not a finding")
+    parser.add_argument(
+        "--seeds",
+        type=int,
+        default=SEED_COUNT,
+        help="seed inputs drawn from the Hypothesis strategies",
+    )
+    parser.add_argument(
+        "--fallback",
+        action="store_true",
+        help="use the Hypothesis fallback even where atheris imports",
+    )
+    parser.add_argument(
+        "--strict-firmware",
+        action="store_true",
+        help="a firmware failure (error 100) is a crash, not a finding",
+    )
     parser.add_argument("--log", type=Path, default=None, help="write libFuzzer's log here")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--dict", type=Path, default=None, help=argparse.SUPPRESS)
@@ -521,15 +618,17 @@ def main(argv: list[str] | None = None) -> int:
         write_dictionary(args.dict)
         summary = run_atheris(args) if use_atheris else run_hypothesis(args)
         artifacts = sorted(p.name for p in args.crash_dir.iterdir())
-        summary.update({
-            "target": args.target or "all",
-            "seed_inputs_added": seeded,
-            "corpus_size": sum(1 for _ in args.corpus.iterdir()),
-            "crashes": [a for a in artifacts if a.startswith("crash-")],
-            "hangs": [a for a in artifacts if a.startswith(("timeout-", "oom-"))],
-            "firmware_finding_files": [a for a in artifacts if a.startswith("firmware-")],
-            "crash_dir": str(args.crash_dir) if args.crash_dir.parent != Path(tmp) else None,
-        })
+        summary.update(
+            {
+                "target": args.target or "all",
+                "seed_inputs_added": seeded,
+                "corpus_size": sum(1 for _ in args.corpus.iterdir()),
+                "crashes": [a for a in artifacts if a.startswith("crash-")],
+                "hangs": [a for a in artifacts if a.startswith(("timeout-", "oom-"))],
+                "firmware_finding_files": [a for a in artifacts if a.startswith("firmware-")],
+                "crash_dir": str(args.crash_dir) if args.crash_dir.parent != Path(tmp) else None,
+            }
+        )
         if args.coverage:
             summary["coverage_usmdrive_protocol"] = _coverage_in_child(args)
         print(json.dumps(summary, indent=2))
@@ -549,8 +648,12 @@ def _coverage_in_child(args: argparse.Namespace) -> dict[str, object]:
 
 
 def _python_child(command: list[str]) -> str:
-    proc = subprocess.run([sys.executable, os.path.abspath(__file__), *command],
-                          capture_output=True, text=True, check=False)
+    proc = subprocess.run(
+        [sys.executable, os.path.abspath(__file__), *command],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     if proc.returncode != 0:
         raise SystemExit(f"fuzz_protocol: {command[0]} failed:\n{proc.stderr[-2000:]}")
     return proc.stdout
@@ -562,8 +665,9 @@ def _helper(argv: list[str]) -> Callable[[], None] | None:
 
     if argv[:1] == ["--measure"]:
         target = argv[1] or None
-        return lambda: print(json.dumps(measure_coverage(_inputs(Path(p) for p in argv[2:]),
-                                                         target)))
+        return lambda: print(
+            json.dumps(measure_coverage(_inputs(Path(p) for p in argv[2:]), target))
+        )
     return None
 
 

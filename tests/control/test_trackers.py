@@ -68,8 +68,14 @@ class _Flank:
     def query_floats(self, line: str) -> list[float]:
         # the trackers' one-line sample, answered unit by unit as the drive does
         assert line == SAMPLE_QUERY, line
-        return [self.measure_frequency(), self.measure_voltage(), self.measure_speed(),
-                self.measure_phase(), self.measure_ac_current(), self.time()]
+        return [
+            self.measure_frequency(),
+            self.measure_voltage(),
+            self.measure_speed(),
+            self.measure_phase(),
+            self.measure_ac_current(),
+            self.time(),
+        ]
 
 
 @pytest.mark.parametrize("step_pct", [1.5, 2.5, 3.5])
@@ -152,20 +158,48 @@ def test_speed_tracker_holds_its_set_point_through_a_load_step(usm_drive) -> Non
 
 
 def test_track_command_prints_one_json_object(tmp_path) -> None:
-    proc = subprocess.Popen([sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual"],
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
     try:
         port = proc.stdout.readline().strip()
-        out = subprocess.run([sys.executable, "-m", "usmdrive", "track", port, "--method",
-                              "phase", "--duration", "1", "--virtual", "--json"],
-                             capture_output=True, text=True, timeout=120)
+        out = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "usmdrive",
+                "track",
+                port,
+                "--method",
+                "phase",
+                "--duration",
+                "1",
+                "--virtual",
+                "--json",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert out.returncode == 0, out.stderr
         metrics = json.loads(out.stdout)
-        for key in ("lock_time_s", "speed_error_pct_max", "phase_error_deg_max",
-                    "freq_final_hz", "pulled_out"):
+        for key in (
+            "lock_time_s",
+            "speed_error_pct_max",
+            "phase_error_deg_max",
+            "freq_final_hz",
+            "pulled_out",
+        ):
             assert key in metrics
-        bad = subprocess.run([sys.executable, "-m", "usmdrive", "track", port, "--method",
-                              "speed", "--virtual"], capture_output=True, text=True, timeout=60)
+        bad = subprocess.run(
+            [sys.executable, "-m", "usmdrive", "track", port, "--method", "speed", "--virtual"],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert bad.returncode == 2 and "needs --target" in bad.stderr
     finally:
         proc.terminate()
@@ -173,26 +207,50 @@ def test_track_command_prints_one_json_object(tmp_path) -> None:
 
 
 def _serve(clock: str) -> tuple[subprocess.Popen, str]:
-    proc = subprocess.Popen([sys.executable, "-m", "usmdrive", "serve", "--clock", clock],
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "usmdrive", "serve", "--clock", clock],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
     assert proc.stdout is not None
     return proc, proc.stdout.readline().strip()
 
 
-@pytest.mark.parametrize(("clock", "flags", "names"), [
-    # a virtual-clock drive tracked in real time: the motor would never move
-    ("virtual", [], ("virtual clock", "real clock", "add --virtual")),
-    # a real-clock drive tracked with SYST:STEP: every step would be refused (a real
-    # clock server is slow to share two cores with)
-    pytest.param("real", ["--virtual"], ("real clock", "virtual clock", "drop --virtual"),
-                 marks=pytest.mark.slow),
-])
+@pytest.mark.parametrize(
+    ("clock", "flags", "names"),
+    [
+        # a virtual-clock drive tracked in real time: the motor would never move
+        ("virtual", [], ("virtual clock", "real clock", "add --virtual")),
+        # a real-clock drive tracked with SYST:STEP: every step would be refused (a real
+        # clock server is slow to share two cores with)
+        pytest.param(
+            "real",
+            ["--virtual"],
+            ("real clock", "virtual clock", "drop --virtual"),
+            marks=pytest.mark.slow,
+        ),
+    ],
+)
 def test_track_refuses_a_drive_whose_clock_is_not_the_runs(clock, flags, names) -> None:
     proc, port = _serve(clock)
     try:
-        done = subprocess.run([sys.executable, "-m", "usmdrive", "track", port, "--duration",
-                               "0.2", "--json", *flags], capture_output=True, text=True,
-                              timeout=120)
+        done = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "usmdrive",
+                "track",
+                port,
+                "--duration",
+                "0.2",
+                "--json",
+                *flags,
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert done.returncode == 2, done.stdout
         assert done.stdout == ""  # no result
         line = done.stderr.strip()
@@ -214,8 +272,12 @@ class _FrozenClock(_Flank):
 @pytest.mark.parametrize("virtual", [True, False])
 def test_a_run_in_which_simulated_time_stands_still_is_an_error(virtual: bool) -> None:
     drive = _FrozenClock(target=23.0, slope=0.1, drift=0.0)
-    tracker = PhaseTracker(drive, c0_f=0.0, virtual=virtual,  # type: ignore[arg-type]
-                           sleep=lambda s: None)
+    tracker = PhaseTracker(
+        drive,
+        c0_f=0.0,
+        virtual=virtual,  # type: ignore[arg-type]
+        sleep=lambda s: None,
+    )
     with pytest.raises(TrackingError, match="simulated time did not advance"):
         tracker.run(1.0)
 
@@ -224,4 +286,14 @@ def test_tracker_times_are_whole_periods_without_float_noise() -> None:
     drive = _Flank(target=23.0, slope=0.1, drift=0.0)
     result = PhaseTracker(drive, c0_f=0.0, period_s=0.1).run(1.0)  # type: ignore[arg-type]
     assert [s["elapsed_s"] for s in result.samples] == [
-        0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0]
+        0.1,
+        0.2,
+        0.3,
+        0.4,
+        0.5,
+        0.6,
+        0.7,
+        0.8,
+        0.9,
+        1.0,
+    ]

@@ -88,10 +88,12 @@ def _number(reply: str) -> float:
 
 def parse_errors(reply: str) -> list[tuple[int, str]]:
     """The entries of a ``SYST:ERR?`` or ``SYST:ERR:ALL?`` reply."""
-    entries = [(int(m.group(1)), m.group(2).replace('""', '"'))
-               for m in _ERROR_ENTRY.finditer(reply)]
-    assert ",".join(f'{c},"{t.replace(chr(34), chr(34) * 2)}"' for c, t in entries) == reply, \
+    entries = [
+        (int(m.group(1)), m.group(2).replace('""', '"')) for m in _ERROR_ENTRY.finditer(reply)
+    ]
+    assert ",".join(f'{c},"{t.replace(chr(34), chr(34) * 2)}"' for c, t in entries) == reply, (
         f"malformed error reply {reply!r}"
+    )
     return entries
 
 
@@ -148,8 +150,9 @@ class DriveModel:
         s = self.settings
         if not (s.output and s.supply_on) or s.voltage_vpp <= 0.0:
             return None
-        return DriveKey(s.mode, s.direction, self.produced(s.frequency_hz), s.voltage_vpp,
-                        s.phase_deg)
+        return DriveKey(
+            s.mode, s.direction, self.produced(s.frequency_hz), s.voltage_vpp, s.phase_deg
+        )
 
     def _change(self, **changes: object) -> None:
         before = self.drive_key()
@@ -166,8 +169,11 @@ class DriveModel:
                 # A mode or direction change ramps the old drive down first, and a
                 # frequency, voltage or phase set meanwhile applies to it as well: the
                 # old mode and direction then run at the new setting for a while.
-                pending = {(k.mode, k.direction) for k, t in self.history
-                           if k is not None and t >= self.time_s}
+                pending = {
+                    (k.mode, k.direction)
+                    for k, t in self.history
+                    if k is not None and t >= self.time_s
+                }
                 pending.discard((after.mode, after.direction))
                 for mode, direction in pending:
                     old = dataclasses.replace(after, mode=mode, direction=direction)
@@ -276,18 +282,22 @@ class DriveModel:
         low, high = self.speeds.allowed(self.relevant_keys())
         assert low <= speed <= high, (
             f"speed {speed} rpm outside [{low:.3f}, {high:.3f}] at {self.settings} "
-            f"(t = {self.time_s:.3f} s, recent drives {self.relevant_keys()})")
+            f"(t = {self.time_s:.3f} s, recent drives {self.relevant_keys()})"
+        )
         self.speed_range = (min(self.speed_range[0], speed), max(self.speed_range[1], speed))
 
     def check_voltage(self, reply: str) -> None:
         """No drive voltage once the output (or the supply, or the amplitude) is off."""
         volts = _number(reply)
         assert volts >= 0.0, reply
-        if (self.drive_key() is None
-                and self.time_s - self.idle_since >= self.settings.ramp_s + IDLE_SETTLE_S):
+        if (
+            self.drive_key() is None
+            and self.time_s - self.idle_since >= self.settings.ramp_s + IDLE_SETTLE_S
+        ):
             assert volts <= IDLE_VPP, (
                 f"{volts} Vpp at the piezo groups with the drive off since "
-                f"{self.idle_since:.3f} s (t = {self.time_s:.3f} s, {self.settings})")
+                f"{self.idle_since:.3f} s (t = {self.time_s:.3f} s, {self.settings})"
+            )
 
 
 def _identity(model: DriveModel, command: Command, reply: str, pending: bool) -> None:
@@ -352,7 +362,9 @@ def _count(model: DriveModel, command: Command, reply: str, pending: bool) -> No
 
 def _time(model: DriveModel, command: Command, reply: str, pending: bool) -> None:
     assert math.isclose(_number(reply), model.time_s, rel_tol=1e-12, abs_tol=1e-9), (
-        reply, model.time_s)
+        reply,
+        model.time_s,
+    )
 
 
 def _temperature(model: DriveModel, command: Command, reply: str, pending: bool) -> None:

@@ -29,7 +29,10 @@ class LiveDrive:
     def __init__(self, cwd: Path) -> None:
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual"],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            cwd=cwd,
         )
         assert self.proc.stdout is not None
         self.port = self.proc.stdout.readline().strip()

@@ -23,12 +23,15 @@ _COSTLY = (CommandId.SYST_STEP,)
 #: a stream of valid and invalid lines, garbage and explicit small time steps
 _LINES = st.lists(
     st.one_of(
-        st.lists(st.one_of(usm.valid_commands(exclude=_COSTLY), usm.invalid_commands()),
-                 min_size=1, max_size=4).map(lambda us: usm.join_units([u.text for u in us])
-                                             .encode("ascii") + b"\n"),
+        st.lists(
+            st.one_of(usm.valid_commands(exclude=_COSTLY), usm.invalid_commands()),
+            min_size=1,
+            max_size=4,
+        ).map(lambda us: usm.join_units([u.text for u in us]).encode("ascii") + b"\n"),
         usm.garbage_line(max_size=80),
-        st.sampled_from([b"SYST:STEP 0.002\n", b"OUTP ON;:SYST:STEP 0.01\n",
-                         b"SYST:STEP 0.05;:MEAS:SPE?\n"]),
+        st.sampled_from(
+            [b"SYST:STEP 0.002\n", b"OUTP ON;:SYST:STEP 0.01\n", b"SYST:STEP 0.05;:MEAS:SPE?\n"]
+        ),
     ),
     max_size=10,
 ).map(b"".join)
@@ -61,17 +64,22 @@ def _commands_and_errors(pieces: list[bytes]) -> tuple[list, list, bytes]:
     return instrument.commands, interp.error_queue.pop_all(), replies
 
 
-_MIXED = st.lists(st.one_of(
-    usm.garbage_bytes(max_size=120),
-    st.lists(st.one_of(usm.valid_commands(), usm.invalid_commands()), min_size=1, max_size=4)
-    .map(lambda us: usm.join_units([u.text for u in us]).encode("ascii") + b"\n"),
-), max_size=8).map(b"".join)
+_MIXED = st.lists(
+    st.one_of(
+        usm.garbage_bytes(max_size=120),
+        st.lists(
+            st.one_of(usm.valid_commands(), usm.invalid_commands()), min_size=1, max_size=4
+        ).map(lambda us: usm.join_units([u.text for u in us]).encode("ascii") + b"\n"),
+    ),
+    max_size=8,
+).map(b"".join)
 
 
 @budget(300)
 @given(stream=_MIXED, data=st.data())
 def test_any_bytes_in_any_chunking_give_the_same_commands_and_errors(
-        stream: bytes, data: st.DataObject) -> None:
+    stream: bytes, data: st.DataObject
+) -> None:
     pieces = data.draw(usm.chunked(stream, max_pieces=30))
     assert _commands_and_errors(pieces) == _commands_and_errors([stream])
 
@@ -101,31 +109,42 @@ def test_lexer_and_parser_never_raise(text: str) -> None:
 
 
 #: commands whose reply reads the error queue or the event register, which garbage fills
-_READS_ERRORS = (CommandId.ESR, CommandId.STB, CommandId.SYST_ERR, CommandId.SYST_ERR_COUN,
-                 CommandId.SYST_ERR_ALL)
+_READS_ERRORS = (
+    CommandId.ESR,
+    CommandId.STB,
+    CommandId.SYST_ERR,
+    CommandId.SYST_ERR_COUN,
+    CommandId.SYST_ERR_ALL,
+)
 
 
 @budget(200)
-@given(garbage=usm.garbage_line(max_size=400),
-       units=st.lists(usm.valid_commands(exclude=_READS_ERRORS), min_size=1, max_size=4),
-       data=st.data())
-def test_a_valid_line_after_garbage_runs_as_if_alone(garbage: bytes, units: list[usm.ScpiText],
-                                                     data: st.DataObject) -> None:
+@given(
+    garbage=usm.garbage_line(max_size=400),
+    units=st.lists(usm.valid_commands(exclude=_READS_ERRORS), min_size=1, max_size=4),
+    data=st.data(),
+)
+def test_a_valid_line_after_garbage_runs_as_if_alone(
+    garbage: bytes, units: list[usm.ScpiText], data: st.DataObject
+) -> None:
     line = usm.join_units([u.text for u in units]).encode("ascii") + data.draw(
-        st.sampled_from([b"\n", b"\r\n"]))
+        st.sampled_from([b"\n", b"\r\n"])
+    )
     alone = RecordingInstrument()
     expected = Interpreter(alone).feed(line)
     noisy = RecordingInstrument()
     interp = Interpreter(noisy)
     replies = b"".join(interp.feed(p) for p in data.draw(usm.chunked(garbage + line)))
     assert replies.endswith(expected)
-    assert noisy.commands[len(noisy.commands) - len(alone.commands):] == alone.commands
+    assert noisy.commands[len(noisy.commands) - len(alone.commands) :] == alone.commands
     # What reaches the instrument: all but the protocol layer's own commands and the
     # MIN|MAX|DEF queries it answers from the command table.
-    assert [u.command for u in units
-            if u.command.id not in _LOCAL and not (u.command.query and u.command.args
-                                                   and isinstance(u.command.args[0], Limit))
-            ] == alone.commands
+    assert [
+        u.command
+        for u in units
+        if u.command.id not in _LOCAL
+        and not (u.command.query and u.command.args and isinstance(u.command.args[0], Limit))
+    ] == alone.commands
 
 
 _LOCAL = LOCAL_COMMANDS
@@ -141,7 +160,8 @@ def _run(make, stream: bytes, pieces: list[bytes]) -> tuple[bytes, list[tuple[in
 @budget(60)
 @given(stream=_LINES, data=st.data())
 def test_engine_behind_the_interpreter_sees_the_same_in_any_chunking(
-        engine_interpreter, stream: bytes, data: st.DataObject) -> None:
+    engine_interpreter, stream: bytes, data: st.DataObject
+) -> None:
     whole = _run(engine_interpreter, stream, [stream])
     assert _run(engine_interpreter, stream, data.draw(usm.chunked(stream))) == whole
     replies, errors, _ = whole

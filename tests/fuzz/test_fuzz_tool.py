@@ -37,9 +37,23 @@ def test_each_target_runs_what_its_selector_byte_names() -> None:
 
 
 def _run(tmp_path: Path, *args: str) -> dict:
-    proc = subprocess.run([sys.executable, str(TOOL), "--crash-dir", str(tmp_path / "crashes"),
-                           "--corpus", str(tmp_path / "corpus"), "--seeds", "40", *args],
-                          capture_output=True, text=True, timeout=240, check=False)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            str(TOOL),
+            "--crash-dir",
+            str(tmp_path / "crashes"),
+            "--corpus",
+            str(tmp_path / "corpus"),
+            "--seeds",
+            "40",
+            *args,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=240,
+        check=False,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     return json.loads(proc.stdout)
 
@@ -64,8 +78,13 @@ def test_the_hypothesis_fallback_runs_the_same_targets_and_replays(tmp_path: Pat
     # A saved input (a crash file, say) runs again on its own.
     crash = tmp_path / "crash-example"
     crash.write_bytes(b"\x02\x07FREQ 47.5kHz;:MEAS:SPE?\n\xff\n")
-    proc = subprocess.run([sys.executable, str(TOOL), "--replay", str(crash)],
-                          capture_output=True, text=True, timeout=120, check=False)
+    proc = subprocess.run(
+        [sys.executable, str(TOOL), "--replay", str(crash)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout) == {"replayed": 1, "firmware_findings": 0}
 

@@ -56,26 +56,55 @@ WARM_K = 3.0
 #: were left out while the engine blew up on them: tests/fuzz/test_regressions.py)
 DUAL_MODES_BY_DEFAULT = True
 #: the settings read back after every rule
-READ_BACK = ("FREQ?", "PHAS?", "VOLT?", "MODE?", "DIR?", "OUTP?", "OUTP:RAMP?",
-             "LOAD:TORQ?", "SYST:POW?", "SYST:TIME?", "MEAS:SPE?", "MEAS:VOLT?",
-             "MEAS:VOLT? ROT", "MEAS:TEMP?")
+READ_BACK = (
+    "FREQ?",
+    "PHAS?",
+    "VOLT?",
+    "MODE?",
+    "DIR?",
+    "OUTP?",
+    "OUTP:RAMP?",
+    "LOAD:TORQ?",
+    "SYST:POW?",
+    "SYST:TIME?",
+    "MEAS:SPE?",
+    "MEAS:VOLT?",
+    "MEAS:VOLT? ROT",
+    "MEAS:TEMP?",
+)
 
 # Numbers only: MAX would stand for the real command's 60 s.
 _STEP_VALUES = usm.parameter_values(NumericParam(SECOND, 0.0, MAX_STEP_S, low_open=True)).filter(
-    lambda tv: not tv[0][0].isalpha())
+    lambda tv: not tv[0][0].isalpha()
+)
 _UNITS = st.lists(
     st.one_of(usm.valid_commands(exclude=(CommandId.SYST_STEP,)), usm.invalid_commands()),
-    min_size=1, max_size=6)
+    min_size=1,
+    max_size=6,
+)
 #: the settings that shape the drive, set before the motor is started
 _DRIVE_SETUP = st.lists(
-    usm.valid_commands([SPECS[c] for c in (CommandId.PHAS, CommandId.VOLT, CommandId.MODE,
-                                           CommandId.DIR, CommandId.OUTP_RAMP,
-                                           CommandId.LOAD_TORQ)], query=False),
-    max_size=4)
+    usm.valid_commands(
+        [
+            SPECS[c]
+            for c in (
+                CommandId.PHAS,
+                CommandId.VOLT,
+                CommandId.MODE,
+                CommandId.DIR,
+                CommandId.OUTP_RAMP,
+                CommandId.LOAD_TORQ,
+            )
+        ],
+        query=False,
+    ),
+    max_size=4,
+)
 #: a frequency around the resonances (stator 47.5 kHz, rotor 48 kHz), Hz, or none
 _NEAR_RESONANCE = st.none() | st.floats(46500.0, 49500.0).map(lambda f: round(f, 1))
 _QUERY_HEADERS = st.sampled_from([s for s in COMMAND_TABLE if s.can_query]).flatmap(
-    lambda spec: usm.header_spelling(spec.header, query=True))
+    lambda spec: usm.header_spelling(spec.header, query=True)
+)
 
 
 def _parse(text: str) -> usm.ScpiText:
@@ -171,13 +200,14 @@ class DriveMachine(RuleBasedStateMachine):
                 elif c.id is CommandId.OUTP and c.args[0]:
                     turning = True
                 elif c.id is CommandId.MODE:
-                    wanted = {Mode.DUAL: Mode.STAT, Mode.DIFF: Mode.ROT}.get(c.args[0],
-                                                                            c.args[0])
+                    wanted = {Mode.DUAL: Mode.STAT, Mode.DIFF: Mode.ROT}.get(c.args[0], c.args[0])
                     if turning:
                         wanted = mode
                     if wanted is not c.args[0]:
-                        unit = usm.ScpiText(f"MODE {wanted.value}",
-                                            command=Command(CommandId.MODE, False, (wanted,)))
+                        unit = usm.ScpiText(
+                            f"MODE {wanted.value}",
+                            command=Command(CommandId.MODE, False, (wanted,)),
+                        )
                     mode = wanted
             out.append(unit)
         return out
@@ -213,19 +243,32 @@ class DriveMachine(RuleBasedStateMachine):
     @rule(value=_STEP_VALUES, header=st.sampled_from(["SYST:STEP", "system:step", ":SYST:STEP"]))
     def step_time(self, value: tuple[str, object], header: str) -> None:
         text, seconds = value
-        self._run([usm.ScpiText(f"{header} {text}",
-                                command=Command(CommandId.SYST_STEP, False, (seconds,)))])
+        self._run(
+            [
+                usm.ScpiText(
+                    f"{header} {text}", command=Command(CommandId.SYST_STEP, False, (seconds,))
+                )
+            ]
+        )
 
-    @rule(garbage=usm.garbage_bytes(max_size=2 * MAX_LINE, allow_newline=False),
-          bad=st.sampled_from([b"\x00", b"\x7f", b"\xff", b"\x1b", b"\r"]), where=st.floats(0, 1))
+    @rule(
+        garbage=usm.garbage_bytes(max_size=2 * MAX_LINE, allow_newline=False),
+        bad=st.sampled_from([b"\x00", b"\x7f", b"\xff", b"\x1b", b"\r"]),
+        where=st.floats(0, 1),
+    )
     def send_a_bad_line(self, garbage: bytes, bad: bytes, where: float) -> None:
         # A byte outside printable ASCII (or a CR not right before the LF) discards the
         # whole line with one -101; an over-long line gives one -363 whatever it holds.
         k = int(where * len(garbage))
         line = garbage[:k] + bad + garbage[k:] + b"X"
         self.live.send(line + b"\n")
-        self.model.push(int(ErrorCode.INPUT_BUFFER_OVERRUN if len(line) > MAX_LINE
-                            else ErrorCode.INVALID_CHARACTER))
+        self.model.push(
+            int(
+                ErrorCode.INPUT_BUFFER_OVERRUN
+                if len(line) > MAX_LINE
+                else ErrorCode.INVALID_CHARACTER
+            )
+        )
         self.live.sync()
 
     @rule(first=_QUERY_HEADERS, then=usm.valid_commands(query=True, exclude=(CommandId.SYST_STEP,)))
@@ -259,8 +302,11 @@ class DriveMachine(RuleBasedStateMachine):
         # near the resonance where it turns fastest, at drawn settings.
         units = list(setup)
         if frequency is not None:
-            units.append(usm.ScpiText(f"FREQ {frequency!r}",
-                                      command=Command(CommandId.FREQ, False, (frequency,))))
+            units.append(
+                usm.ScpiText(
+                    f"FREQ {frequency!r}", command=Command(CommandId.FREQ, False, (frequency,))
+                )
+            )
         units.append(usm.ScpiText("OUTP ON", command=Command(CommandId.OUTP, False, (True,))))
         self._run(units)
 
@@ -278,27 +324,34 @@ class DriveMachine(RuleBasedStateMachine):
     def settings_and_physics_hold(self) -> None:
         self._run(_READ_BACK_UNITS)
 
-    @precondition(lambda self: len(self.model.queue) >= DRAIN_ENTRIES
-                  or self.model.time_s - self.model.last_drain_s >= DRAIN_AFTER_S
-                  or self.model.time_s < self.model.last_drain_s)
+    @precondition(
+        lambda self: (
+            len(self.model.queue) >= DRAIN_ENTRIES
+            or self.model.time_s - self.model.last_drain_s >= DRAIN_AFTER_S
+            or self.model.time_s < self.model.last_drain_s
+        )
+    )
     @invariant()
     def error_queue_is_as_expected(self) -> None:
         self._run([usm.ScpiText("SYST:ERR:ALL?", command=Command(CommandId.SYST_ERR_ALL, True))])
 
 
 def _machine_for(session: Session, *, dual_modes: bool) -> type[DriveMachine]:
-    return type("LiveDriveMachine", (DriveMachine,),
-                {"session": session, "dual_modes": dual_modes})
+    return type("LiveDriveMachine", (DriveMachine,), {"session": session, "dual_modes": dual_modes})
 
 
 def test_live_drive_against_the_model(session: Session) -> None:
-    run_state_machine_as_test(_machine_for(session, dual_modes=DUAL_MODES_BY_DEFAULT),
-                              settings=budget(10, stateful_step_count=12))
+    run_state_machine_as_test(
+        _machine_for(session, dual_modes=DUAL_MODES_BY_DEFAULT),
+        settings=budget(10, stateful_step_count=12),
+    )
     assert session.drive.alive()
 
 
 @pytest.mark.fuzz
 def test_live_drive_against_the_model_deep(session: Session) -> None:
-    run_state_machine_as_test(_machine_for(session, dual_modes=True),
-                              settings=budget(6, deep_run=True, stateful_step_count=40))
+    run_state_machine_as_test(
+        _machine_for(session, dual_modes=True),
+        settings=budget(6, deep_run=True, stateful_step_count=40),
+    )
     assert session.drive.alive()

@@ -19,9 +19,14 @@ from usmdrive.protocol import Command, Interpreter, parse_line
 from usmdrive.sim import Engine
 
 
-@pytest.mark.parametrize(("text", "on"), [
-    ("OUTP 1E+999999999", True), ("OUTP -1e999999999", True), ("SYST:POW 1E-999999999", False),
-])
+@pytest.mark.parametrize(
+    ("text", "on"),
+    [
+        ("OUTP 1E+999999999", True),
+        ("OUTP -1e999999999", True),
+        ("SYST:POW 1E-999999999", False),
+    ],
+)
 def test_a_boolean_with_an_exponent_beyond_the_decimal_context(text: str, on: bool) -> None:
     # Found by atheris: abs() of Decimal('1E+999999999') raised decimal.Overflow out of
     # the parser, out of Interpreter.feed, and took the emulator down (one line, one
@@ -31,7 +36,8 @@ def test_a_boolean_with_an_exponent_beyond_the_decimal_context(text: str, on: bo
 
 
 def test_the_atheris_crash_input_runs_through_the_interpreter(
-        engine_interpreter: Callable[[], tuple[Engine, Interpreter]]) -> None:
+    engine_interpreter: Callable[[], tuple[Engine, Interpreter]],
+) -> None:
     _, interp = engine_interpreter()
     # The crash file's text (its first two bytes chose the target and the chunking).
     assert interp.feed(b"RA1018.0e 2.5;:outPut 1E+999999999\n\tHN\nOUTP?\n") == b"1\n"
@@ -53,17 +59,22 @@ def _codes(interp: Interpreter) -> list[int]:
     return [code for code, _ in interp.error_queue.pop_all()]
 
 
-@pytest.mark.parametrize("setup", [
-    # *RST defaults (output off), MODE DUAL, SYST:STEP 1: speed 2.8e22 rpm, temperature
-    # 1.7e30 degC, error 100, SYST:TIME? stops at 0.801 s; *RST keeps the temperature.
-    "MODE DUAL",
-    "MODE DIFF",
-    # The live state machine's shrunk case: DIFF at 3 mVpp, output on: -16265 rpm and
-    # error 100 at 0.021 s.
-    "MODE DIFF;:VOLT 3 MV;:OUTP ON",
-], ids=["dual-off", "diff-off", "diff-3mV"])
+@pytest.mark.parametrize(
+    "setup",
+    [
+        # *RST defaults (output off), MODE DUAL, SYST:STEP 1: speed 2.8e22 rpm, temperature
+        # 1.7e30 degC, error 100, SYST:TIME? stops at 0.801 s; *RST keeps the temperature.
+        "MODE DUAL",
+        "MODE DIFF",
+        # The live state machine's shrunk case: DIFF at 3 mVpp, output on: -16265 rpm and
+        # error 100 at 0.021 s.
+        "MODE DIFF;:VOLT 3 MV;:OUTP ON",
+    ],
+    ids=["dual-off", "diff-off", "diff-3mV"],
+)
 def test_an_idle_dual_drive_survives_a_long_step(
-        engine_interpreter: Callable[[], tuple[Engine, Interpreter]], setup: str) -> None:
+    engine_interpreter: Callable[[], tuple[Engine, Interpreter]], setup: str
+) -> None:
     _, interp = engine_interpreter()
     interp.feed(f"{setup}\nSYST:STEP 1\n".encode())
     reply = interp.feed(b"MEAS:SPE?;TEMP?;:SYST:TIME?\n")
@@ -78,16 +89,23 @@ def test_an_idle_dual_drive_survives_a_long_step(
     assert math.isclose(elapsed, 1.0)
 
 
-@pytest.mark.parametrize(("lines", "top_rpm"), [
-    # MODE DUAL after 1.5 s of STAT: 5497 rpm, then OverflowError in exp_foh (error 100)
-    (b"OUTP ON;:SYST:STEP 1\nSYST:STEP 0.5\nMODE DUAL;:SYST:STEP 1\n", 60.0),
-    # MODE ROT against a 2 N*m brake: 2305 rpm, 2.7e7 degC, SYST:TIME? stops at 0.742 s
-    (b"OUTP ON\nSYST:STEP 0.3679\nSYST:STEP 0.274\n"
-     b"PHAS 2.5E+0rad;:LOAD:TORQ 2;:MODE ROT\nSYST:STEP 0.3\n", 25.0),
-], ids=["to-dual", "to-rot-braked"])
+@pytest.mark.parametrize(
+    ("lines", "top_rpm"),
+    [
+        # MODE DUAL after 1.5 s of STAT: 5497 rpm, then OverflowError in exp_foh (error 100)
+        (b"OUTP ON;:SYST:STEP 1\nSYST:STEP 0.5\nMODE DUAL;:SYST:STEP 1\n", 60.0),
+        # MODE ROT against a 2 N*m brake: 2305 rpm, 2.7e7 degC, SYST:TIME? stops at 0.742 s
+        (
+            b"OUTP ON\nSYST:STEP 0.3679\nSYST:STEP 0.274\n"
+            b"PHAS 2.5E+0rad;:LOAD:TORQ 2;:MODE ROT\nSYST:STEP 0.3\n",
+            25.0,
+        ),
+    ],
+    ids=["to-dual", "to-rot-braked"],
+)
 def test_switching_a_running_drive_keeps_the_speed_bounded(
-        engine_interpreter: Callable[[], tuple[Engine, Interpreter]], lines: bytes,
-        top_rpm: float) -> None:
+    engine_interpreter: Callable[[], tuple[Engine, Interpreter]], lines: bytes, top_rpm: float
+) -> None:
     _, interp = engine_interpreter()
     interp.feed(lines)
     speed = float(interp.feed(b"MEAS:SPE?\n"))
@@ -96,7 +114,8 @@ def test_switching_a_running_drive_keeps_the_speed_bounded(
 
 
 def test_a_rotor_drive_with_the_supply_off_stays_at_rest(
-        engine_interpreter: Callable[[], tuple[Engine, Interpreter]]) -> None:
+    engine_interpreter: Callable[[], tuple[Engine, Interpreter]],
+) -> None:
     # Found by the deep profile of test_framing.py: 6054 rpm and an OverflowError in
     # exp_foh (error 100) at 0.051 s; without the first 50 ms at rest it does not happen.
     _, interp = engine_interpreter()
@@ -122,13 +141,15 @@ def test_a_partial_line_is_discarded_when_the_host_closes_the_port(tmp_path: Pat
 
 
 def test_a_mode_switch_never_turns_the_rotor_against_the_direction(
-        engine_interpreter: Callable[[], tuple[Engine, Interpreter]]) -> None:
+    engine_interpreter: Callable[[], tuple[Engine, Interpreter]],
+) -> None:
     # Found by the state machine: the rotor, run in STAT FWD, then switched to ROT FWD
     # with a 10 s ramp at 47.2 kHz, turns at -0.17 ... -0.56 rpm while the amplitude is
     # 4-8 % (no brake set); the steady plant gives 0 rpm there, and single-period ramp
     # ticks give a different (positive) trace.
     _, interp = engine_interpreter()
-    interp.feed(b"OUTP ON\nSYST:STEP 0.3679\nMODE ROT\nSYST:STEP 0.104\nOUTP:RAMP 10\n"
-                b"FREQ 47196.4\n")
+    interp.feed(
+        b"OUTP ON\nSYST:STEP 0.3679\nMODE ROT\nSYST:STEP 0.104\nOUTP:RAMP 10\nFREQ 47196.4\n"
+    )
     speeds = [float(interp.feed(b"SYST:STEP 0.05;:MEAS:SPE?\n")) for _ in range(8)]
     assert min(speeds) >= -0.05, speeds

@@ -15,8 +15,10 @@ def drive_on_pty() -> Iterator[Callable[..., tuple[str, ScriptedDrive]]]:
     """``drive_on_pty(replies, errors) -> (port path, double)``; servers close at teardown."""
     servers: list[BackgroundServer] = []
 
-    def start(replies: dict[str, str | None] | None = None,
-              errors: dict[str, tuple[int, str]] | None = None) -> tuple[str, ScriptedDrive]:
+    def start(
+        replies: dict[str, str | None] | None = None,
+        errors: dict[str, tuple[int, str]] | None = None,
+    ) -> tuple[str, ScriptedDrive]:
         double = ScriptedDrive(replies, errors)
         servers.append(BackgroundServer(double))
         return servers[-1].path, double

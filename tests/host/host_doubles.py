@@ -26,8 +26,11 @@ class ScriptedDrive:
     until ``UNMUTE``.
     """
 
-    def __init__(self, replies: dict[str, str | None] | None = None,
-                 errors: dict[str, tuple[int, str]] | None = None) -> None:
+    def __init__(
+        self,
+        replies: dict[str, str | None] | None = None,
+        errors: dict[str, tuple[int, str]] | None = None,
+    ) -> None:
         self.replies = dict(replies or {})
         self.errors = dict(errors or {})
         self.commands: list[str] = []

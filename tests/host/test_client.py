@@ -22,8 +22,12 @@ from usmdrive.modes import Direction, Mode
 
 # (call, text the drive must receive, canned reply or None for a set command, parsed result)
 TYPED_CASES = [
-    (lambda d: d.idn(), "*IDN?", "ACME,USM-DRV,0042,1.2.3",
-     Identity("ACME", "USM-DRV", "0042", "1.2.3")),
+    (
+        lambda d: d.idn(),
+        "*IDN?",
+        "ACME,USM-DRV,0042,1.2.3",
+        Identity("ACME", "USM-DRV", "0042", "1.2.3"),
+    ),
     (lambda d: d.reset(), "*RST", None, None),
     (lambda d: d.clear_status(), "*CLS", None, None),
     (lambda d: d.opc(), "*OPC?", "1", True),
@@ -101,12 +105,42 @@ def test_every_typed_method_sends_its_command_and_parses_the_reply(scripted_clie
 
 def test_every_command_of_the_protocol_table_has_a_typed_method() -> None:
     headers = {sent.split()[0] for _, sent, _, _ in TYPED_CASES}
-    protocol_table = {"*IDN?", "*RST", "*CLS", "*OPC?", "*ESR?", "*STB?", "SYST:TIME?",
-                      "SYST:STEP", "SYST:POW", "SYST:POW?", "FREQ", "FREQ?", "PHAS", "PHAS?",
-                      "VOLT", "VOLT?", "MODE", "MODE?", "DIR", "DIR?", "OUTP", "OUTP?",
-                      "OUTP:RAMP", "OUTP:RAMP?", "LOAD:TORQ", "LOAD:TORQ?", "MEAS:SPE?",
-                      "MEAS:TORQ?", "MEAS:POW?", "MEAS:CURR?", "MEAS:FREQ?", "MEAS:PHAS?",
-                      "MEAS:TEMP?", "SYST:OVER?"}
+    protocol_table = {
+        "*IDN?",
+        "*RST",
+        "*CLS",
+        "*OPC?",
+        "*ESR?",
+        "*STB?",
+        "SYST:TIME?",
+        "SYST:STEP",
+        "SYST:POW",
+        "SYST:POW?",
+        "FREQ",
+        "FREQ?",
+        "PHAS",
+        "PHAS?",
+        "VOLT",
+        "VOLT?",
+        "MODE",
+        "MODE?",
+        "DIR",
+        "DIR?",
+        "OUTP",
+        "OUTP?",
+        "OUTP:RAMP",
+        "OUTP:RAMP?",
+        "LOAD:TORQ",
+        "LOAD:TORQ?",
+        "MEAS:SPE?",
+        "MEAS:TORQ?",
+        "MEAS:POW?",
+        "MEAS:CURR?",
+        "MEAS:FREQ?",
+        "MEAS:PHAS?",
+        "MEAS:TEMP?",
+        "SYST:OVER?",
+    }
     assert protocol_table <= headers
 
 
@@ -177,23 +211,27 @@ def test_query_without_reply_and_without_error_is_a_protocol_error(scripted_clie
 
 
 def test_malformed_replies_are_protocol_errors(scripted_client) -> None:
-    client, _ = scripted_client({"MODE?": "SIDEWAYS", "FREQ?": "fast", "OUTP?": "maybe",
-                                 "*IDN?": "only,three,fields"})
+    client, _ = scripted_client(
+        {"MODE?": "SIDEWAYS", "FREQ?": "fast", "OUTP?": "maybe", "*IDN?": "only,three,fields"}
+    )
     for call in (client.mode, client.frequency, client.output, client.idn):
         with pytest.raises(DriveProtocolError):
             call()
 
 
-@pytest.mark.parametrize("call", [
-    lambda d: d.set_frequency(float("nan")),
-    lambda d: d.set_voltage(float("inf")),
-    lambda d: d.set_phase("ninety"),
-    lambda d: d.set_ramp(True),
-    lambda d: d.set_mode("SIDEWAYS"),
-    lambda d: d.measure_current("BOTH"),
-    lambda d: d.write("FREQ µ"),
-    lambda d: d.write("FREQ 47000;FREQ?"),
-])
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda d: d.set_frequency(float("nan")),
+        lambda d: d.set_voltage(float("inf")),
+        lambda d: d.set_phase("ninety"),
+        lambda d: d.set_ramp(True),
+        lambda d: d.set_mode("SIDEWAYS"),
+        lambda d: d.measure_current("BOTH"),
+        lambda d: d.write("FREQ µ"),
+        lambda d: d.write("FREQ 47000;FREQ?"),
+    ],
+)
 def test_bad_arguments_are_refused_before_anything_is_sent(scripted_client, call) -> None:
     client, double = scripted_client()
     with pytest.raises(UsageError):
@@ -243,8 +281,10 @@ def test_loop_url_carries_exactly_the_command_lines() -> None:
 
 
 def test_loop_url_checked_set_reads_the_echoed_error_query_as_a_protocol_error() -> None:
-    with DriveClient("loop://", timeout=0.5) as client, \
-            pytest.raises(DriveProtocolError, match="error-queue reply"):
+    with (
+        DriveClient("loop://", timeout=0.5) as client,
+        pytest.raises(DriveProtocolError, match="error-queue reply"),
+    ):
         client.set_power(True)
 
 

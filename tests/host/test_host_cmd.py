@@ -15,10 +15,12 @@ def _parse(argv: list[str]) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
-def test_piped_script_prints_replies_and_queued_errors_until_quit(drive_on_pty, monkeypatch,
-                                                                  capsys) -> None:
-    path, double = drive_on_pty({"*IDN?": "ACME,USM,1,2", "FREQ?": "47500"},
-                                {"FREQ 70000": (-222, "Data out of range")})
+def test_piped_script_prints_replies_and_queued_errors_until_quit(
+    drive_on_pty, monkeypatch, capsys
+) -> None:
+    path, double = drive_on_pty(
+        {"*IDN?": "ACME,USM,1,2", "FREQ?": "47500"}, {"FREQ 70000": (-222, "Data out of range")}
+    )
     script = "*IDN?\n\nFREQ 70000\nFREQ?;NOPE?\nquit\nMEAS:SPE?\n"
     monkeypatch.setattr("sys.stdin", io.StringIO(script))
     assert host_cmd.run(_parse([path, "--timeout", "2"])) == 0
@@ -55,8 +57,9 @@ def test_timeout_is_reported_and_the_session_goes_on(drive_on_pty) -> None:
     path, double = drive_on_pty({"*OPC?": "1"})
     out, err = io.StringIO(), io.StringIO()
     with DriveClient(path, timeout=0.2, resync_timeout=0.3) as drive:
-        status = host_cmd.session(drive, _Recovering("MUTE\n*OPC?\n", double), out, err,
-                                  interactive=False)
+        status = host_cmd.session(
+            drive, _Recovering("MUTE\n*OPC?\n", double), out, err, interactive=False
+        )
     assert status == 0
     assert err.getvalue().startswith("timeout: no reply to 'MUTE'")
     assert out.getvalue() == "1\n"
@@ -78,9 +81,21 @@ def test_missing_params_file_exits_2_with_one_line(tmp_path) -> None:
     import subprocess
     import sys
 
-    done = subprocess.run([sys.executable, "-m", "usmdrive", "host", "loop://", "--params",
-                           str(tmp_path / "missing.toml")], capture_output=True, text=True,
-                          stdin=subprocess.DEVNULL, timeout=60)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "usmdrive",
+            "host",
+            "loop://",
+            "--params",
+            str(tmp_path / "missing.toml"),
+        ],
+        capture_output=True,
+        text=True,
+        stdin=subprocess.DEVNULL,
+        timeout=60,
+    )
     assert done.returncode == 2
     assert done.stderr.count("\n") == 1
     assert "missing.toml" in done.stderr and "no such parameter file" in done.stderr
@@ -131,8 +146,13 @@ class _Interrupted:
 def test_ctrl_c_while_waiting_cancels_that_line_and_the_session_goes_on() -> None:
     drive = _Interrupted()
     out, err = io.StringIO(), io.StringIO()
-    status = host_cmd.session(drive, io.StringIO("SYST:STEP 60\n*OPC?\n"), out, err,  # type: ignore[arg-type]
-                              interactive=False)
+    status = host_cmd.session(
+        drive,
+        io.StringIO("SYST:STEP 60\n*OPC?\n"),
+        out,
+        err,  # type: ignore[arg-type]
+        interactive=False,
+    )
     assert status == 0
     assert err.getvalue() == "cancelled\n"
     assert out.getvalue() == "1\n"

@@ -15,10 +15,12 @@ import pytest
 # The child is a session leader (start_new_session); it first makes stdin (the
 # test's pty) its controlling terminal so Ctrl-C raises SIGINT as for a person.
 # Done in the child's own code: preexec_fn is unsafe with the server thread running.
-HOST_MAIN = ("import fcntl, termios; fcntl.ioctl(0, termios.TIOCSCTTY, 0); "
-             "import sys, argparse; from usmdrive.commands import host_cmd as h; "
-             "p = argparse.ArgumentParser(); h.add_arguments(p); "
-             "sys.exit(h.run(p.parse_args(sys.argv[1:])))")
+HOST_MAIN = (
+    "import fcntl, termios; fcntl.ioctl(0, termios.TIOCSCTTY, 0); "
+    "import sys, argparse; from usmdrive.commands import host_cmd as h; "
+    "p = argparse.ArgumentParser(); h.add_arguments(p); "
+    "sys.exit(h.run(p.parse_args(sys.argv[1:])))"
+)
 
 
 def _settle(fd: int, quiet: float = 0.2) -> None:
@@ -53,9 +55,13 @@ def _read_until(fd: int, expected: bytes, limit: float = 10.0) -> bytes:
 def _host_on_a_terminal(*argv: str) -> Iterator[tuple[int, subprocess.Popen]]:
     """``usmdrive host ARGV`` with a pty as its controlling terminal: (our end, process)."""
     terminal, person = os.openpty()
-    proc = subprocess.Popen([sys.executable, "-c", HOST_MAIN, *argv],
-                            stdin=person, stdout=person, stderr=person,
-                            start_new_session=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", HOST_MAIN, *argv],
+        stdin=person,
+        stdout=person,
+        stderr=person,
+        start_new_session=True,
+    )
     os.close(person)
     try:
         yield terminal, proc
@@ -67,8 +73,9 @@ def _host_on_a_terminal(*argv: str) -> Iterator[tuple[int, subprocess.Popen]]:
 
 
 @pytest.mark.parametrize("ending", [b"\x04", b"quit\r"])
-def test_terminal_session_prompts_recalls_history_and_exits_cleanly(drive_on_pty, tmp_path,
-                                                                    ending) -> None:
+def test_terminal_session_prompts_recalls_history_and_exits_cleanly(
+    drive_on_pty, tmp_path, ending
+) -> None:
     path, _ = drive_on_pty({"*IDN?": "ACME,USM,1,2"})
     history = tmp_path / "history"
     with _host_on_a_terminal(path, "--history", str(history)) as (terminal, proc):

@@ -17,8 +17,15 @@ from usmdrive.host.latency import percentile
 def test_bench_latency_reports_percentiles_and_rates(drive_on_pty) -> None:
     path, double = drive_on_pty({"*IDN?": "ACME,USM,1,2", "MEAS:SPE?": "0"})
     result = bench_latency(path, 20)
-    assert set(result) >= {"n", "idn_p50_ms", "idn_p99_ms", "speed_p50_ms", "speed_p99_ms",
-                           "commands_per_s", "sequential_per_s"}
+    assert set(result) >= {
+        "n",
+        "idn_p50_ms",
+        "idn_p99_ms",
+        "speed_p50_ms",
+        "speed_p99_ms",
+        "commands_per_s",
+        "sequential_per_s",
+    }
     assert result["n"] == 20
     for key in ("idn", "speed"):
         assert 0 < result[f"{key}_p50_ms"] <= result[f"{key}_p99_ms"]
@@ -45,8 +52,11 @@ def test_percentile_matches_numpys_linear_definition(q: float, count: int) -> No
 def test_host_side_starts_no_thread_a_signal_could_land_on() -> None:
     # Ctrl-C at the prompt must reach the main thread: importing the host command
     # must not start a thread pool (numpy's BLAS would).
-    probe = ("import os, usmdrive.commands.host_cmd, usmdrive.host; "
-             "print(len(os.listdir('/proc/self/task')))")
-    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
-                         check=True).stdout
+    probe = (
+        "import os, usmdrive.commands.host_cmd, usmdrive.host; "
+        "print(len(os.listdir('/proc/self/task')))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, check=True
+    ).stdout
     assert out.strip() == "1"

@@ -27,8 +27,10 @@ def test_set_commands_reach_the_instrument_and_reply_nothing(
     out = interp.feed(b"FREQ 47.5kHz;PHAS 30 DEG;VOLT 300 V;MODE DUAL;DIR REV\n")
     assert out == b""
     assert instrument.commands == [
-        Command(CommandId.FREQ, False, (47500.0,)), Command(CommandId.PHAS, False, (30.0,)),
-        Command(CommandId.VOLT, False, (300.0,)), Command(CommandId.MODE, False, (Mode.DUAL,)),
+        Command(CommandId.FREQ, False, (47500.0,)),
+        Command(CommandId.PHAS, False, (30.0,)),
+        Command(CommandId.VOLT, False, (300.0,)),
+        Command(CommandId.MODE, False, (Mode.DUAL,)),
         Command(CommandId.DIR, False, (Direction.REV,)),
     ]
     assert codes() == []
@@ -38,8 +40,12 @@ def test_one_response_message_per_line_units_in_order(
     interp: Interpreter, instrument: FakeInstrument
 ) -> None:
     # IEEE 488.2 section 8.4: the queries of one line reply one message, units by ';'.
-    instrument.replies = {CommandId.FREQ: 47505.93824228029, CommandId.MODE: Mode.DIFF,
-                          CommandId.OUTP: True, CommandId.SYST_OVER: 3}
+    instrument.replies = {
+        CommandId.FREQ: 47505.93824228029,
+        CommandId.MODE: Mode.DIFF,
+        CommandId.OUTP: True,
+        CommandId.SYST_OVER: 3,
+    }
     assert interp.feed(b"FREQ?;MODE?\nOUTP?;SYST:OVER?\r\n") == b"47505.93824228029;DIFF\n1;3\n"
 
 
@@ -53,8 +59,9 @@ def test_a_query_that_errors_contributes_no_unit(
     assert codes() == [-113, -113, -113]
 
 
-def test_partial_lines_are_kept_until_their_lf(interp: Interpreter,
-                                               instrument: FakeInstrument) -> None:
+def test_partial_lines_are_kept_until_their_lf(
+    interp: Interpreter, instrument: FakeInstrument
+) -> None:
     instrument.replies = {CommandId.IDN: "ACME,USM-DRIVE,0,0.1.0"}
     assert interp.feed(b"*ID") == b""
     assert interp.buffered == 3
@@ -128,10 +135,14 @@ def test_failing_query_replies_nothing(interp: Interpreter, instrument: FakeInst
     assert interp.feed(b"SYST:ERR?\n") == b'102,"Current sensor not answering"\n'
 
 
-@pytest.mark.parametrize("failure", [ZeroDivisionError("x"), RuntimeError(), KeyError("k"),
-                                     ValueError("v")])
+@pytest.mark.parametrize(
+    "failure", [ZeroDivisionError("x"), RuntimeError(), KeyError("k"), ValueError("v")]
+)
 def test_non_scpi_exception_becomes_error_100(
-    interp: Interpreter, instrument: FakeInstrument, codes: Codes, failure: Exception,
+    interp: Interpreter,
+    instrument: FakeInstrument,
+    codes: Codes,
+    failure: Exception,
     caplog: pytest.LogCaptureFixture,
 ) -> None:
     instrument.failures[CommandId.FREQ] = failure
@@ -158,15 +169,31 @@ class _Bad(enum.Enum):
 
 @pytest.mark.parametrize(
     ("value", "text"),
-    [(47500, b"47500"), (47500.0, b"47500.0"), (0.1, b"0.1"), (-2.5e-7, b"-2.5e-07"),
-     (1e22, b"1e+22"), (True, b"1"), (False, b"0"), (np.bool_(True), b"1"),
-     (np.int64(7), b"7"), (np.float64(47505.93824228029), b"47505.93824228029"),
-     (np.float32(0.5), b"0.5"), (math.inf, b"9.9e37"), (-math.inf, b"-9.9e37"),
-     (math.nan, b"9.91e37"), (Mode.DUAL, b"DUAL"), (Direction.FWD, b"FWD"), (_Bad.X, b"1"),
-     ("ACME,USM,1,0.1", b"ACME,USM,1,0.1"), ((1, 2.5, Mode.ROT), b"1,2.5,ROT")],
+    [
+        (47500, b"47500"),
+        (47500.0, b"47500.0"),
+        (0.1, b"0.1"),
+        (-2.5e-7, b"-2.5e-07"),
+        (1e22, b"1e+22"),
+        (True, b"1"),
+        (False, b"0"),
+        (np.bool_(True), b"1"),
+        (np.int64(7), b"7"),
+        (np.float64(47505.93824228029), b"47505.93824228029"),
+        (np.float32(0.5), b"0.5"),
+        (math.inf, b"9.9e37"),
+        (-math.inf, b"-9.9e37"),
+        (math.nan, b"9.91e37"),
+        (Mode.DUAL, b"DUAL"),
+        (Direction.FWD, b"FWD"),
+        (_Bad.X, b"1"),
+        ("ACME,USM,1,0.1", b"ACME,USM,1,0.1"),
+        ((1, 2.5, Mode.ROT), b"1,2.5,ROT"),
+    ],
 )
-def test_reply_formatting(interp: Interpreter, instrument: FakeInstrument, value: object,
-                          text: bytes) -> None:
+def test_reply_formatting(
+    interp: Interpreter, instrument: FakeInstrument, value: object, text: bytes
+) -> None:
     instrument.replies = {CommandId.MEAS_SPE: value}
     assert interp.feed(b"MEAS:SPE?\n") == text + b"\n"
 
@@ -202,14 +229,16 @@ def test_set_command_return_value_is_ignored(
 def test_limit_queries_are_answered_from_the_table(
     interp: Interpreter, instrument: FakeInstrument
 ) -> None:
-    out = interp.feed(b"FREQ? MIN;FREQ? MAX;FREQ? DEF;PHAS? MIN;VOLT? DEF;OUTP:RAMP? DEF;"
-                      b":LOAD:TORQ? MAX\n")
+    out = interp.feed(
+        b"FREQ? MIN;FREQ? MAX;FREQ? DEF;PHAS? MIN;VOLT? DEF;OUTP:RAMP? DEF;:LOAD:TORQ? MAX\n"
+    )
     assert out == b"40000.0;60000.0;47500.0;-180.0;300.0;0.1;2.0\n"
     assert instrument.commands == []
 
 
-def test_overrun_and_invalid_lines(interp: Interpreter, instrument: FakeInstrument,
-                                   codes: Codes) -> None:
+def test_overrun_and_invalid_lines(
+    interp: Interpreter, instrument: FakeInstrument, codes: Codes
+) -> None:
     assert interp.feed(b"FREQ " + b"1" * 300 + b"\nMODE \xffDUAL\nFREQ 47000\n") == b""
     assert instrument.commands == [Command(CommandId.FREQ, False, (47000.0,))]
     assert codes() == [-363, -101]
@@ -237,8 +266,7 @@ def test_device_errors_are_drained_before_each_line(
 ) -> None:
     instrument.raised = [(101, "Overcurrent trip")]
     interp.feed(b"FOO\n")
-    assert interp.feed(b"SYST:ERR?;ERR?\n") == (
-        b'101,"Overcurrent trip";-113,"Undefined header"\n')
+    assert interp.feed(b"SYST:ERR?;ERR?\n") == (b'101,"Overcurrent trip";-113,"Undefined header"\n')
 
 
 def test_device_errors_are_drained_on_syst_err(
@@ -246,6 +274,7 @@ def test_device_errors_are_drained_on_syst_err(
 ) -> None:
     interp.feed(b"*ESR?\n")
     instrument.raised = [(104, "Rotor stalled")]
+
     # Raised between two commands of one line: SYST:ERR? still sees it.
     def raise_midline(command: Command) -> object | None:
         instrument.raised = [(103, "Bridge supply off")]
@@ -253,7 +282,8 @@ def test_device_errors_are_drained_on_syst_err(
 
     instrument.execute = raise_midline  # type: ignore[method-assign]
     assert interp.feed(b"OUTP ON;:SYST:ERR?;:SYST:ERR?\n") == (
-        b'104,"Rotor stalled";103,"Bridge supply off"\n')
+        b'104,"Rotor stalled";103,"Bridge supply off"\n'
+    )
     assert interp.feed(b"*ESR?\n") == b"8\n"  # DDE
 
 
@@ -280,8 +310,14 @@ def test_power_on_bit_then_cleared_by_reading(interp: Interpreter) -> None:
 
 @pytest.mark.parametrize(
     ("line", "bit"),
-    [(b"FOO", 32), (b"FREQ 1", 16), (b"MODE BOTH", 16), (b"FREQ?*OPC?", 4), (b"X" * 300, 8),
-     (b"FR\x01", 32)],
+    [
+        (b"FOO", 32),
+        (b"FREQ 1", 16),
+        (b"MODE BOTH", 16),
+        (b"FREQ?*OPC?", 4),
+        (b"X" * 300, 8),
+        (b"FR\x01", 32),
+    ],
 )
 def test_each_error_class_sets_its_esr_bit(interp: Interpreter, line: bytes, bit: int) -> None:
     interp.feed(b"*ESR?\n")

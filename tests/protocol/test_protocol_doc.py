@@ -31,20 +31,24 @@ def test_device_specific_section_lists_the_firmware_codes() -> None:
     from usmdrive.firmware_model.errors import TEXT
 
     text = DOC.read_text()
-    section = text[text.index("### 8.3 Device-specific errors"):]
+    section = text[text.index("### 8.3 Device-specific errors") :]
     for code, message in TEXT.items():
         assert f"| {int(code)} | {message} |" in section
 
 
 def test_example_session_replays() -> None:
     instrument = FakeInstrument()
-    instrument.replies = {CommandId.IDN: "manufacturer,model,serial,version",
-                          CommandId.FREQ: 47505.93824228029, CommandId.MEAS_SPE: 48.1,
-                          CommandId.MEAS_TORQ: 0.0, CommandId.MODE: Mode.DUAL,
-                          CommandId.SYST_TIME: 1.0}
+    instrument.replies = {
+        CommandId.IDN: "manufacturer,model,serial,version",
+        CommandId.FREQ: 47505.93824228029,
+        CommandId.MEAS_SPE: 48.1,
+        CommandId.MEAS_TORQ: 0.0,
+        CommandId.MODE: Mode.DUAL,
+        CommandId.SYST_TIME: 1.0,
+    }
     interp = Interpreter(instrument)
     text = DOC.read_text()
-    session = text[text.index("## 9. Example session"):text.index("## 10.")]
+    session = text[text.index("## 9. Example session") : text.index("## 10.")]
     sent = [ln.strip()[2:] for ln in session.splitlines() if ln.strip().startswith("> ")]
     expected = [ln.strip()[2:] for ln in session.splitlines() if ln.strip().startswith("< ")]
     got: list[str] = []

@@ -112,9 +112,10 @@ def test_clock_kind_and_time_as_whole_periods(engine_wire) -> None:
     assert engine.ticks == 13
     engine.ticks = 60001  # the count a minute and a millisecond of stepping leaves
     assert wire.feed(b"SYST:TIME?\n") == b"60.001\n"
-    assert Interpreter(Engine(params.load(), ClockKind.REAL).firmware).feed(
-        b"SYST:CLOC?\n"
-    ) == b"REAL\n"
+    assert (
+        Interpreter(Engine(params.load(), ClockKind.REAL).firmware).feed(b"SYST:CLOC?\n")
+        == b"REAL\n"
+    )
 
 
 def test_soft_start_ramps_settles_then_is_ready_for_tracking(engine_wire) -> None:

@@ -27,14 +27,22 @@ TARGET_RPM = 23.0
 def run(params: Params, params_file: str | None) -> dict[str, object]:
     """``tracking_10min_wall_s`` and the run's metrics."""
     with tempfile.TemporaryDirectory() as tmp:
-        scenario = write_scenario(Path(tmp) / "cold.toml", load=[(0.0, 0.2)],
-                                  initial_temp_c=params.bench.ambient_temp_c)
-        cmd = [sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual",
-               "--scenario", str(scenario)]
+        scenario = write_scenario(
+            Path(tmp) / "cold.toml", load=[(0.0, 0.2)], initial_temp_c=params.bench.ambient_temp_c
+        )
+        cmd = [
+            sys.executable,
+            "-m",
+            "usmdrive",
+            "serve",
+            "--clock",
+            "virtual",
+            "--scenario",
+            str(scenario),
+        ]
         if params_file:
             cmd += ["--params", params_file]
-        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                                text=True)
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         try:
             assert proc.stdout is not None
             port = proc.stdout.readline().strip()
@@ -43,8 +51,12 @@ def run(params: Params, params_file: str | None) -> dict[str, object]:
                 drive.set_output(True)
                 drive.step(0.3)
                 start = time.perf_counter()
-                tracker = SpeedTracker(drive, c0_f=params.plant.stator.clamped_capacitance_f,
-                                       target_rpm=TARGET_RPM, period_s=PERIOD_S)
+                tracker = SpeedTracker(
+                    drive,
+                    c0_f=params.plant.stator.clamped_capacitance_f,
+                    target_rpm=TARGET_RPM,
+                    period_s=PERIOD_S,
+                )
                 result = tracker.run(DURATION_S)
                 wall = time.perf_counter() - start
                 temp = drive.measure_temperature()

@@ -22,10 +22,19 @@ QUIT_WORDS = frozenset({"quit", "exit"})
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("port", metavar="PORT", help="serial port path or pyserial URL")
-    parser.add_argument("--timeout", type=float, default=2.0, metavar="S",
-                        help="seconds to wait for each reply (default 2)")
-    parser.add_argument("--history", metavar="FILE", default=None,
-                        help="keep line history in FILE across sessions (none by default)")
+    parser.add_argument(
+        "--timeout",
+        type=float,
+        default=2.0,
+        metavar="S",
+        help="seconds to wait for each reply (default 2)",
+    )
+    parser.add_argument(
+        "--history",
+        metavar="FILE",
+        default=None,
+        help="keep line history in FILE across sessions (none by default)",
+    )
 
 
 @contextlib.contextmanager
@@ -76,8 +85,9 @@ def _lines(stdin: TextIO, interactive: bool) -> Iterator[str]:
             yield line.rstrip("\r\n")
 
 
-def session(drive: DriveClient, stdin: TextIO, stdout: TextIO, stderr: TextIO,
-            interactive: bool) -> int:
+def session(
+    drive: DriveClient, stdin: TextIO, stdout: TextIO, stderr: TextIO, interactive: bool
+) -> int:
     """Run the prompt loop on an open client; returns the exit status."""
     for typed in _lines(stdin, interactive):
         line = typed.strip()
@@ -93,8 +103,9 @@ def session(drive: DriveClient, stdin: TextIO, stdout: TextIO, stderr: TextIO,
         except (DriveTimeout, DriveProtocolError) as exc:
             # The client has resynchronised (or will before the next line): a late
             # reply to this line is never printed as the next line's.
-            stderr.write(f"timeout: {exc}\n" if isinstance(exc, DriveTimeout)
-                         else f"error: {exc}\n")
+            stderr.write(
+                f"timeout: {exc}\n" if isinstance(exc, DriveTimeout) else f"error: {exc}\n"
+            )
             continue
         except DriveConnectionError as exc:
             stderr.write(f"usmdrive: error: {exc}\n")
@@ -110,8 +121,10 @@ def session(drive: DriveClient, stdin: TextIO, stdout: TextIO, stderr: TextIO,
             stderr.write(f'error {code},"{text}"\n')
         missing = result.queries - len(result.replies)
         if missing > 0 and not result.errors:
-            stderr.write(f"warning: {missing} of {result.queries} queries got no reply "
-                         "and no error was queued\n")
+            stderr.write(
+                f"warning: {missing} of {result.queries} queries got no reply "
+                "and no error was queued\n"
+            )
         stdout.flush()
         stderr.flush()
     return 0
@@ -122,8 +135,10 @@ def run(args: argparse.Namespace) -> int:
     if params_file is not None:
         params.load(params_file)  # a bad --params file is refused (exit 2), as everywhere
     interactive = sys.stdin.isatty()
-    with DriveClient(args.port, timeout=args.timeout) as drive, \
-            _line_history(args.history, interactive):
+    with (
+        DriveClient(args.port, timeout=args.timeout) as drive,
+        _line_history(args.history, interactive),
+    ):
         try:
             return session(drive, sys.stdin, sys.stdout, sys.stderr, interactive)
         except KeyboardInterrupt:

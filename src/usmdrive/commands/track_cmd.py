@@ -17,16 +17,31 @@ HELP = "track the motor's resonance (phase) or hold a speed by frequency, print 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("port", help="serial port of the drive (or its --link path)")
     parser.add_argument("--method", choices=["phase", "speed"], default="phase")
-    parser.add_argument("--target", type=float, default=None, metavar="RPM",
-                        help="speed set point for --method speed, rpm")
-    parser.add_argument("--duration", type=float, default=10.0, metavar="S",
-                        help="how long to track, s (simulated with --virtual)")
-    parser.add_argument("--period", type=float, default=0.02, metavar="S",
-                        help="tracker iteration period, s")
-    parser.add_argument("--virtual", action="store_true",
-                        help="the drive runs a virtual clock: advance it with SYST:STEP")
-    parser.add_argument("--no-start", action="store_true",
-                        help="do not switch the output on first (it already is)")
+    parser.add_argument(
+        "--target",
+        type=float,
+        default=None,
+        metavar="RPM",
+        help="speed set point for --method speed, rpm",
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="how long to track, s (simulated with --virtual)",
+    )
+    parser.add_argument(
+        "--period", type=float, default=0.02, metavar="S", help="tracker iteration period, s"
+    )
+    parser.add_argument(
+        "--virtual",
+        action="store_true",
+        help="the drive runs a virtual clock: advance it with SYST:STEP",
+    )
+    parser.add_argument(
+        "--no-start", action="store_true", help="do not switch the output on first (it already is)"
+    )
     parser.add_argument("--json", action="store_true", help="one JSON object on stdout")
 
 
@@ -44,8 +59,11 @@ def run(args: argparse.Namespace) -> int:
         if not args.no_start:
             drive.set_output(True)
         common = {"c0_f": c0, "period_s": args.period, "virtual": args.virtual}
-        tracker = (PhaseTracker(drive, **common) if args.method == "phase"
-                   else SpeedTracker(drive, target_rpm=args.target, **common))
+        tracker = (
+            PhaseTracker(drive, **common)
+            if args.method == "phase"
+            else SpeedTracker(drive, target_rpm=args.target, **common)
+        )
         result = tracker.run(args.duration)
     summary = result.summary()
     if args.json:

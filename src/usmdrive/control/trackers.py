@@ -36,8 +36,9 @@ class TrackingError(UsmdriveError):
     """A tracking run that gives no result (simulated time did not advance, say)."""
 
 
-def motional_phase_deg(voltage_vpp: float, current_a: float, phase_deg: float,
-                       frequency_hz: float, c0_f: float) -> float:
+def motional_phase_deg(
+    voltage_vpp: float, current_a: float, phase_deg: float, frequency_hz: float, c0_f: float
+) -> float:
     """Phase of the motional branch's admittance, degrees (0 at resonance).
 
     Parameters
@@ -111,10 +112,18 @@ class _Tracker:
 
     method = ""
 
-    def __init__(self, drive: DriveClient, *, c0_f: float, period_s: float = 0.02,
-                 virtual: bool = True, f_min: float = 40000.0, f_max: float = 60000.0,
-                 clock_hz: float = PWM_CLOCK_HZ,
-                 sleep: Callable[[float], None] = time.sleep) -> None:
+    def __init__(
+        self,
+        drive: DriveClient,
+        *,
+        c0_f: float,
+        period_s: float = 0.02,
+        virtual: bool = True,
+        f_min: float = 40000.0,
+        f_max: float = 60000.0,
+        clock_hz: float = PWM_CLOCK_HZ,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
         if not 0.0 < period_s <= 1.0:
             raise UsageError(f"tracker period must be in (0, 1] s, got {period_s}")
         if not clock_hz > f_max:
@@ -173,10 +182,15 @@ class _Tracker:
         }
 
     def _stalled_clock(self, start_s: float, now_s: float) -> TrackingError:
-        how = ("its SYST:STEP did not move it" if self.virtual else
-               "the drive runs the virtual clock and needs SYST:STEP (track with --virtual)")
-        return TrackingError(f"simulated time did not advance ({start_s:g} s before the first "
-                             f"period, {now_s:g} s after it): {how}; no result")
+        how = (
+            "its SYST:STEP did not move it"
+            if self.virtual
+            else "the drive runs the virtual clock and needs SYST:STEP (track with --virtual)"
+        )
+        return TrackingError(
+            f"simulated time did not advance ({start_s:g} s before the first "
+            f"period, {now_s:g} s after it): {how}; no result"
+        )
 
     def update(self, sample: dict[str, float]) -> float:  # pragma: no cover - abstract
         """The next frequency, Hz, from one sample of measurements."""
@@ -231,9 +245,16 @@ class PhaseTracker(_Tracker):
 
     method = "phase"
 
-    def __init__(self, drive: DriveClient, *, gain_hz_per_deg: float = 3.0,
-                 max_step_hz: float = 150.0, lock_deg: float = 5.0, hold_deg: float = 2.0,
-                 **kw) -> None:
+    def __init__(
+        self,
+        drive: DriveClient,
+        *,
+        gain_hz_per_deg: float = 3.0,
+        max_step_hz: float = 150.0,
+        lock_deg: float = 5.0,
+        hold_deg: float = 2.0,
+        **kw,
+    ) -> None:
         super().__init__(drive, **kw)
         self.gain = gain_hz_per_deg
         self.max_step = max_step_hz
@@ -259,7 +280,8 @@ class PhaseTracker(_Tracker):
         last = samples[-1]
         # pulled out: never locked, or the rotor lost half the speed it had at lock
         dropped = lock is None or min(s["speed_rpm"] for s in samples[lock:]) < (
-            0.5 * samples[lock]["speed_rpm"])
+            0.5 * samples[lock]["speed_rpm"]
+        )
         return TrackResult(
             method=self.method,
             duration_s=duration_s,
@@ -315,10 +337,20 @@ class SpeedTracker(_Tracker):
 
     method = "speed"
 
-    def __init__(self, drive: DriveClient, *, target_rpm: float, start_above_hz: float = 1500.0,
-                 gain_hz_per_rpm: float = 15.0, sweep_hz: float = 50.0, edge_deg: float = -8.0,
-                 lock_pct: float = 2.0, margin_pct: float = 0.1, step_effect_pct: float = 3.0,
-                 **kw) -> None:
+    def __init__(
+        self,
+        drive: DriveClient,
+        *,
+        target_rpm: float,
+        start_above_hz: float = 1500.0,
+        gain_hz_per_rpm: float = 15.0,
+        sweep_hz: float = 50.0,
+        edge_deg: float = -8.0,
+        lock_pct: float = 2.0,
+        margin_pct: float = 0.1,
+        step_effect_pct: float = 3.0,
+        **kw,
+    ) -> None:
         super().__init__(drive, **kw)
         if target_rpm <= 0.0:
             raise UsageError(f"--target must be a positive speed, got {target_rpm}")
@@ -332,7 +364,7 @@ class SpeedTracker(_Tracker):
         self.sweeping = True
         #: speed change per Hz of frequency here, % of target per Hz (learned as it goes;
         #: positive: the speed rises as the frequency falls toward resonance)
-        self.slope_pct_per_hz = step_effect_pct / (self.frequency ** 2 / self.clock_hz)
+        self.slope_pct_per_hz = step_effect_pct / (self.frequency**2 / self.clock_hz)
         #: motional phase change per Hz, °/Hz (negative: the phase rises toward 0 as the
         #: frequency falls); None until a single step was seen
         self.phase_per_hz: float | None = None
@@ -381,8 +413,10 @@ class SpeedTracker(_Tracker):
         # The count below is no option where its phase is predicted past the pull-out
         # edge: the edge's back-off would only send the drive up again (a set point
         # above what the motor gives at the edge toggled two counts at every sample).
-        may_go_down = (self.phase_per_hz is None or sample["motional_phase_deg"]
-                       + self.phase_per_hz * (down - produced) <= self.edge_deg)
+        may_go_down = (
+            self.phase_per_hz is None
+            or sample["motional_phase_deg"] + self.phase_per_hz * (down - produced) <= self.edge_deg
+        )
         if abs(e) > 1.5 * down_effect:
             # more than a step away: in proportion, at least one step
             step = -self.gain * error
@@ -406,8 +440,9 @@ class SpeedTracker(_Tracker):
         after = errors[lock:] if lock is not None else []
         phases = [s["motional_phase_deg"] for s in samples[lock:]] if lock is not None else []
         last = samples[-1]
-        dropped = (lock is not None
-                   and min(s["speed_rpm"] for s in samples[lock:]) < 0.5 * self.target)
+        dropped = (
+            lock is not None and min(s["speed_rpm"] for s in samples[lock:]) < 0.5 * self.target
+        )
         return TrackResult(
             method=self.method,
             duration_s=duration_s,

@@ -124,8 +124,9 @@ def _may_reply_like_the_error_queue(line: str) -> bool:
     return "ERR" in line.upper()
 
 
-def clock_mismatch(drive_clock: str, virtual: bool, flag: str = "--virtual",
-                   advice: str | None = None) -> str | None:
+def clock_mismatch(
+    drive_clock: str, virtual: bool, flag: str = "--virtual", advice: str | None = None
+) -> str | None:
     """The sentence that refuses a run whose clock is not the drive's, or None if they agree.
 
     Parameters
@@ -143,12 +144,16 @@ def clock_mismatch(drive_clock: str, virtual: bool, flag: str = "--virtual",
     if drive_virtual == virtual:
         return None
     if drive_virtual:
-        return (f"the drive runs the virtual clock (SYST:CLOC? {drive_clock}) but this run "
-                "expects the real clock: simulated time would never advance; "
-                f"{advice or 'add ' + flag}")
-    return (f"the drive runs the real clock (SYST:CLOC? {drive_clock}) but this run expects "
-            "the virtual clock: SYST:STEP would be refused; "
-            f"{advice or 'drop ' + flag + ', or serve the drive with --clock virtual'}")
+        return (
+            f"the drive runs the virtual clock (SYST:CLOC? {drive_clock}) but this run "
+            "expects the real clock: simulated time would never advance; "
+            f"{advice or 'add ' + flag}"
+        )
+    return (
+        f"the drive runs the real clock (SYST:CLOC? {drive_clock}) but this run expects "
+        "the virtual clock: SYST:STEP would be refused; "
+        f"{advice or 'drop ' + flag + ', or serve the drive with --clock virtual'}"
+    )
 
 
 class DriveClient:
@@ -193,11 +198,19 @@ class DriveClient:
     if the marker does not come back.
     """
 
-    def __init__(self, port: str, *, timeout: float = 2.0, baudrate: int = 115200,
-                 check: bool = True, resync_timeout: float | None = None) -> None:
+    def __init__(
+        self,
+        port: str,
+        *,
+        timeout: float = 2.0,
+        baudrate: int = 115200,
+        check: bool = True,
+        resync_timeout: float | None = None,
+    ) -> None:
         try:
-            link = serial.serial_for_url(port, baudrate=baudrate, timeout=timeout,
-                                         write_timeout=timeout)
+            link = serial.serial_for_url(
+                port, baudrate=baudrate, timeout=timeout, write_timeout=timeout
+            )
         except (serial.SerialException, ValueError, OSError) as exc:
             raise DriveConnectionError(f"cannot open serial port {port}: {exc}") from exc
         # The emulator discards the half line of a host that left when it sees the
@@ -207,15 +220,15 @@ class DriveClient:
         self._attach(link, check, resync_timeout)
 
     @classmethod
-    def over(cls, link: serial.SerialBase, *, check: bool = True,
-             resync_timeout: float | None = None) -> DriveClient:
+    def over(
+        cls, link: serial.SerialBase, *, check: bool = True, resync_timeout: float | None = None
+    ) -> DriveClient:
         """A client over an already open pyserial port (its timeout is used)."""
         client = cls.__new__(cls)
         client._attach(link, check, resync_timeout)
         return client
 
-    def _attach(self, link: serial.SerialBase, check: bool,
-                resync_timeout: float | None) -> None:
+    def _attach(self, link: serial.SerialBase, check: bool, resync_timeout: float | None) -> None:
         self._serial = link
         self.check = check
         if resync_timeout is None:
@@ -250,8 +263,12 @@ class DriveClient:
     def __enter__(self) -> DriveClient:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
         self.close()
 
     # -- raw lines ------------------------------------------------------------------
@@ -284,7 +301,8 @@ class DriveClient:
         parsed = parse_error_reply(line)
         if parsed is None:
             raise DriveProtocolError(
-                f"expected an error-queue reply after {waiting_for!r}, got {line!r}")
+                f"expected an error-queue reply after {waiting_for!r}, got {line!r}"
+            )
         return parsed
 
     def _raise_for(self, first: tuple[int, str]) -> None:
@@ -328,8 +346,10 @@ class DriveClient:
                     self._in_step = True
                     return
                 pending = b""  # a reply owed to an earlier line: dropped
-        raise DriveTimeout(f"could not resynchronise with the drive: the marker {marker} "
-                           f"did not come back within {self.resync_timeout} s")
+        raise DriveTimeout(
+            f"could not resynchronise with the drive: the marker {marker} "
+            f"did not come back within {self.resync_timeout} s"
+        )
 
     def _unread(self) -> bool:
         """Bytes have arrived that no call asked for (a port without the count: none)."""
@@ -388,8 +408,10 @@ class DriveClient:
                 break
             lines.append(line)
         if len(lines) > 1:
-            raise DriveProtocolError(f"{command!r} was answered by {len(lines)} lines, "
-                                     f"one response message expected: {lines!r}")
+            raise DriveProtocolError(
+                f"{command!r} was answered by {len(lines)} lines, "
+                f"one response message expected: {lines!r}"
+            )
         return (lines[0] if lines else None), self._error_reply(head, ERROR_QUERY)
 
     # -- commands -------------------------------------------------------------------
@@ -471,8 +493,9 @@ class DriveClient:
         """
         with self._owed():
             message, sentinel = self._transact_marked(line)
-        result = Exchange(queries=len(_query_headers(line)), message=message,
-                          replies=split_units(message or ""))
+        result = Exchange(
+            queries=len(_query_headers(line)), message=message, replies=split_units(message or "")
+        )
         if sentinel[0] != 0:
             result.errors = [sentinel, *self.drain_errors()]
         return result
@@ -484,8 +507,9 @@ class DriveClient:
             raise DriveProtocolError(f"expected REAL or VIRT from SYST:CLOC?, got {kind!r}")
         return kind
 
-    def require_clock(self, *, virtual: bool, flag: str = "--virtual",
-                      advice: str | None = None) -> None:
+    def require_clock(
+        self, *, virtual: bool, flag: str = "--virtual", advice: str | None = None
+    ) -> None:
         """Refuse a run whose clock is not the drive's (see :func:`clock_mismatch`).
 
         Raises
@@ -547,8 +571,9 @@ class DriveClient:
         except DriveError as exc:
             if exc.code != -221 or self.clock() != CLOCK_REAL:
                 raise
-            sentence = clock_mismatch(CLOCK_REAL, True, advice="serve the drive with "
-                                      "--clock virtual to step its time")
+            sentence = clock_mismatch(
+                CLOCK_REAL, True, advice="serve the drive with --clock virtual to step its time"
+            )
             raise ClockMismatchError(str(sentence), exc.queued) from exc
 
     def set_power(self, on: bool) -> None:

@@ -18,8 +18,7 @@ class DriveError(UsmdriveError):
         Further errors that were waiting behind this one (the queue was drained).
     """
 
-    def __init__(self, code: int, text: str,
-                 queued: list[tuple[int, str]] | None = None) -> None:
+    def __init__(self, code: int, text: str, queued: list[tuple[int, str]] | None = None) -> None:
         self.code = code
         self.text = text
         self.queued = list(queued or [])

@@ -57,8 +57,9 @@ def _pipelined_rate(drive: DriveClient, command: str, count: int, window: int) -
     return count / (time.perf_counter() - start)
 
 
-def bench_latency(port_path: str, n: int = 200, *, timeout: float = 2.0,
-                  window: int = PIPELINE_WINDOW) -> dict[str, float | int | str]:
+def bench_latency(
+    port_path: str, n: int = 200, *, timeout: float = 2.0, window: int = PIPELINE_WINDOW
+) -> dict[str, float | int | str]:
     """Measure round-trip latency and sustained command rate on a drive's port.
 
     Parameters

@@ -128,8 +128,11 @@ class StatusRegisters:
         their conditions); fresh ones that stay 0 if omitted.
     """
 
-    def __init__(self, operation: ConditionRegister | None = None,
-                 questionable: ConditionRegister | None = None) -> None:
+    def __init__(
+        self,
+        operation: ConditionRegister | None = None,
+        questionable: ConditionRegister | None = None,
+    ) -> None:
         self._esr = int(EventBit.PON)
         self.ese = 0
         self.sre = 0

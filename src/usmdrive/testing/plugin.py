@@ -57,9 +57,12 @@ PORT_OPTION = "--usm-port"
 
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.getgroup("usmdrive").addoption(
-        PORT_OPTION, metavar="PATH", default=None,
+        PORT_OPTION,
+        metavar="PATH",
+        default=None,
         help="run usm_drive tests against the virtual-clock drive on this port instead "
-             "of starting an emulator per test")
+        "of starting an emulator per test",
+    )
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -71,8 +74,9 @@ def pytest_configure(config: pytest.Config) -> None:
     )
 
 
-def scenario_arguments(marker: pytest.Mark | None, test_dir: Path
-                       ) -> tuple[Path | None, dict[str, object], object | None]:
+def scenario_arguments(
+    marker: pytest.Mark | None, test_dir: Path
+) -> tuple[Path | None, dict[str, object], object | None]:
     """What a ``usm_scenario`` marker asks for: (scenario file, inline options, params).
 
     Raises
@@ -91,23 +95,29 @@ def scenario_arguments(marker: pytest.Mark | None, test_dir: Path
     if unknown:
         raise pytest.UsageError(
             f"{MARKER}: unknown keyword argument {unknown[0]!r}; it takes a scenario file "
-            f"(positional or file=), params= and {', '.join(sorted(INLINE_OPTIONS))}")
+            f"(positional or file=), params= and {', '.join(sorted(INLINE_OPTIONS))}"
+        )
     if len(marker.args) > 1:
-        raise pytest.UsageError(f"{MARKER}: takes at most one positional argument, the "
-                                f"scenario file; got {len(marker.args)}: {marker.args!r}")
+        raise pytest.UsageError(
+            f"{MARKER}: takes at most one positional argument, the "
+            f"scenario file; got {len(marker.args)}: {marker.args!r}"
+        )
     if marker.args:
         if file is not None:
-            raise pytest.UsageError(f"{MARKER}: the scenario file is given twice "
-                                    "(positional and file=)")
+            raise pytest.UsageError(
+                f"{MARKER}: the scenario file is given twice (positional and file=)"
+            )
         file = marker.args[0]
     if file is None:
         return None, options, params_file
     if not isinstance(file, str | os.PathLike):
-        raise pytest.UsageError(f"{MARKER}: the positional argument is a scenario file path, "
-                                f"got {file!r}")
+        raise pytest.UsageError(
+            f"{MARKER}: the positional argument is a scenario file path, got {file!r}"
+        )
     if options:
-        raise pytest.UsageError(f"{MARKER}: give a scenario file or inline "
-                                f"{'/'.join(sorted(options))}, not both")
+        raise pytest.UsageError(
+            f"{MARKER}: give a scenario file or inline {'/'.join(sorted(options))}, not both"
+        )
     path = Path(file)
     path = path if path.is_absolute() else test_dir / path
     try:
@@ -129,7 +139,10 @@ class EmulatedDrive:
         with self.stderr_path.open("w") as err:
             self.process = subprocess.Popen(
                 [sys.executable, "-m", "usmdrive", "serve", *args],
-                stdout=subprocess.PIPE, stderr=err, text=True, cwd=cwd,
+                stdout=subprocess.PIPE,
+                stderr=err,
+                text=True,
+                cwd=cwd,
             )
         assert self.process.stdout is not None
         self.port = self.process.stdout.readline().strip()
@@ -162,8 +175,11 @@ def _virtual_client(port: str) -> DriveClient:
     """A client to the drive on ``port``, which must run the virtual clock."""
     client = DriveClient(port, timeout=CLIENT_TIMEOUT_S)
     try:
-        client.require_clock(virtual=True, advice="the usm_drive fixture steps time with "
-                             "SYST:STEP: serve the drive with --clock virtual")
+        client.require_clock(
+            virtual=True,
+            advice="the usm_drive fixture steps time with "
+            "SYST:STEP: serve the drive with --clock virtual",
+        )
     except UsmdriveError as exc:
         client.close()
         raise pytest.UsageError(f"{MARKER}: {exc}") from exc
@@ -178,8 +194,9 @@ def usm_drive(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[DriveC
     external = request.config.getoption(PORT_OPTION)
     if external is not None:
         if marker is not None:
-            raise pytest.UsageError(f"{MARKER}: a scenario cannot be applied to the drive "
-                                    f"given with {PORT_OPTION}")
+            raise pytest.UsageError(
+                f"{MARKER}: a scenario cannot be applied to the drive given with {PORT_OPTION}"
+            )
         client = _virtual_client(external)
         try:
             yield client
