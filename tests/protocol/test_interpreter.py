@@ -205,7 +205,9 @@ def test_float_replies_round_trip_exactly(interp: Interpreter, instrument: FakeI
         assert float(interp.feed(b"MEAS:FREQ?\n")) == float(value)
 
 
-@pytest.mark.parametrize("value", [None, [1, 2], {"a": 1}, "two\nlines", "caf\u00e9", (), object()])
+@pytest.mark.parametrize(
+    "value", [None, [1, 2], {"a": 1}, "two\nlines", "caf\u00e9", "a;b", (), object()]
+)
 def test_unformattable_reply_is_error_100_and_no_reply(
     interp: Interpreter, instrument: FakeInstrument, codes: Codes, value: object
 ) -> None:
@@ -382,3 +384,12 @@ def test_on_frame_sees_every_framed_line_once_in_order() -> None:
     interp.feed(b"EQ 1\n" + b"X" * 300 + b"\n\xff\n")
     assert [text for kind, text in seen if kind == "LINE"] == ["*IDN?", "FREQ 1"]
     assert [kind for kind, _ in seen][2:] == ["OVERRUN", "INVALID"]
+
+
+def test_a_semicolon_inside_an_error_text_stays_in_its_unit(interp: Interpreter) -> None:
+    from usmdrive.host.replies import split_units
+
+    interp.push_device_error(105, "frozen; check the sensor")
+    message = interp.feed(b"SYST:ERR?;*OPC?\n")
+    assert message == b'105,"frozen; check the sensor";1\n'
+    assert split_units(message.decode().rstrip("\n")) == ['105,"frozen; check the sensor"', "1"]

@@ -45,7 +45,8 @@ def format_reply(value: object) -> str:
     TypeError
         For a value of a type with no SCPI form (None, a dict, ...).
     ValueError
-        For a string that is not printable ASCII (it would break the line framing).
+        For a string that is not printable ASCII (it would break the line framing), or
+        with a ``;`` outside a quoted string (it would split the response unit).
     """
     if isinstance(value, enum.Enum):
         return str(value.value).upper()
@@ -58,6 +59,9 @@ def format_reply(value: object) -> str:
     if isinstance(value, str):
         if not all(" " <= c <= "~" for c in value):
             raise ValueError(f"reply is not printable ASCII: {value!r}")
+        if any(UNIT_SEPARATOR in part for part in value.replace('""', "").split('"')[::2]):
+            # outside quoted strings a ';' would split the unit in two
+            raise ValueError(f"reply holds the unit separator outside a string: {value!r}")
         return value
     if isinstance(value, tuple) and value:
         return ",".join(format_reply(v) for v in value)
