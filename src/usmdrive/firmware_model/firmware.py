@@ -158,6 +158,7 @@ class Firmware:
         self._stall_reported = False
         #: how long the output has been at full amplitude with the supply on, s
         self._full_s = 0.0
+        #: the readings the last period ended with are of a bus behind a closed switch
         self._bus_read = False
         #: SCPI-99 operation and questionable registers; their conditions are set here
         self.operation = ConditionRegister()
@@ -214,7 +215,6 @@ class Firmware:
         self._watch_stall(dt, level, s.supply_on)
         self._watch_groups(elapsed, level, s, chain)
         self._full_s = self._full_s + dt if level >= 1.0 and s.supply_on else 0.0
-        #: the readings this period ends with are of a bus behind a closed switch
         self._bus_read = s.supply_on
         return BridgeRequest(
             mode=self.sequencer.mode,
