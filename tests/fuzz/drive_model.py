@@ -23,7 +23,14 @@ from usmdrive.protocol import Command, CommandId, Limit
 from usmdrive.protocol.arguments import NumericParam
 from usmdrive.protocol.commands import SPECS
 from usmdrive.protocol.errors import STANDARD_TEXT, ErrorCode
-from usmdrive.protocol.status import EventBit, StatusBit, event_bit_for
+from usmdrive.protocol.status import (
+    REGISTER_MASK,
+    EventBit,
+    OperationBit,
+    QuestionableBit,
+    StatusBit,
+    event_bit_for,
+)
 
 #: device-specific codes the firmware may raise on its own (PROTOCOL.md section 8.3)
 DEVICE_CODES = frozenset({101, 102, 104})
@@ -81,10 +88,12 @@ def _number(reply: str) -> float:
 
 def parse_errors(reply: str) -> list[tuple[int, str]]:
     """The entries of a ``SYST:ERR?`` or ``SYST:ERR:ALL?`` reply."""
-    entries = [(int(m.group(1)), m.group(2).replace('""', '"'))
-               for m in _ERROR_ENTRY.finditer(reply)]
-    assert ",".join(f'{c},"{t.replace(chr(34), chr(34) * 2)}"' for c, t in entries) == reply, \
+    entries = [
+        (int(m.group(1)), m.group(2).replace('""', '"')) for m in _ERROR_ENTRY.finditer(reply)
+    ]
+    assert ",".join(f'{c},"{t.replace(chr(34), chr(34) * 2)}"' for c, t in entries) == reply, (
         f"malformed error reply {reply!r}"
+    )
     return entries
 
 
@@ -109,6 +118,9 @@ class DriveModel:
         self.ese = 0
         self.sre = 0
         self.esr = 0
+        #: SCPI-99 operation and questionable enable masks (events are the firmware's)
+        self.operation_enable = 0
+        self.questionable_enable = 0
         #: highest temperature read, degC (for the report)
         self.max_temp_c = -math.inf
         #: most negative and most positive speed read, rpm
@@ -138,8 +150,9 @@ class DriveModel:
         s = self.settings
         if not (s.output and s.supply_on) or s.voltage_vpp <= 0.0:
             return None
-        return DriveKey(s.mode, s.direction, self.produced(s.frequency_hz), s.voltage_vpp,
-                        s.phase_deg)
+        return DriveKey(
+            s.mode, s.direction, self.produced(s.frequency_hz), s.voltage_vpp, s.phase_deg
+        )
 
     def _change(self, **changes: object) -> None:
         before = self.drive_key()
@@ -156,8 +169,11 @@ class DriveModel:
                 # A mode or direction change ramps the old drive down first, and a
                 # frequency, voltage or phase set meanwhile applies to it as well: the
                 # old mode and direction then run at the new setting for a while.
-                pending = {(k.mode, k.direction) for k, t in self.history
-                           if k is not None and t >= self.time_s}
+                pending = {
+                    (k.mode, k.direction)
+                    for k, t in self.history
+                    if k is not None and t >= self.time_s
+                }
                 pending.discard((after.mode, after.direction))
                 for mode, direction in pending:
                     old = dataclasses.replace(after, mode=mode, direction=direction)
@@ -200,6 +216,12 @@ class DriveModel:
             self.sre = int(args[0]) & ~int(StatusBit.MSS)  # type: ignore[call-overload]
         elif cid is CommandId.SYST_STEP:
             self.step(float(args[0]))  # type: ignore[arg-type]
+        elif cid is CommandId.STAT_OPER_ENAB:
+            self.operation_enable = int(args[0])  # type: ignore[call-overload]
+        elif cid is CommandId.STAT_QUES_ENAB:
+            self.questionable_enable = int(args[0])  # type: ignore[call-overload]
+        elif cid is CommandId.STAT_PRES:
+            self.operation_enable = self.questionable_enable = 0
         elif cid in FIELDS:
             self._change(**{FIELDS[cid]: args[0]})
         else:
@@ -260,18 +282,22 @@ class DriveModel:
         low, high = self.speeds.allowed(self.relevant_keys())
         assert low <= speed <= high, (
             f"speed {speed} rpm outside [{low:.3f}, {high:.3f}] at {self.settings} "
-            f"(t = {self.time_s:.3f} s, recent drives {self.relevant_keys()})")
+            f"(t = {self.time_s:.3f} s, recent drives {self.relevant_keys()})"
+        )
         self.speed_range = (min(self.speed_range[0], speed), max(self.speed_range[1], speed))
 
     def check_voltage(self, reply: str) -> None:
         """No drive voltage once the output (or the supply, or the amplitude) is off."""
         volts = _number(reply)
         assert volts >= 0.0, reply
-        if (self.drive_key() is None
-                and self.time_s - self.idle_since >= self.settings.ramp_s + IDLE_SETTLE_S):
+        if (
+            self.drive_key() is None
+            and self.time_s - self.idle_since >= self.settings.ramp_s + IDLE_SETTLE_S
+        ):
             assert volts <= IDLE_VPP, (
                 f"{volts} Vpp at the piezo groups with the drive off since "
-                f"{self.idle_since:.3f} s (t = {self.time_s:.3f} s, {self.settings})")
+                f"{self.idle_since:.3f} s (t = {self.time_s:.3f} s, {self.settings})"
+            )
 
 
 def _identity(model: DriveModel, command: Command, reply: str, pending: bool) -> None:
@@ -303,6 +329,24 @@ def _stb(model: DriveModel, command: Command, reply: str, pending: bool) -> None
     if not model.ese & int(EventBit.DDE) and not model.esr & model.ese:
         assert not value & StatusBit.ESB, (value, model.esr, model.ese)
     assert bool(value & StatusBit.MSS) == bool(value & model.sre & ~int(StatusBit.MSS)), value
+    # The summaries of the SCPI registers are only set by events their masks let through.
+    if not model.operation_enable:
+        assert not value & StatusBit.OPER, (value, model.operation_enable)
+    if not model.questionable_enable:
+        assert not value & StatusBit.QUES, (value, model.questionable_enable)
+
+
+def _register_bits(defined: type[OperationBit] | type[QuestionableBit]):
+    def check(model: DriveModel, command: Command, reply: str, pending: bool) -> None:
+        value = int(reply)
+        assert 0 <= value <= REGISTER_MASK, reply
+        assert not value & ~sum(int(b) for b in defined), (command.id, value)
+
+    return check
+
+
+def _echo(model: DriveModel, command: Command, reply: str, pending: bool) -> None:
+    assert reply == str(int(command.args[0]) if command.args else 0), (command, reply)  # type: ignore[call-overload]
 
 
 def _mask(name: str):
@@ -318,7 +362,9 @@ def _count(model: DriveModel, command: Command, reply: str, pending: bool) -> No
 
 def _time(model: DriveModel, command: Command, reply: str, pending: bool) -> None:
     assert math.isclose(_number(reply), model.time_s, rel_tol=1e-12, abs_tol=1e-9), (
-        reply, model.time_s)
+        reply,
+        model.time_s,
+    )
 
 
 def _temperature(model: DriveModel, command: Command, reply: str, pending: bool) -> None:
@@ -355,6 +401,16 @@ _CHECKS = {
     CommandId.SYST_VERS: _exact("1999.0"),
     CommandId.SYST_TIME: _time,
     CommandId.SYST_OVER: _exact("0"),
+    CommandId.SYST_CLOC: _exact("VIRT"),
+    CommandId.SYST_ECHO: _echo,
+    # no faults are injected: sensors answer, and the bus is 12 V behind a closed switch
+    CommandId.TST: _exact("0"),
+    CommandId.STAT_OPER: _register_bits(OperationBit),
+    CommandId.STAT_OPER_COND: _register_bits(OperationBit),
+    CommandId.STAT_OPER_ENAB: _mask("operation_enable"),
+    CommandId.STAT_QUES: _register_bits(QuestionableBit),
+    CommandId.STAT_QUES_COND: _register_bits(QuestionableBit),
+    CommandId.STAT_QUES_ENAB: _mask("questionable_enable"),
     CommandId.MEAS_SPE: lambda m, c, r, p: m.check_speed(r),
     CommandId.MEAS_VOLT: lambda m, c, r, p: m.check_voltage(r),
     CommandId.MEAS_FREQ: lambda m, c, r, p: _check_produced(m, r),

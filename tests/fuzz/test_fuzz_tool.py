@@ -28,16 +28,32 @@ def test_each_target_runs_what_its_selector_byte_names() -> None:
     harness = tool.Harness(None)
     harness(b"\x02\x05*IDN?;:FREQ?\n")  # 2: interpreter, 5: the chunking
     assert harness.last_replies.startswith(b"usmdrive,")
-    assert harness.last_replies.endswith(b"\n47505.93824228029\n")
+    # one response message for the line: the units joined by ";"
+    assert harness.last_replies.endswith(b";47505.93824228029\n")
+    assert harness.last_replies.count(b"\n") == 1
     harness(b"\x00\x01" + b"X" * 400 + b"\n")  # framer
     harness(b"\x01FREQ?*IDN?")  # parser
     assert harness.runs == 3 and harness.findings == 0
 
 
 def _run(tmp_path: Path, *args: str) -> dict:
-    proc = subprocess.run([sys.executable, str(TOOL), "--crash-dir", str(tmp_path / "crashes"),
-                           "--corpus", str(tmp_path / "corpus"), "--seeds", "40", *args],
-                          capture_output=True, text=True, timeout=240, check=False)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            str(TOOL),
+            "--crash-dir",
+            str(tmp_path / "crashes"),
+            "--corpus",
+            str(tmp_path / "corpus"),
+            "--seeds",
+            "40",
+            *args,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=240,
+        check=False,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     return json.loads(proc.stdout)
 
@@ -62,8 +78,13 @@ def test_the_hypothesis_fallback_runs_the_same_targets_and_replays(tmp_path: Pat
     # A saved input (a crash file, say) runs again on its own.
     crash = tmp_path / "crash-example"
     crash.write_bytes(b"\x02\x07FREQ 47.5kHz;:MEAS:SPE?\n\xff\n")
-    proc = subprocess.run([sys.executable, str(TOOL), "--replay", str(crash)],
-                          capture_output=True, text=True, timeout=120, check=False)
+    proc = subprocess.run(
+        [sys.executable, str(TOOL), "--replay", str(crash)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout) == {"replayed": 1, "firmware_findings": 0}
 

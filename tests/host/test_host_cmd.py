@@ -15,10 +15,12 @@ def _parse(argv: list[str]) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
-def test_piped_script_prints_replies_and_queued_errors_until_quit(drive_on_pty, monkeypatch,
-                                                                  capsys) -> None:
-    path, double = drive_on_pty({"*IDN?": "ACME,USM,1,2", "FREQ?": "47500"},
-                                {"FREQ 70000": (-222, "Data out of range")})
+def test_piped_script_prints_replies_and_queued_errors_until_quit(
+    drive_on_pty, monkeypatch, capsys
+) -> None:
+    path, double = drive_on_pty(
+        {"*IDN?": "ACME,USM,1,2", "FREQ?": "47500"}, {"FREQ 70000": (-222, "Data out of range")}
+    )
     script = "*IDN?\n\nFREQ 70000\nFREQ?;NOPE?\nquit\nMEAS:SPE?\n"
     monkeypatch.setattr("sys.stdin", io.StringIO(script))
     assert host_cmd.run(_parse([path, "--timeout", "2"])) == 0
@@ -36,15 +38,67 @@ def test_end_of_input_exits_cleanly(drive_on_pty, monkeypatch, capsys) -> None:
     assert capsys.readouterr().out == "1\n"
 
 
+class _Recovering(io.StringIO):
+    """Typed lines; the hung drive double recovers before the second line is read."""
+
+    def __init__(self, text: str, double) -> None:
+        super().__init__(text)
+        self.double = double
+        self.read = 0
+
+    def readline(self, *args) -> str:  # type: ignore[override]
+        self.read += 1
+        if self.read == 2:
+            self.double.muted = False
+        return super().readline(*args)
+
+
 def test_timeout_is_reported_and_the_session_goes_on(drive_on_pty) -> None:
-    path, _ = drive_on_pty({"*OPC?": "1"})
+    path, double = drive_on_pty({"*OPC?": "1"})
     out, err = io.StringIO(), io.StringIO()
-    with DriveClient(path, timeout=0.2) as drive:
-        status = host_cmd.session(drive, io.StringIO("MUTE\nUNMUTE;*OPC?\n"), out, err,
-                                  interactive=False)
+    with DriveClient(path, timeout=0.2, resync_timeout=0.3) as drive:
+        status = host_cmd.session(
+            drive, _Recovering("MUTE\n*OPC?\n", double), out, err, interactive=False
+        )
     assert status == 0
     assert err.getvalue().startswith("timeout: no reply to 'MUTE'")
     assert out.getvalue() == "1\n"
+    # After the timeout the client resynchronised with a marker before the next line.
+    assert any(c.startswith(":SYST:ECHO? ") for c in double.commands)
+
+
+def test_a_drive_that_stays_hung_gets_no_line_sent(drive_on_pty) -> None:
+    path, double = drive_on_pty({"*OPC?": "1"})
+    out, err = io.StringIO(), io.StringIO()
+    with DriveClient(path, timeout=0.2, resync_timeout=0.3) as drive:
+        host_cmd.session(drive, io.StringIO("MUTE\n*OPC?\n"), out, err, interactive=False)
+    assert out.getvalue() == ""
+    assert "could not resynchronise" in err.getvalue()
+    assert "*OPC?" not in double.commands  # nothing is sent while out of step
+
+
+def test_missing_params_file_exits_2_with_one_line(tmp_path) -> None:
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "usmdrive",
+            "host",
+            "loop://",
+            "--params",
+            str(tmp_path / "missing.toml"),
+        ],
+        capture_output=True,
+        text=True,
+        stdin=subprocess.DEVNULL,
+        timeout=60,
+    )
+    assert done.returncode == 2
+    assert done.stderr.count("\n") == 1
+    assert "missing.toml" in done.stderr and "no such parameter file" in done.stderr
 
 
 def test_query_that_got_no_reply_and_no_error_is_flagged(drive_on_pty) -> None:
@@ -72,3 +126,34 @@ def test_parser_takes_port_timeout_and_history() -> None:
     args = _parse(["/dev/pts/9", "--timeout", "0.5", "--history", "~/.usm_history"])
     assert (args.port, args.timeout, args.history) == ("/dev/pts/9", 0.5, "~/.usm_history")
     assert _parse(["loop://"]).history is None
+
+
+class _Interrupted:
+    """A drive whose first exchange is interrupted by Ctrl-C (a person giving up)."""
+
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+
+    def exchange(self, line: str):
+        from usmdrive.host import Exchange
+
+        self.lines.append(line)
+        if len(self.lines) == 1:
+            raise KeyboardInterrupt
+        return Exchange(queries=1, message="1", replies=["1"])
+
+
+def test_ctrl_c_while_waiting_cancels_that_line_and_the_session_goes_on() -> None:
+    drive = _Interrupted()
+    out, err = io.StringIO(), io.StringIO()
+    status = host_cmd.session(
+        drive,
+        io.StringIO("SYST:STEP 60\n*OPC?\n"),
+        out,
+        err,  # type: ignore[arg-type]
+        interactive=False,
+    )
+    assert status == 0
+    assert err.getvalue() == "cancelled\n"
+    assert out.getvalue() == "1\n"
+    assert drive.lines == ["SYST:STEP 60", "*OPC?"]

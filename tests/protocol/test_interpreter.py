@@ -27,21 +27,41 @@ def test_set_commands_reach_the_instrument_and_reply_nothing(
     out = interp.feed(b"FREQ 47.5kHz;PHAS 30 DEG;VOLT 300 V;MODE DUAL;DIR REV\n")
     assert out == b""
     assert instrument.commands == [
-        Command(CommandId.FREQ, False, (47500.0,)), Command(CommandId.PHAS, False, (30.0,)),
-        Command(CommandId.VOLT, False, (300.0,)), Command(CommandId.MODE, False, (Mode.DUAL,)),
+        Command(CommandId.FREQ, False, (47500.0,)),
+        Command(CommandId.PHAS, False, (30.0,)),
+        Command(CommandId.VOLT, False, (300.0,)),
+        Command(CommandId.MODE, False, (Mode.DUAL,)),
         Command(CommandId.DIR, False, (Direction.REV,)),
     ]
     assert codes() == []
 
 
-def test_one_reply_line_per_query_in_order(interp: Interpreter, instrument: FakeInstrument) -> None:
-    instrument.replies = {CommandId.FREQ: 47505.93824228029, CommandId.MODE: Mode.DIFF,
-                          CommandId.OUTP: True, CommandId.SYST_OVER: 3}
-    assert interp.feed(b"FREQ?;MODE?\nOUTP?;SYST:OVER?\r\n") == b"47505.93824228029\nDIFF\n1\n3\n"
+def test_one_response_message_per_line_units_in_order(
+    interp: Interpreter, instrument: FakeInstrument
+) -> None:
+    # IEEE 488.2 section 8.4: the queries of one line reply one message, units by ';'.
+    instrument.replies = {
+        CommandId.FREQ: 47505.93824228029,
+        CommandId.MODE: Mode.DIFF,
+        CommandId.OUTP: True,
+        CommandId.SYST_OVER: 3,
+    }
+    assert interp.feed(b"FREQ?;MODE?\nOUTP?;SYST:OVER?\r\n") == b"47505.93824228029;DIFF\n1;3\n"
 
 
-def test_partial_lines_are_kept_until_their_lf(interp: Interpreter,
-                                               instrument: FakeInstrument) -> None:
+def test_a_query_that_errors_contributes_no_unit(
+    interp: Interpreter, instrument: FakeInstrument, codes: Codes
+) -> None:
+    instrument.replies = {CommandId.MEAS_SPE: 25.5, CommandId.MEAS_POW: 0.5}
+    assert interp.feed(b"MEAS:SPE?;FOO?;:MEAS:POW?\n") == b"25.5;0.5\n"
+    assert interp.feed(b"FOO?;BAR?\n") == b""  # no unit: no message, not an empty line
+    assert interp.feed(b"FREQ 47000;PHAS 10\n") == b""
+    assert codes() == [-113, -113, -113]
+
+
+def test_partial_lines_are_kept_until_their_lf(
+    interp: Interpreter, instrument: FakeInstrument
+) -> None:
     instrument.replies = {CommandId.IDN: "ACME,USM-DRIVE,0,0.1.0"}
     assert interp.feed(b"*ID") == b""
     assert interp.buffered == 3
@@ -62,7 +82,7 @@ def test_local_commands_never_reach_the_instrument(
     interp: Interpreter, instrument: FakeInstrument
 ) -> None:
     out = interp.feed(b"*CLS;*ESE 4;*ESE?;*SRE 4;*SRE?;*ESR?;*STB?;*OPC?;*OPC;*WAI;SYST:VERS?\n")
-    assert out == b"4\n4\n0\n16\n1\n1999.0\n"  # *STB?: MAV, replies wait
+    assert out == b"4;4;0;16;1;1999.0\n"  # *STB?: MAV, replies wait
     assert instrument.commands == []
 
 
@@ -115,10 +135,14 @@ def test_failing_query_replies_nothing(interp: Interpreter, instrument: FakeInst
     assert interp.feed(b"SYST:ERR?\n") == b'102,"Current sensor not answering"\n'
 
 
-@pytest.mark.parametrize("failure", [ZeroDivisionError("x"), RuntimeError(), KeyError("k"),
-                                     ValueError("v")])
+@pytest.mark.parametrize(
+    "failure", [ZeroDivisionError("x"), RuntimeError(), KeyError("k"), ValueError("v")]
+)
 def test_non_scpi_exception_becomes_error_100(
-    interp: Interpreter, instrument: FakeInstrument, codes: Codes, failure: Exception,
+    interp: Interpreter,
+    instrument: FakeInstrument,
+    codes: Codes,
+    failure: Exception,
     caplog: pytest.LogCaptureFixture,
 ) -> None:
     instrument.failures[CommandId.FREQ] = failure
@@ -145,15 +169,31 @@ class _Bad(enum.Enum):
 
 @pytest.mark.parametrize(
     ("value", "text"),
-    [(47500, b"47500"), (47500.0, b"47500.0"), (0.1, b"0.1"), (-2.5e-7, b"-2.5e-07"),
-     (1e22, b"1e+22"), (True, b"1"), (False, b"0"), (np.bool_(True), b"1"),
-     (np.int64(7), b"7"), (np.float64(47505.93824228029), b"47505.93824228029"),
-     (np.float32(0.5), b"0.5"), (math.inf, b"9.9e37"), (-math.inf, b"-9.9e37"),
-     (math.nan, b"9.91e37"), (Mode.DUAL, b"DUAL"), (Direction.FWD, b"FWD"), (_Bad.X, b"1"),
-     ("ACME,USM,1,0.1", b"ACME,USM,1,0.1"), ((1, 2.5, Mode.ROT), b"1,2.5,ROT")],
+    [
+        (47500, b"47500"),
+        (47500.0, b"47500.0"),
+        (0.1, b"0.1"),
+        (-2.5e-7, b"-2.5e-07"),
+        (1e22, b"1e+22"),
+        (True, b"1"),
+        (False, b"0"),
+        (np.bool_(True), b"1"),
+        (np.int64(7), b"7"),
+        (np.float64(47505.93824228029), b"47505.93824228029"),
+        (np.float32(0.5), b"0.5"),
+        (math.inf, b"9.9e37"),
+        (-math.inf, b"-9.9e37"),
+        (math.nan, b"9.91e37"),
+        (Mode.DUAL, b"DUAL"),
+        (Direction.FWD, b"FWD"),
+        (_Bad.X, b"1"),
+        ("ACME,USM,1,0.1", b"ACME,USM,1,0.1"),
+        ((1, 2.5, Mode.ROT), b"1,2.5,ROT"),
+    ],
 )
-def test_reply_formatting(interp: Interpreter, instrument: FakeInstrument, value: object,
-                          text: bytes) -> None:
+def test_reply_formatting(
+    interp: Interpreter, instrument: FakeInstrument, value: object, text: bytes
+) -> None:
     instrument.replies = {CommandId.MEAS_SPE: value}
     assert interp.feed(b"MEAS:SPE?\n") == text + b"\n"
 
@@ -165,7 +205,9 @@ def test_float_replies_round_trip_exactly(interp: Interpreter, instrument: FakeI
         assert float(interp.feed(b"MEAS:FREQ?\n")) == float(value)
 
 
-@pytest.mark.parametrize("value", [None, [1, 2], {"a": 1}, "two\nlines", "caf\u00e9", (), object()])
+@pytest.mark.parametrize(
+    "value", [None, [1, 2], {"a": 1}, "two\nlines", "caf\u00e9", "a;b", (), object()]
+)
 def test_unformattable_reply_is_error_100_and_no_reply(
     interp: Interpreter, instrument: FakeInstrument, codes: Codes, value: object
 ) -> None:
@@ -189,14 +231,16 @@ def test_set_command_return_value_is_ignored(
 def test_limit_queries_are_answered_from_the_table(
     interp: Interpreter, instrument: FakeInstrument
 ) -> None:
-    out = interp.feed(b"FREQ? MIN;FREQ? MAX;FREQ? DEF;PHAS? MIN;VOLT? DEF;OUTP:RAMP? DEF;"
-                      b":LOAD:TORQ? MAX\n")
-    assert out == b"40000.0\n60000.0\n47500.0\n-180.0\n300.0\n0.1\n2.0\n"
+    out = interp.feed(
+        b"FREQ? MIN;FREQ? MAX;FREQ? DEF;PHAS? MIN;VOLT? DEF;OUTP:RAMP? DEF;:LOAD:TORQ? MAX\n"
+    )
+    assert out == b"40000.0;60000.0;47500.0;-180.0;300.0;0.1;2.0\n"
     assert instrument.commands == []
 
 
-def test_overrun_and_invalid_lines(interp: Interpreter, instrument: FakeInstrument,
-                                   codes: Codes) -> None:
+def test_overrun_and_invalid_lines(
+    interp: Interpreter, instrument: FakeInstrument, codes: Codes
+) -> None:
     assert interp.feed(b"FREQ " + b"1" * 300 + b"\nMODE \xffDUAL\nFREQ 47000\n") == b""
     assert instrument.commands == [Command(CommandId.FREQ, False, (47000.0,))]
     assert codes() == [-363, -101]
@@ -224,8 +268,7 @@ def test_device_errors_are_drained_before_each_line(
 ) -> None:
     instrument.raised = [(101, "Overcurrent trip")]
     interp.feed(b"FOO\n")
-    assert interp.feed(b"SYST:ERR?;ERR?\n") == (
-        b'101,"Overcurrent trip"\n-113,"Undefined header"\n')
+    assert interp.feed(b"SYST:ERR?;ERR?\n") == (b'101,"Overcurrent trip";-113,"Undefined header"\n')
 
 
 def test_device_errors_are_drained_on_syst_err(
@@ -233,6 +276,7 @@ def test_device_errors_are_drained_on_syst_err(
 ) -> None:
     interp.feed(b"*ESR?\n")
     instrument.raised = [(104, "Rotor stalled")]
+
     # Raised between two commands of one line: SYST:ERR? still sees it.
     def raise_midline(command: Command) -> object | None:
         instrument.raised = [(103, "Bridge supply off")]
@@ -240,14 +284,15 @@ def test_device_errors_are_drained_on_syst_err(
 
     instrument.execute = raise_midline  # type: ignore[method-assign]
     assert interp.feed(b"OUTP ON;:SYST:ERR?;:SYST:ERR?\n") == (
-        b'104,"Rotor stalled"\n103,"Bridge supply off"\n')
+        b'104,"Rotor stalled";103,"Bridge supply off"\n'
+    )
     assert interp.feed(b"*ESR?\n") == b"8\n"  # DDE
 
 
 def test_push_device_error(interp: Interpreter) -> None:
     interp.push_device_error(101, "Overcurrent trip")
     interp.push_device_error(0, "ignored")
-    assert interp.feed(b"SYST:ERR:COUN?;*STB?\n") == b"1\n20\n"  # EAV | MAV
+    assert interp.feed(b"SYST:ERR:COUN?;*STB?\n") == b"1;20\n"  # EAV | MAV
     assert interp.feed(b"SYST:ERR?\n") == b'101,"Overcurrent trip"\n'
 
 
@@ -267,8 +312,14 @@ def test_power_on_bit_then_cleared_by_reading(interp: Interpreter) -> None:
 
 @pytest.mark.parametrize(
     ("line", "bit"),
-    [(b"FOO", 32), (b"FREQ 1", 16), (b"MODE BOTH", 16), (b"FREQ?*OPC?", 4), (b"X" * 300, 8),
-     (b"FR\x01", 32)],
+    [
+        (b"FOO", 32),
+        (b"FREQ 1", 16),
+        (b"MODE BOTH", 16),
+        (b"FREQ?*OPC?", 4),
+        (b"X" * 300, 8),
+        (b"FR\x01", 32),
+    ],
 )
 def test_each_error_class_sets_its_esr_bit(interp: Interpreter, line: bytes, bit: int) -> None:
     interp.feed(b"*ESR?\n")
@@ -290,9 +341,9 @@ def test_status_byte_summary_bits(interp: Interpreter) -> None:
     assert interp.feed(b"*STB?\n") == b"36\n"  # EAV | ESB
     interp.feed(b"*SRE 32\n")
     assert interp.feed(b"*STB?\n") == b"100\n"  # EAV | ESB | MSS
-    assert interp.feed(b"*OPC?;*STB?\n") == b"1\n116\n"  # MAV: a reply of this line waits
+    assert interp.feed(b"*OPC?;*STB?\n") == b"1;116\n"  # MAV: a reply of this line waits
     interp.feed(b"*CLS\n")
-    assert interp.feed(b"*STB?;*ESE?;*SRE?\n") == b"0\n32\n32\n"  # *CLS keeps the masks
+    assert interp.feed(b"*STB?;*ESE?;*SRE?\n") == b"0;32;32\n"  # *CLS keeps the masks
 
 
 def test_sre_bit_6_is_ignored(interp: Interpreter) -> None:
@@ -305,7 +356,7 @@ def test_cls_clears_queue_esr_and_pending_device_errors(
 ) -> None:
     interp.feed(b"FOO\nBAR\n")
     instrument.raised = [(101, "Overcurrent trip")]
-    assert interp.feed(b"*CLS;SYST:ERR?;*ESR?\n") == b'0,"No error"\n0\n'
+    assert interp.feed(b"*CLS;SYST:ERR?;*ESR?\n") == b'0,"No error";0\n'
 
 
 def test_queue_overflow_through_the_wire(interp: Interpreter) -> None:
@@ -333,3 +384,12 @@ def test_on_frame_sees_every_framed_line_once_in_order() -> None:
     interp.feed(b"EQ 1\n" + b"X" * 300 + b"\n\xff\n")
     assert [text for kind, text in seen if kind == "LINE"] == ["*IDN?", "FREQ 1"]
     assert [kind for kind, _ in seen][2:] == ["OVERRUN", "INVALID"]
+
+
+def test_a_semicolon_inside_an_error_text_stays_in_its_unit(interp: Interpreter) -> None:
+    from usmdrive.host.replies import split_units
+
+    interp.push_device_error(105, "frozen; check the sensor")
+    message = interp.feed(b"SYST:ERR?;*OPC?\n")
+    assert message == b'105,"frozen; check the sensor";1\n'
+    assert split_units(message.decode().rstrip("\n")) == ['105,"frozen; check the sensor"', "1"]

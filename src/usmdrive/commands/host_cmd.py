@@ -9,9 +9,10 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import TextIO
 
+from usmdrive import params
 from usmdrive.errors import UsageError
 from usmdrive.host.client import DriveClient
-from usmdrive.host.errors import DriveConnectionError, DriveTimeout
+from usmdrive.host.errors import DriveConnectionError, DriveProtocolError, DriveTimeout
 
 HELP = "interactive prompt: send SCPI lines to a drive's serial port, print replies and errors"
 
@@ -21,10 +22,19 @@ QUIT_WORDS = frozenset({"quit", "exit"})
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("port", metavar="PORT", help="serial port path or pyserial URL")
-    parser.add_argument("--timeout", type=float, default=2.0, metavar="S",
-                        help="seconds to wait for each reply (default 2)")
-    parser.add_argument("--history", metavar="FILE", default=None,
-                        help="keep line history in FILE across sessions (none by default)")
+    parser.add_argument(
+        "--timeout",
+        type=float,
+        default=2.0,
+        metavar="S",
+        help="seconds to wait for each reply (default 2)",
+    )
+    parser.add_argument(
+        "--history",
+        metavar="FILE",
+        default=None,
+        help="keep line history in FILE across sessions (none by default)",
+    )
 
 
 @contextlib.contextmanager
@@ -53,7 +63,11 @@ def _line_history(path: str | None, interactive: bool) -> Iterator[None]:
 
 
 def _lines(stdin: TextIO, interactive: bool) -> Iterator[str]:
-    """Typed lines until EOF; a prompt only for a person at a terminal."""
+    """Typed lines until EOF; a prompt only for a person at a terminal.
+
+    At the prompt Ctrl-C cancels the line being typed (a fresh prompt follows), as in
+    a shell; Ctrl-D (end of input) quits.
+    """
     while True:
         if interactive:
             try:
@@ -61,6 +75,9 @@ def _lines(stdin: TextIO, interactive: bool) -> Iterator[str]:
             except EOFError:
                 sys.stdout.write("\n")
                 return
+            except KeyboardInterrupt:
+                sys.stdout.write("\n")
+                continue
         else:
             line = stdin.readline()
             if not line:
@@ -68,8 +85,9 @@ def _lines(stdin: TextIO, interactive: bool) -> Iterator[str]:
             yield line.rstrip("\r\n")
 
 
-def session(drive: DriveClient, stdin: TextIO, stdout: TextIO, stderr: TextIO,
-            interactive: bool) -> int:
+def session(
+    drive: DriveClient, stdin: TextIO, stdout: TextIO, stderr: TextIO, interactive: bool
+) -> int:
     """Run the prompt loop on an open client; returns the exit status."""
     for typed in _lines(stdin, interactive):
         line = typed.strip()
@@ -82,30 +100,45 @@ def session(drive: DriveClient, stdin: TextIO, stdout: TextIO, stderr: TextIO,
         except UsageError as exc:
             stderr.write(f"{exc}\n")
             continue
-        except DriveTimeout as exc:
-            stderr.write(f"timeout: {exc}\n")
-            drive.serial.reset_input_buffer()  # a late reply must not answer the next line
+        except (DriveTimeout, DriveProtocolError) as exc:
+            # The client has resynchronised (or will before the next line): a late
+            # reply to this line is never printed as the next line's.
+            stderr.write(
+                f"timeout: {exc}\n" if isinstance(exc, DriveTimeout) else f"error: {exc}\n"
+            )
             continue
         except DriveConnectionError as exc:
             stderr.write(f"usmdrive: error: {exc}\n")
             return 1
-        for reply in result.replies:
-            stdout.write(f"{reply}\n")
+        except KeyboardInterrupt:
+            # Ctrl-C while waiting for the drive cancels this line; the client is out
+            # of step and resynchronises before the next one.
+            stderr.write("cancelled\n")
+            continue
+        if result.message is not None:
+            stdout.write(f"{result.message}\n")
         for code, text in result.errors:
             stderr.write(f'error {code},"{text}"\n')
         missing = result.queries - len(result.replies)
         if missing > 0 and not result.errors:
-            stderr.write(f"warning: {missing} of {result.queries} queries got no reply "
-                         "and no error was queued\n")
+            stderr.write(
+                f"warning: {missing} of {result.queries} queries got no reply "
+                "and no error was queued\n"
+            )
         stdout.flush()
         stderr.flush()
     return 0
 
 
 def run(args: argparse.Namespace) -> int:
+    params_file = getattr(args, "params", None)
+    if params_file is not None:
+        params.load(params_file)  # a bad --params file is refused (exit 2), as everywhere
     interactive = sys.stdin.isatty()
-    with DriveClient(args.port, timeout=args.timeout) as drive, \
-            _line_history(args.history, interactive):
+    with (
+        DriveClient(args.port, timeout=args.timeout) as drive,
+        _line_history(args.history, interactive),
+    ):
         try:
             return session(drive, sys.stdin, sys.stdout, sys.stderr, interactive)
         except KeyboardInterrupt:

@@ -21,16 +21,24 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
-from usmdrive.errors import UsageError
+from usmdrive.errors import UsageError, UsmdriveError
 from usmdrive.host import DriveClient
 from usmdrive.ranges import range_point
 
 #: the PWM clock the drive's period counter divides, Hz (PROTOCOL.md 6.4)
 PWM_CLOCK_HZ = 100e6
+#: one sample, one line: every reading of one instant in one response message
+#: (PROTOCOL.md 2); the order is that of the sample's fields below
+SAMPLE_QUERY = "MEAS:FREQ?;VOLT?;SPE?;PHAS?;CURR:AC?;:SYST:TIME?"
 
 
-def motional_phase_deg(voltage_vpp: float, current_a: float, phase_deg: float,
-                       frequency_hz: float, c0_f: float) -> float:
+class TrackingError(UsmdriveError):
+    """A tracking run that gives no result (simulated time did not advance, say)."""
+
+
+def motional_phase_deg(
+    voltage_vpp: float, current_a: float, phase_deg: float, frequency_hz: float, c0_f: float
+) -> float:
     """Phase of the motional branch's admittance, degrees (0 at resonance).
 
     Parameters
@@ -78,7 +86,8 @@ class TrackResult:
         below it. Phase tracker: never locked, or the rotor lost half the speed it had
         at the lock.
     samples : list of dict
-        Every sample: ``t``, ``elapsed_s`` (s), ``freq_hz``, ``speed_rpm``,
+        Every sample: ``t`` (the drive's simulated time, ``SYST:TIME?``), ``elapsed_s``
+        (whole tracker periods since the start), s; ``freq_hz``, ``speed_rpm``,
         ``voltage_vpp``, ``motional_phase_deg``.
     """
 
@@ -103,10 +112,18 @@ class _Tracker:
 
     method = ""
 
-    def __init__(self, drive: DriveClient, *, c0_f: float, period_s: float = 0.02,
-                 virtual: bool = True, f_min: float = 40000.0, f_max: float = 60000.0,
-                 clock_hz: float = PWM_CLOCK_HZ,
-                 sleep: Callable[[float], None] = time.sleep) -> None:
+    def __init__(
+        self,
+        drive: DriveClient,
+        *,
+        c0_f: float,
+        period_s: float = 0.02,
+        virtual: bool = True,
+        f_min: float = 40000.0,
+        f_max: float = 60000.0,
+        clock_hz: float = PWM_CLOCK_HZ,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
         if not 0.0 < period_s <= 1.0:
             raise UsageError(f"tracker period must be in (0, 1] s, got {period_s}")
         if not clock_hz > f_max:
@@ -155,33 +172,50 @@ class _Tracker:
         self.drive.set_frequency(self.frequency)
 
     def _measure(self) -> dict[str, float]:
-        d = self.drive
-        f = d.measure_frequency()
-        volts = d.measure_voltage()
-        sample = {
-            "t": d.time() if self.virtual else time.monotonic(),
+        f, volts, speed, phase, current, t = self.drive.query_floats(SAMPLE_QUERY)
+        return {
+            "t": t,
             "freq_hz": f,
-            "speed_rpm": d.measure_speed(),
+            "speed_rpm": speed,
             "voltage_vpp": volts,
-            "motional_phase_deg": motional_phase_deg(
-                volts, d.measure_ac_current(), d.measure_phase(), f, self.c0_f),
+            "motional_phase_deg": motional_phase_deg(volts, current, phase, f, self.c0_f),
         }
-        return sample
+
+    def _stalled_clock(self, start_s: float, now_s: float) -> TrackingError:
+        how = (
+            "its SYST:STEP did not move it"
+            if self.virtual
+            else "the drive runs the virtual clock and needs SYST:STEP (track with --virtual)"
+        )
+        return TrackingError(
+            f"simulated time did not advance ({start_s:g} s before the first "
+            f"period, {now_s:g} s after it): {how}; no result"
+        )
 
     def update(self, sample: dict[str, float]) -> float:  # pragma: no cover - abstract
         """The next frequency, Hz, from one sample of measurements."""
         raise NotImplementedError
 
     def run(self, duration_s: float) -> TrackResult:
-        """Track for ``duration_s`` seconds (simulated on a virtual clock)."""
+        """Track for ``duration_s`` seconds (simulated on a virtual clock).
+
+        Raises
+        ------
+        TrackingError
+            The drive's simulated time did not advance over the first period (a
+            virtual-clock drive tracked without stepping it, or a step refused): a
+            run on a motor whose time stands still would report a lock it never had.
+        """
+        periods = max(1, math.ceil(duration_s / self.period_s - 1e-9))
+        start_s = self.drive.time()
         samples = []
-        elapsed = 0.0
-        while elapsed < duration_s - 1e-12:
+        for count in range(1, periods + 1):
             self._wait()
-            # from the sample count, exact in decimal: 20 x 0.02 s is 0.4 s, not a float sum
-            elapsed = range_point(0.0, self.period_s, len(samples) + 1)
             sample = self._measure()
-            sample["elapsed_s"] = elapsed
+            if count == 1 and not sample["t"] > start_s:
+                raise self._stalled_clock(start_s, sample["t"])
+            # whole periods from the integer count, so no float noise accumulates
+            sample["elapsed_s"] = range_point(0.0, self.period_s, count)
             samples.append(sample)
             self._set(self.update(sample))
         return self._result(samples, duration_s)
@@ -211,9 +245,16 @@ class PhaseTracker(_Tracker):
 
     method = "phase"
 
-    def __init__(self, drive: DriveClient, *, gain_hz_per_deg: float = 3.0,
-                 max_step_hz: float = 150.0, lock_deg: float = 5.0, hold_deg: float = 2.0,
-                 **kw) -> None:
+    def __init__(
+        self,
+        drive: DriveClient,
+        *,
+        gain_hz_per_deg: float = 3.0,
+        max_step_hz: float = 150.0,
+        lock_deg: float = 5.0,
+        hold_deg: float = 2.0,
+        **kw,
+    ) -> None:
         super().__init__(drive, **kw)
         self.gain = gain_hz_per_deg
         self.max_step = max_step_hz
@@ -239,7 +280,8 @@ class PhaseTracker(_Tracker):
         last = samples[-1]
         # pulled out: never locked, or the rotor lost half the speed it had at lock
         dropped = lock is None or min(s["speed_rpm"] for s in samples[lock:]) < (
-            0.5 * samples[lock]["speed_rpm"])
+            0.5 * samples[lock]["speed_rpm"]
+        )
         return TrackResult(
             method=self.method,
             duration_s=duration_s,
@@ -295,10 +337,20 @@ class SpeedTracker(_Tracker):
 
     method = "speed"
 
-    def __init__(self, drive: DriveClient, *, target_rpm: float, start_above_hz: float = 1500.0,
-                 gain_hz_per_rpm: float = 15.0, sweep_hz: float = 50.0, edge_deg: float = -8.0,
-                 lock_pct: float = 2.0, margin_pct: float = 0.1, step_effect_pct: float = 3.0,
-                 **kw) -> None:
+    def __init__(
+        self,
+        drive: DriveClient,
+        *,
+        target_rpm: float,
+        start_above_hz: float = 1500.0,
+        gain_hz_per_rpm: float = 15.0,
+        sweep_hz: float = 50.0,
+        edge_deg: float = -8.0,
+        lock_pct: float = 2.0,
+        margin_pct: float = 0.1,
+        step_effect_pct: float = 3.0,
+        **kw,
+    ) -> None:
         super().__init__(drive, **kw)
         if target_rpm <= 0.0:
             raise UsageError(f"--target must be a positive speed, got {target_rpm}")
@@ -312,7 +364,7 @@ class SpeedTracker(_Tracker):
         self.sweeping = True
         #: speed change per Hz of frequency here, % of target per Hz (learned as it goes;
         #: positive: the speed rises as the frequency falls toward resonance)
-        self.slope_pct_per_hz = step_effect_pct / (self.frequency ** 2 / self.clock_hz)
+        self.slope_pct_per_hz = step_effect_pct / (self.frequency**2 / self.clock_hz)
         #: motional phase change per Hz, °/Hz (negative: the phase rises toward 0 as the
         #: frequency falls); None until a single step was seen
         self.phase_per_hz: float | None = None
@@ -361,8 +413,10 @@ class SpeedTracker(_Tracker):
         # The count below is no option where its phase is predicted past the pull-out
         # edge: the edge's back-off would only send the drive up again (a set point
         # above what the motor gives at the edge toggled two counts at every sample).
-        may_go_down = (self.phase_per_hz is None or sample["motional_phase_deg"]
-                       + self.phase_per_hz * (down - produced) <= self.edge_deg)
+        may_go_down = (
+            self.phase_per_hz is None
+            or sample["motional_phase_deg"] + self.phase_per_hz * (down - produced) <= self.edge_deg
+        )
         if abs(e) > 1.5 * down_effect:
             # more than a step away: in proportion, at least one step
             step = -self.gain * error
@@ -386,8 +440,9 @@ class SpeedTracker(_Tracker):
         after = errors[lock:] if lock is not None else []
         phases = [s["motional_phase_deg"] for s in samples[lock:]] if lock is not None else []
         last = samples[-1]
-        dropped = (lock is not None
-                   and min(s["speed_rpm"] for s in samples[lock:]) < 0.5 * self.target)
+        dropped = (
+            lock is not None and min(s["speed_rpm"] for s in samples[lock:]) < 0.5 * self.target
+        )
         return TrackResult(
             method=self.method,
             duration_s=duration_s,

@@ -18,13 +18,31 @@ class DriveError(UsmdriveError):
         Further errors that were waiting behind this one (the queue was drained).
     """
 
-    def __init__(self, code: int, text: str,
-                 queued: list[tuple[int, str]] | None = None) -> None:
+    def __init__(self, code: int, text: str, queued: list[tuple[int, str]] | None = None) -> None:
         self.code = code
         self.text = text
         self.queued = list(queued or [])
         more = f" (+{len(self.queued)} more queued)" if self.queued else ""
         super().__init__(f'{code},"{text}"{more}')
+
+
+class ClockMismatchError(DriveError):
+    """``SYST:STEP`` refused (-221) because the drive runs the real clock.
+
+    Parameters
+    ----------
+    sentence : str
+        What happened, naming both clocks and what to do (the exception's text).
+    queued : list of (int, str), optional
+        Further errors that were waiting behind the -221.
+    """
+
+    def __init__(self, sentence: str, queued: list[tuple[int, str]] | None = None) -> None:
+        super().__init__(-221, "Settings conflict", queued)
+        self.sentence = sentence
+
+    def __str__(self) -> str:
+        return self.sentence
 
 
 # The name is the public API's (it reads as the condition, like TimeoutError).

@@ -43,3 +43,4 @@ DEGREE = _unit("deg", DEG=Decimal(1), RAD=Decimal(repr(180.0 / math.pi)))
 VOLT_PP = _unit("Vpp", V=Decimal(1), MV=Decimal("1e-3"), KV=Decimal("1e3"))
 NEWTON_METRE = _unit("N*m", NM=Decimal(1), MNM=Decimal("1e-3"))
 SECOND = _unit("s", S=Decimal(1), MS=Decimal("1e-3"), US=Decimal("1e-6"))
+
