@@ -1,4 +1,4 @@
-"""Stopping a server cleanly on SIGINT and SIGTERM."""
+"""Stopping a server cleanly on every terminating signal that can be handled."""
 
 from __future__ import annotations
 
@@ -9,13 +9,37 @@ from types import FrameType
 from usmdrive.errors import UsageError
 from usmdrive.transport.pty_server import PtyServer
 
-#: the signals a serve command stops on
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: the signals a serve command stops on: every one whose default action ends the
+#: process and that a handler can catch, except the synchronous faults (SIGSEGV,
+#: SIGBUS, SIGFPE, SIGILL, SIGTRAP, SIGSYS), SIGABRT (abort() ends the process whatever
+#: a handler does), SIGPIPE (ignored: a write gets EPIPE) and SIGXFSZ (ignored by serve:
+#: a write past the file size limit gets EFBIG)
+STOP_SIGNALS: tuple[int, ...] = tuple(
+    int(signum)
+    for signum in (
+        signal.SIGHUP,
+        signal.SIGINT,
+        signal.SIGQUIT,
+        signal.SIGTERM,
+        signal.SIGUSR1,
+        signal.SIGUSR2,
+        signal.SIGALRM,
+        signal.SIGVTALRM,
+        signal.SIGPROF,
+        signal.SIGXCPU,
+        *(
+            getattr(signal, name)
+            for name in ("SIGPWR", "SIGSTKFLT", "SIGIO")
+            if hasattr(signal, name)
+        ),
+        *range(signal.SIGRTMIN, signal.SIGRTMAX + 1),
+    )
+)
 
 
-def install_signal_handlers(server: PtyServer,
-                            signals: Iterable[signal.Signals] = STOP_SIGNALS
-                            ) -> Callable[[], None]:
+def install_signal_handlers(
+    server: PtyServer, signals: Iterable[int] = STOP_SIGNALS
+) -> Callable[[], None]:
     """Make the given signals stop ``server`` (its loop then returns from ``run``).
 
     The handler calls :meth:`PtyServer.stop`. Python runs signal handlers in the
@@ -29,8 +53,8 @@ def install_signal_handlers(server: PtyServer,
     ----------
     server : PtyServer
         The server to stop.
-    signals : iterable of signal.Signals
-        Which signals; SIGINT and SIGTERM by default.
+    signals : iterable of int
+        Which signals; :data:`STOP_SIGNALS` by default.
 
     Returns
     -------
@@ -60,8 +84,9 @@ def install_signal_handlers(server: PtyServer,
         restore_handlers()
         if previous_wakeup is not None:
             signal.set_wakeup_fd(previous_wakeup)
-        raise UsageError(f"signal handlers can only be installed in the main thread: {exc}") \
-            from exc
+        raise UsageError(
+            f"signal handlers can only be installed in the main thread: {exc}"
+        ) from exc
 
     def restore() -> None:
         restore_handlers()
