@@ -12,11 +12,12 @@ from tests.robustness.serve_process import ServeProcess
 
 @pytest.fixture
 def start_server(tmp_path: Path) -> Iterator[Callable[..., ServeProcess]]:
-    """``start_server(*args)`` runs ``usmdrive serve ARGS``; every one is stopped at teardown."""
+    """``start_server(*args, **options)`` runs ``usmdrive serve ARGS`` (options of
+    :class:`ServeProcess`); every one is stopped at teardown."""
     started: list[ServeProcess] = []
 
-    def start(*args: str) -> ServeProcess:
-        server = ServeProcess(list(args), tmp_path)
+    def start(*args: str, **options: object) -> ServeProcess:
+        server = ServeProcess(list(args), tmp_path, **options)  # type: ignore[arg-type]
         started.append(server)
         return server
 

@@ -12,7 +12,9 @@ import select
 import signal
 import subprocess
 import sys
+import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -50,23 +52,46 @@ class ServeProcess:
         Options of ``usmdrive serve`` (``--clock virtual`` and so on).
     workdir : Path
         Working directory and where stderr is written.
+    stderr : {"file", "unread-pipe", "closed-pipe"}
+        ``file`` (the default) keeps stderr in a file; the others are for the tests of
+        a stderr that cannot take what is written: a pipe nobody reads (drained only
+        by :meth:`stop`), or a pipe whose read end is closed once the port is announced.
+    preexec_fn : callable, optional
+        Run in the child before ``exec`` (to set a resource limit).
     """
 
-    def __init__(self, args: list[str], workdir: Path) -> None:
+    def __init__(
+        self,
+        args: list[str],
+        workdir: Path,
+        *,
+        stderr: str = "file",
+        preexec_fn: Callable[[], None] | None = None,
+    ) -> None:
         self._stderr_path = workdir / f"serve-{time.monotonic_ns()}.err"
         self._stderr = open(self._stderr_path, "w+b")  # noqa: SIM115 (closed in stop)
+        self._drain: threading.Thread | None = None
+        if stderr not in ("file", "unread-pipe", "closed-pipe"):
+            raise ValueError(f"stderr: {stderr!r}")
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "usmdrive", "serve", *args],
-            stdout=subprocess.PIPE, stderr=self._stderr, cwd=workdir,
+            stdout=subprocess.PIPE,
+            stderr=self._stderr if stderr == "file" else subprocess.PIPE,
+            cwd=workdir,
+            preexec_fn=preexec_fn,
         )
         assert self.proc.stdout is not None
         line = self.proc.stdout.readline().decode("ascii", "replace").strip()
         if not line:
             self.proc.wait(timeout=30)
             text = self.stderr_text()
+            if self.proc.stderr is not None:
+                text += self.proc.stderr.read().decode("utf-8", "replace")
             self._stderr.close()
             raise RuntimeError(f"serve did not print a port: {text}")
         self.port = line
+        if stderr == "closed-pipe" and self.proc.stderr is not None:
+            self.proc.stderr.close()
         self.companions = self._announced_companions()
 
     def _announced_companions(self, wait_s: float = 0.2) -> list[str]:
@@ -131,6 +156,10 @@ class ServeProcess:
     def stop(self, sig: signal.Signals = signal.SIGTERM, timeout: float = 30.0) -> int:
         """Send ``sig`` and wait; returns the exit code (kills after ``timeout`` s)."""
         if self.proc.poll() is None:
+            if self.proc.stderr is not None and not self.proc.stderr.closed:
+                # An unread pipe: drain it from here on, so stopping never waits on it.
+                self._drain = threading.Thread(target=self.proc.stderr.read, daemon=True)
+                self._drain.start()
             self.proc.send_signal(sig)
             try:
                 self.proc.wait(timeout=timeout)
@@ -139,6 +168,10 @@ class ServeProcess:
                 self.proc.wait()
         if self.proc.stdout is not None:
             self.proc.stdout.close()
+        if self._drain is not None:
+            self._drain.join(timeout=10)
+        if self.proc.stderr is not None and not self.proc.stderr.closed:
+            self.proc.stderr.close()
         self._stderr.close()
         return self.proc.returncode
 
