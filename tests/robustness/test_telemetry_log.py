@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 from tests.robustness.serve_process import errors, query
+from tests.robustness.test_bounds import FakeClock
 from usmdrive.telemetry import COLUMNS, TelemetryLog
 
 #: file size limit of the full-disk test, bytes (150 host lines log about 19 KiB)
@@ -138,14 +139,6 @@ def test_the_log_is_owner_only_and_host_formulas_stay_text(start_server, tmp_pat
     values = [float(cell) for cell in numbers]  # every measurement cell is a number
     assert any(value < 0 for value in values), "no negative reading to check"
     assert not any(cell.startswith("'") for cell in numbers)
-
-
-class FakeClock:
-    def __init__(self) -> None:
-        self.now = 100.0
-
-    def __call__(self) -> float:
-        return self.now
 
 
 def test_a_sustained_flood_gives_one_skipped_row_per_gap(tmp_path) -> None:
