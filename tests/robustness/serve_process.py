@@ -176,6 +176,20 @@ class ServeProcess:
         return self.proc.returncode
 
 
+def serve_once(workdir: Path, *args: str) -> subprocess.CompletedProcess[str]:
+    """``usmdrive serve --clock virtual ARGS`` run to completion: for starts that must
+    fail (and so exit at once); its output is read by ``communicate``."""
+    return subprocess.run(
+        [sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual", *args],
+        cwd=workdir,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        stdin=subprocess.DEVNULL,
+        check=False,
+    )
+
+
 def query(host: serial.Serial, line: str) -> str:
     """Send one line, return its one reply line (without LF); fails on a timeout."""
     host.write(line.encode("ascii") + b"\n")

@@ -13,7 +13,7 @@ import time
 import pytest
 import serial
 
-from tests.robustness.serve_process import query
+from tests.robustness.serve_process import query, serve_once
 from tests.robustness.test_telemetry_log import _rows
 
 
@@ -77,18 +77,6 @@ def test_a_step_cut_short_by_a_stop_pushes_an_error_before_later_replies(start_s
     assert units[1] == '121,"Step cut short by shutdown"', units
 
 
-def _serve_once(tmp_path, *args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual", *args],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=60,
-        stdin=subprocess.DEVNULL,
-        check=False,
-    )
-
-
 def _unused_pty_number() -> int:
     taken = {int(name) for name in os.listdir("/dev/pts") if name.isdigit()}
     return max(taken, default=0) + 1000
@@ -137,7 +125,7 @@ def test_a_link_a_live_server_serves_and_other_files_are_never_replaced(
     live = start_server("--clock", "virtual")
     link = tmp_path / "usm"
     os.symlink(live.port, link)
-    refused = _serve_once(tmp_path, "--link", str(link))
+    refused = serve_once(tmp_path, "--link", str(link))
     assert refused.returncode == 2, refused.stderr
     assert "already exists" in refused.stderr, refused.stderr
     assert os.readlink(link) == live.port
@@ -146,7 +134,7 @@ def test_a_link_a_live_server_serves_and_other_files_are_never_replaced(
     elsewhere = tmp_path / "elsewhere"
     os.symlink(str(plain), elsewhere)  # a symlink, but not into /dev/pts
     for path in (plain, elsewhere):
-        refused = _serve_once(tmp_path, "--control", str(path))
+        refused = serve_once(tmp_path, "--control", str(path))
         assert refused.returncode == 2, refused.stderr
     assert plain.read_text() == "keep\n" and os.readlink(elsewhere) == str(plain)
     with live.host() as host:

@@ -8,12 +8,10 @@ import os
 import resource
 import signal
 import stat
-import subprocess
-import sys
 import time
 from pathlib import Path
 
-from tests.robustness.serve_process import errors, query
+from tests.robustness.serve_process import errors, query, serve_once
 from tests.robustness.test_bounds import FakeClock
 from usmdrive.telemetry import COLUMNS, TelemetryLog
 
@@ -80,24 +78,11 @@ def test_an_idle_virtual_clock_log_is_on_disk_before_a_kill(start_server, tmp_pa
     assert samples and float(samples[-1][1]) == 2.0, samples[-1:]
 
 
-def _serve_once(tmp_path: Path, *args: str) -> subprocess.CompletedProcess[str]:
-    """A serve that fails at start exits at once: run it to completion."""
-    return subprocess.run(
-        [sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual", *args],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=60,
-        stdin=subprocess.DEVNULL,
-        check=False,
-    )
-
-
 def test_a_failed_start_leaves_no_log_and_the_rerun_starts(start_server, tmp_path) -> None:
     log, taken = tmp_path / "telemetry.csv", tmp_path / "taken"
     taken.write_text("someone's file\n")
     for option in ("--control", "--link"):
-        failed = _serve_once(tmp_path, "--log", str(log), option, str(taken))
+        failed = serve_once(tmp_path, "--log", str(log), option, str(taken))
         assert failed.returncode == 2, failed.stderr
         assert "already exists" in failed.stderr, failed.stderr
         assert not os.path.lexists(log), f"{option}: a failed start left the log behind"
