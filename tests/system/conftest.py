@@ -18,18 +18,21 @@ class Served:
     """A running emulator process and a serial connection to it."""
 
     def __init__(self, args: list[str], cwd: Path) -> None:
+        # stderr to a file: an unread pipe would fill while the tests run.
+        self._stderr = open(cwd / f"serve-{id(self)}.err", "w+")  # noqa: SIM115 (closed in close)
+        self._err_text = ""
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "usmdrive", "serve", *args],
             stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
+            stderr=self._stderr,
             text=True,
             cwd=cwd,
         )
         assert self.proc.stdout is not None
         self.port = self.proc.stdout.readline().strip()
         if not self.port:
-            err = self.proc.stderr.read() if self.proc.stderr else ""
-            raise RuntimeError(f"serve did not print a port: {err}")
+            self.proc.wait(timeout=30)
+            raise RuntimeError(f"serve did not print a port: {self._stderr_text()}")
         self.serial = serial.Serial(self.port, 115200, timeout=20)
 
     def write(self, line: str) -> None:
@@ -50,8 +53,16 @@ class Served:
     def close(self) -> tuple[int, str]:
         if not self.serial.closed:
             self.serial.close()
-        err = stop_process(self.proc, 20.0)
-        return self.proc.returncode, err
+        stop_process(self.proc, 20.0)
+        return self.proc.returncode, self._stderr_text()
+
+    def _stderr_text(self) -> str:
+        """What the server wrote to stderr (read once; the file is closed then)."""
+        if not self._stderr.closed:
+            self._stderr.seek(0)
+            self._err_text = self._stderr.read()
+            self._stderr.close()
+        return self._err_text
 
 
 @pytest.fixture

@@ -48,19 +48,25 @@ class EmulatedDrive:
     """A running emulator process (the fixture's handle on it)."""
 
     def __init__(self, args: list[str], cwd: Path) -> None:
+        # stderr to a file: an unread pipe would fill while the test runs.
+        self._stderr = open(cwd / "usmdrive-serve.err", "w+")  # noqa: SIM115 (closed in stop)
         self.process = subprocess.Popen(
             [sys.executable, "-m", "usmdrive", "serve", *args],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd,
+            stdout=subprocess.PIPE, stderr=self._stderr, text=True, cwd=cwd,
         )
         assert self.process.stdout is not None
         self.port = self.process.stdout.readline().strip()
         if not self.port:
-            _, err = self.process.communicate(timeout=30)
-            raise RuntimeError(f"usmdrive serve did not start: {err.strip()}")
+            self.process.wait(timeout=30)
+            raise RuntimeError(f"usmdrive serve did not start: {self.stop().strip()}")
 
     def stop(self) -> str:
         """Stop the emulator; returns what it wrote to stderr."""
-        return stop_process(self.process)
+        stop_process(self.process)
+        self._stderr.seek(0)
+        text = self._stderr.read()
+        self._stderr.close()
+        return text
 
 
 def stop_process(process: subprocess.Popen, timeout_s: float = 30.0) -> str:
