@@ -325,9 +325,11 @@ class TelemetryLog:
             )
 
     def summary(self) -> str:
-        """One line of figures: rows written, left out by the budget, not written."""
+        """One line of figures: rows offered, written, left out by the budget, and not
+        written after a failure."""
         text = (
-            f"log {self.path}: {self.rows} rows written, {self.skipped} left out by the row budget"
+            f"log {self.path}: {self.offered} rows offered, {self.rows} rows written, "
+            f"{self.skipped} left out by the row budget"
         )
         if self.failure is not None:
             text += f", {self.not_written} not written after the write failed ({self.failure})"
