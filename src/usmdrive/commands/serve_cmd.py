@@ -134,7 +134,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--link",
         metavar="PATH",
         default=None,
-        help="also make a symlink PATH to the port (refused if PATH exists)",
+        help="also make a symlink PATH to the port (refused if PATH exists, unless it is "
+        "a stale link of this user into /dev/pts that no live usmdrive serves)",
     )
     parser.add_argument(
         "--log",
@@ -169,7 +170,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="PATH",
         default=None,
         help="fault-injection control port: a second pty linked at PATH "
-        "(refused if PATH exists), never seen by the host; see PROTOCOL.md",
+        "(refused if PATH exists, as for --link), never seen by the host; see PROTOCOL.md",
     )
 
 
