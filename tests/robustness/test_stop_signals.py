@@ -139,3 +139,32 @@ def test_a_link_a_live_server_serves_and_other_files_are_never_replaced(
     assert plain.read_text() == "keep\n" and os.readlink(elsewhere) == str(plain)
     with live.host() as host:
         assert query(host, "*IDN?").startswith("usmdrive,")
+
+
+class _StoppingAfter:
+    """A stand-in for the host port's server whose stop flag rises after ``polls``."""
+
+    def __init__(self, polls: int) -> None:
+        self._polls = polls
+
+    @property
+    def stopping(self) -> bool:
+        self._polls -= 1
+        return self._polls < 0
+
+
+def test_the_cut_short_error_is_queued_before_the_next_command_runs() -> None:
+    from usmdrive import params
+    from usmdrive.commands.serve_cmd import STEP_CUT_SHORT, _stop_steps_with
+    from usmdrive.protocol import Interpreter
+    from usmdrive.sim import ClockKind, Engine
+
+    engine = Engine(params.load(None), ClockKind.VIRTUAL)
+    interpreter = Interpreter(engine.firmware)
+    _stop_steps_with(engine, _StoppingAfter(polls=5), interpreter)  # type: ignore[arg-type]
+    replies = interpreter.feed(b"SYST:STEP 60;:SYST:TIME?;:SYST:ERR?;:SYST:ERR?\n")
+    units = [u for line in replies.decode("ascii").splitlines() for u in line.split(";")]
+    assert len(units) == 3, units
+    assert 0.0 < float(units[0]) < 60.0, units
+    assert units[1] == f'{STEP_CUT_SHORT},"Step cut short by shutdown"'
+    assert units[2] == '0,"No error"'  # pushed once, however often the engine asks
