@@ -109,9 +109,8 @@ def neutralised(text: str) -> str:
     a leading ``'`` (what a spreadsheet user types to enter text that looks like a
     formula); any other text is returned unchanged.
     """
-    if text.lstrip(" ")[:1] in FORMULA_STARTS and text.lstrip(" "):
-        return "'" + text
-    return text
+    first = text.lstrip(" ")[:1]
+    return "'" + text if first and first in FORMULA_STARTS else text
 
 
 class TelemetryLog:

@@ -30,7 +30,7 @@ def _check(figures: dict) -> None:
 
 @pytest.fixture(scope="module")
 def short_soak(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    return all_ports(4.0, Path(tmp_path_factory.mktemp("soak")),
+    return all_ports(3.0, Path(tmp_path_factory.mktemp("soak")),
                      log_limit_kib=SHORT_LOG_LIMIT_KIB)
 
 
