@@ -30,8 +30,7 @@ def _check(figures: dict) -> None:
 
 @pytest.fixture(scope="module")
 def short_soak(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    return all_ports(3.0, Path(tmp_path_factory.mktemp("soak")),
-                     log_limit_kib=SHORT_LOG_LIMIT_KIB)
+    return all_ports(3.0, Path(tmp_path_factory.mktemp("soak")), log_limit_kib=SHORT_LOG_LIMIT_KIB)
 
 
 def test_all_ports_at_once_for_a_few_seconds(short_soak) -> None:
@@ -41,8 +40,11 @@ def test_all_ports_at_once_for_a_few_seconds(short_soak) -> None:
     assert short_soak["log"]["not_written_after_failure"] > 0, short_soak
 
 
-@pytest.mark.xfail(reason="issue 13.1: the output queue frames by LF, so a hang-up with an "
-                          "SLCAN reply half sent leaves the adapter deaf", strict=False)
+@pytest.mark.xfail(
+    reason="issue 13.1: the output queue frames by LF, so a hang-up with an "
+    "SLCAN reply half sent leaves the adapter deaf",
+    strict=False,
+)
 def test_the_slcan_port_answers_after_the_soak(short_soak) -> None:
     assert short_soak["answering_at_end"]["slcan"], short_soak
 
