@@ -207,6 +207,7 @@ def _ignore_file_size_signal():
 
 def _serve(args: argparse.Namespace, diagnostics: Diagnostics) -> int:
     from usmdrive.transport import serve_pty
+    from usmdrive.transport.signals import ignoring_stop_signals
 
     note = diagnostics.line
     for path in (args.link, args.control):  # before any pty of ours takes a number
@@ -272,16 +273,17 @@ def _serve(args: argparse.Namespace, diagnostics: Diagnostics) -> int:
             on_server=on_server,
         )
     finally:
-        if control is not None:
-            control.close()
-        if can_bench is not None:
-            can_bench.close()
-        if can_port is not None:
-            can_port.close()
-        # A start that failed before anything was recorded leaves no file behind.
-        if log and (stats is not None or not log[0].discard_if_unused()):
-            log[0].sample(engine.time_s, engine.measurements(), force=True)
-            log[0].close()
+        with ignoring_stop_signals():  # a second signal must not cut the cleanup short
+            if control is not None:
+                control.close()
+            if can_bench is not None:
+                can_bench.close()
+            if can_port is not None:
+                can_port.close()
+            # A start that failed before anything was recorded leaves no file behind.
+            if log and (stats is not None or not log[0].discard_if_unused()):
+                log[0].sample(engine.time_s, engine.measurements(), force=True)
+                log[0].close()
     note(f"usmdrive: stopped ({stats})")
     if log:
         note(f"usmdrive: {log[0].summary()}")

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import signal
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from types import FrameType
 
 from usmdrive.errors import UsageError
@@ -93,3 +94,23 @@ def install_signal_handlers(
         signal.set_wakeup_fd(-1 if previous_wakeup is None else previous_wakeup)
 
     return restore
+
+
+@contextlib.contextmanager
+def ignoring_stop_signals(signals: Iterable[int] = STOP_SIGNALS) -> Iterator[None]:
+    """Ignore the stop signals for the duration (a stopped server cleaning up: a second
+    Ctrl-C must not cut the log's last rows off); the previous handlers come back after.
+
+    Outside the main thread it does nothing (handlers cannot be set there).
+    """
+    previous: dict[int, object] = {}
+    try:
+        for signum in signals:
+            previous[signum] = signal.signal(signum, signal.SIG_IGN)
+    except ValueError:
+        pass  # not the main thread
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)  # type: ignore[arg-type]
