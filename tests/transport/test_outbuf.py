@@ -87,3 +87,36 @@ def test_bound_holds_for_any_push_pattern(limit: int) -> None:
         if i % 7 == 0:
             queue.consume(min(len(queue), 3))
     assert queue.dropped_lines > 0
+
+
+def test_a_protocol_ending_replies_in_cr_or_bel_is_framed_by_them() -> None:
+    # SLCAN: a frame or reply ends in CR, a refusal is a lone BEL; no LF ever comes.
+    queue = OutputQueue(12, b"\r\a")
+    queue.push(b"t1002AB00\r")
+    queue.push(b"\a")
+    queue.push(b"z\r")  # 13 bytes: the oldest reply, and only it, goes
+    assert queue.dropped_lines == 1
+    assert _drain(queue) == b"\az\r"
+
+
+def test_clearing_after_whole_replies_keeps_the_next_ones() -> None:
+    # The queue of a host that left: with CR-ended replies and an LF-framed queue, the
+    # queue waited for an LF that never came and swallowed every later reply.
+    queue = OutputQueue(100, b"\r\a")
+    queue.push(b"V1001\r")
+    assert queue.clear() == 6
+    queue.push(b"V1001\r")
+    assert _drain(queue) == b"V1001\r"
+
+
+def test_clearing_in_the_middle_of_a_reply_drops_its_rest() -> None:
+    queue = OutputQueue(100, b"\r\a")
+    queue.push(b"t100")
+    queue.clear()
+    queue.push(b"2AB00\rz\r")  # the rest of the cut frame, then a whole reply
+    assert _drain(queue) == b"z\r"
+
+
+def test_no_terminator_is_refused() -> None:
+    with pytest.raises(ValueError, match="terminator"):
+        OutputQueue(10, b"")

@@ -15,6 +15,7 @@ from transport_doubles import (
     FloodHandler,
     ForgetfulIdnHandler,
     IdnHandler,
+    SlowIdnHandler,
 )
 
 from usmdrive.transport import PtyPort, PtyServer, TransportError, open_fds
@@ -113,12 +114,17 @@ def _read_now(fd: int) -> bytes:
         return b""
 
 
-def _wait_for_hangups(served, count: int, rounds: int = 2_000) -> None:
+def _wait_for_stat(served, name: str, count: int, rounds: int = 2_000) -> None:
+    """Wait until the server's counter ``name`` reaches ``count`` (bounded)."""
     for _ in range(rounds):
-        if served.stats.hangups >= count:
+        if getattr(served.stats, name) >= count:
             return
         time.sleep(0.005)
-    raise AssertionError(f"server saw {served.stats.hangups} hang-ups, expected {count}")
+    raise AssertionError(f"server's {name} is {getattr(served.stats, name)}, expected {count}")
+
+
+def _wait_for_hangups(served, count: int) -> None:
+    _wait_for_stat(served, "hangups", count)
 
 
 def test_host_vanishing_mid_line_leaves_nothing_for_the_next_host(serve) -> None:
@@ -141,23 +147,61 @@ def test_host_vanishing_mid_line_leaves_nothing_for_the_next_host(serve) -> None
         os.close(fd)
 
 
-def test_a_close_hidden_from_the_master_still_drops_the_partial_line(serve) -> None:
-    # The next host opens before the last one closes: no hang-up ever reaches the
-    # master, but inotify reports the close.
+def test_an_open_and_close_by_another_process_is_not_the_host_leaving(serve) -> None:
+    # What stty -F or a port probe does: open, no I/O, close, while the host holds the
+    # port with half a line sent. Only the last close is the host leaving.
+    handler = ForgetfulIdnHandler()
+    served = serve(handler)
+    with _open_host(served.path) as host:
+        host.write(b"*ID")
+        _wait_for_stat(served, "bytes_in", 3)
+        for flags in (os.O_RDONLY, os.O_RDWR, os.O_WRONLY):
+            os.close(os.open(served.path, flags | os.O_NOCTTY | os.O_NONBLOCK))
+        with _open_host(served.path):  # a second host that comes and goes
+            pass
+        time.sleep(0.1)  # time for a wrong discard to happen
+        host.write(b"N?\n")
+        assert host.readline() == IDN_REPLY
+    _wait_for_hangups(served, 1)
+    assert handler.discards == 1  # the host's own close, at the end
+    assert served.stats.hangups == 1
+
+
+def test_a_new_host_never_gets_the_replies_of_a_line_its_predecessor_left_running(serve) -> None:
+    # Host A's line runs for 1.5 s (the loop busy, holding the GIL); A closes at once
+    # and B opens 0.3 s later, while it still runs, so the loop never sees the port
+    # without a host. A's reply must not reach B.
+    handler = SlowIdnHandler(1.5)
+    served = serve(handler)
+    leaving = _open_host(served.path)
+    leaving.write(b"SLOW\n")
+    _wait_for_stat(served, "bytes_in", 5)
+    leaving.close()
+    time.sleep(0.3)
+    with _open_host(served.path, timeout=5.0) as arriving:
+        arriving.write(b"*IDN?\n")
+        assert arriving.readline() == IDN_REPLY
+        assert handler.slow_lines == 1  # the line did finish
+        arriving.write(b"*IDN?\n")
+        assert arriving.readline() == IDN_REPLY
+    assert served.stats.discarded_bytes >= len(SlowIdnHandler.SLOW_REPLY)
+
+
+def test_an_overlapping_handover_is_one_host(serve) -> None:
+    # The next host opens before the last one closes: the port was never without a
+    # host, so nothing is discarded (a serial port has one host at a time).
     handler = ForgetfulIdnHandler()
     served = serve(handler)
     leaving = _open_host(served.path)
     leaving.write(b"*ID")
-    for _ in range(2_000):
-        if served.stats.bytes_in == 3:
-            break
-        time.sleep(0.005)
+    _wait_for_stat(served, "bytes_in", 3)
     with _open_host(served.path) as arriving:
         leaving.close()
-        arriving.write(b"*IDN?\n")
+        arriving.write(b"N?\n")
         assert arriving.readline() == IDN_REPLY
-    assert served.stats.closes >= 1
-    assert handler.discards >= 1
+        assert served.stats.hangups == 0
+    _wait_for_hangups(served, 1)
+    assert handler.discards == 1
 
 
 def test_without_hangup_detection_a_partial_line_carries_over(serve) -> None:
@@ -234,8 +278,10 @@ def test_burst_of_one_megabyte_is_read_completely_in_bounded_chunks() -> None:
 
     counter = Counter()
     burst = bytes(range(256)) * 4096
-    with PtyServer(PtyPort(), counter, read_chunk=1024) as server, \
-            _open_host(server.port.path) as host:
+    with (
+        PtyServer(PtyPort(), counter, read_chunk=1024) as server,
+        _open_host(server.port.path) as host,
+    ):
         writer = threading.Thread(target=host.write, args=(burst,))
         writer.start()
         _poll_until(server, lambda: sum(counter.sizes) >= len(burst), rounds=100_000)
@@ -251,7 +297,8 @@ def test_echoed_burst_arrives_complete_and_in_order(serve) -> None:
     with _open_host(served.path, timeout=5) as host:
         received = bytearray()
         reader = threading.Thread(
-            target=lambda: received.extend(host.read(len(burst))), daemon=True)
+            target=lambda: received.extend(host.read(len(burst))), daemon=True
+        )
         reader.start()
         host.write(burst)
         reader.join(timeout=20)
@@ -261,8 +308,10 @@ def test_echoed_burst_arrives_complete_and_in_order(serve) -> None:
 
 def test_output_for_a_host_that_never_reads_is_bounded_by_dropping_whole_lines() -> None:
     line_bytes, limit, requests = 1000, 8192, 400
-    with PtyServer(PtyPort(), FloodHandler(line_bytes), output_limit=limit) as server, \
-            _open_host(server.port.path, timeout=0.5) as host:
+    with (
+        PtyServer(PtyPort(), FloodHandler(line_bytes), output_limit=limit) as server,
+        _open_host(server.port.path, timeout=0.5) as host,
+    ):
         host.write(b"?" * requests)
         _poll_until(server, lambda: server.stats.bytes_in == requests)
         for _ in range(50):
@@ -272,8 +321,7 @@ def test_output_for_a_host_that_never_reads_is_bounded_by_dropping_whole_lines()
         assert stats.dropped_lines > 0
         # Every reply byte is accounted for: written, still queued, or dropped whole.
         total = requests * line_bytes
-        assert stats.bytes_out + server.pending_output + stats.dropped_lines * line_bytes \
-            == total
+        assert stats.bytes_out + server.pending_output + stats.dropped_lines * line_bytes == total
         # What the host does get are whole lines, never spliced ones.
         got = bytearray()
         while chunk := host.read(65536):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 IDN_REPLY = b"TEST,DOUBLE,0,1\n"
 
 
@@ -27,10 +29,11 @@ class IdnHandler:
         self.received += data
         self._partial += data
         *lines, self._partial = self._partial.split(b"\n")
-        out = bytearray()
-        for line in lines:
-            out += IDN_REPLY if line.strip() == b"*IDN?" else line + b"\n"
-        return bytes(out)
+        return b"".join(self.answer(line) for line in lines)
+
+    def answer(self, line: bytes) -> bytes:
+        """The reply to one complete line (without its LF)."""
+        return IDN_REPLY if line.strip() == b"*IDN?" else line + b"\n"
 
 
 class FloodHandler:
@@ -53,3 +56,26 @@ class ForgetfulIdnHandler(IdnHandler):
     def discard_input(self) -> None:
         self.discards += 1
         self._partial = b""
+
+
+class SlowIdnHandler(ForgetfulIdnHandler):
+    """:class:`ForgetfulIdnHandler` that works ``seconds`` on a ``SLOW`` line, then replies.
+
+    Stands in for a line that runs long (``SYST:STEP 10`` on a real engine).
+    """
+
+    SLOW_REPLY = b"slow done\n"
+
+    def __init__(self, seconds: float) -> None:
+        super().__init__()
+        self.seconds = seconds
+        self.slow_lines = 0
+
+    def answer(self, line: bytes) -> bytes:
+        if line != b"SLOW":
+            return super().answer(line)
+        end = time.monotonic() + self.seconds
+        while time.monotonic() < end:
+            pass  # busy, holding the GIL as the engine's Python does
+        self.slow_lines += 1
+        return self.SLOW_REPLY

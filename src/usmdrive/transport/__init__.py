@@ -7,11 +7,11 @@ signal handling; :class:`BackgroundServer` runs a server on a thread for tests.
 """
 
 from usmdrive.transport.background import BackgroundServer
-from usmdrive.transport.closewatch import CloseWatch
 from usmdrive.transport.errors import LinkExistsError, TransportError
 from usmdrive.transport.fds import open_fds
 from usmdrive.transport.outbuf import OutputQueue
 from usmdrive.transport.pacing import BITS_PER_BYTE_8N1, NOMINAL_BAUD, LinePacer
+from usmdrive.transport.presence import HostPresence
 from usmdrive.transport.pty_port import PtyPort, raw_8n1_attributes
 from usmdrive.transport.pty_server import Handler, PtyServer, ServerStats, Tick
 from usmdrive.transport.session import serve_pty
@@ -21,8 +21,8 @@ __all__ = [
     "BITS_PER_BYTE_8N1",
     "NOMINAL_BAUD",
     "BackgroundServer",
-    "CloseWatch",
     "Handler",
+    "HostPresence",
     "LinePacer",
     "LinkExistsError",
     "OutputQueue",

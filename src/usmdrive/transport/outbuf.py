@@ -1,17 +1,20 @@
-"""A bounded output queue that drops the oldest whole reply lines when the host stops reading."""
+"""A bounded output queue that drops the oldest whole replies when the host stops reading."""
 
 from __future__ import annotations
 
+import re
 from collections import deque
 
-_LF = b"\n"
+#: what ends a reply on the host port (SCPI: LF)
+LF = b"\n"
 
 
 class OutputQueue:
     """Bytes waiting to be written to the host, bounded by whole-line eviction.
 
-    Replies are kept as lines (each ending in LF, except possibly the newest, which
-    may still be growing). When more than ``limit`` unsent bytes are queued, the
+    Replies are kept as lines, each ended by one of the ``terminators`` of the
+    protocol carried (LF for SCPI; CR or BEL for SLCAN), except possibly the newest,
+    which may still be growing. When more than ``limit`` unsent bytes are queued, the
     oldest whole lines are dropped and counted, so a host that never reads costs a
     bounded amount of memory and the lines it does get are never spliced. A line
     whose first bytes have already been written is never dropped as a whole (its
@@ -23,16 +26,21 @@ class OutputQueue:
     ----------
     limit : int
         Maximum unsent bytes held, ≥ 1.
+    terminators : bytes
+        The bytes that end a reply, each one on its own (default LF).
     """
 
-    def __init__(self, limit: int) -> None:
+    def __init__(self, limit: int, terminators: bytes = LF) -> None:
         if limit < 1:
             raise ValueError("limit must be at least one byte")
+        if not terminators:
+            raise ValueError("at least one terminator byte is needed")
         self._limit = limit
+        self._end = re.compile(b"[" + re.escape(terminators) + b"]")
         self._lines: deque[bytearray] = deque()  # unsent bytes of each line, oldest first
         self._head_started = False  # part of the oldest line is already on the wire
         self._size = 0  # unsent bytes
-        self._tail_open = False  # the newest line has no LF yet
+        self._tail_open = False  # the newest line has no terminator yet
         self._discarding = False  # swallowing the rest of an evicted unterminated line
         self.dropped_lines = 0
 
@@ -50,14 +58,15 @@ class OutputQueue:
     def push(self, data: bytes) -> None:
         """Queue reply bytes, then evict the oldest lines past the limit."""
         if self._discarding:
-            cut = data.find(_LF)
-            if cut < 0:
+            cut = self._end.search(data)
+            if cut is None:
                 return
-            data = data[cut + 1:]
+            data = data[cut.end() :]
             self._discarding = False
         start = 0
         while start < len(data):
-            end = data.find(_LF, start)
+            found = self._end.search(data, start)
+            end = -1 if found is None else found.start()
             stop = len(data) if end < 0 else end + 1
             piece = data[start:stop]
             if self._tail_open:

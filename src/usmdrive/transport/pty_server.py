@@ -4,16 +4,18 @@ The server never interprets what it carries: bytes read from the host go to the
 handler's ``feed``, whatever ``feed`` returns goes back to the host, and between
 the two the engine gets bounded time slices through ``tick``.
 
-Hang-ups: the server releases the port's own slave descriptor, so when the last host
-closes the port the master polls ``POLLHUP`` and reads ``EIO``. The server then feeds
-the bytes that host sent before closing, tells the handler to forget a partial line
-(``discard_input()``, if it has one), drops the replies still queued for that host,
-and parks the master in an edge-triggered epoll until a new host writes (a
-level-triggered poll would report the hang-up again at once, for as long as no host
-is there). A new host that opens the port before the server has polled hides the
-hang-up from the master, so the server also watches the slave with inotify
-(:class:`CloseWatch`): any close of the port, checked before every read, makes the
-handler forget its partial line too.
+Hang-ups: the server releases the port's own slave descriptor, so when the last open
+of the port is gone the master polls ``POLLHUP`` and reads ``EIO``. That, and only
+that, is a host leaving: a process that opens and closes the port while the host
+holds it changes nothing. A :class:`HostPresence` thread watches for the hang-up even
+while the loop is busy in a long line, so a new host that opens the port before the
+loop looks does not hide it. When a host has left, the server tells the handler to
+forget a partial line (``discard_input()``, if it has one), drops the replies still
+queued for that host (and those already in the pty), and drops the replies of a line
+that was still running when the host left: replies go only to the host that asked.
+With no host, the master is parked in an edge-triggered epoll until a new host writes
+(a level-triggered poll would report the hang-up again at once, for as long as no
+host is there).
 """
 
 from __future__ import annotations
@@ -29,10 +31,10 @@ from dataclasses import dataclass
 from types import TracebackType
 from typing import Protocol
 
-from usmdrive.transport.closewatch import CloseWatch
 from usmdrive.transport.errors import TransportError
-from usmdrive.transport.outbuf import OutputQueue
+from usmdrive.transport.outbuf import LF, OutputQueue
 from usmdrive.transport.pacing import NOMINAL_BAUD, LinePacer
+from usmdrive.transport.presence import HostPresence
 from usmdrive.transport.pty_port import PtyPort
 
 __all__ = ["Handler", "PtyPort", "PtyServer", "ServerStats", "Tick"]
@@ -50,8 +52,9 @@ Tick = Callable[[], float]
 class Handler(Protocol):
     """What the server feeds: bytes from the host in, reply bytes out.
 
-    A handler may also have ``discard_input() -> None``, called when a host closes
-    the port, to forget a partial line (the interpreter has it); it is optional.
+    A handler may also have ``discard_input() -> None``, called when the host has
+    left (the last open of the port is gone), to forget a partial line (the
+    interpreter has it); it is optional.
     """
 
     def feed(self, data: bytes) -> bytes:
@@ -74,11 +77,10 @@ class ServerStats:
     ticks : int
         Engine time slices run.
     hangups : int
-        Times the last host closed the port (seen by the server).
+        Times the host left: the last open of the port was gone.
     discarded_bytes : int
-        Reply or unsolicited bytes dropped because no host had the port open.
-    closes : int
-        Closes of the port seen through inotify (at least one per batch of closes).
+        Reply or unsolicited bytes dropped because the host they were for had left,
+        or no host had the port open.
     """
 
     bytes_in: int = 0
@@ -87,13 +89,11 @@ class ServerStats:
     ticks: int = 0
     hangups: int = 0
     discarded_bytes: int = 0
-    closes: int = 0
 
 
 _WAKE = "wake"
 _PORT = "port"
 _VACANT = "vacant"
-_CLOSED = "closed"
 _COMPANION = "companion"
 
 
@@ -119,12 +119,16 @@ class PtyServer:
         Maximum bytes read from the host per readiness event.
     output_limit : int
         Maximum unsent reply bytes held before the oldest whole lines are dropped.
+    reply_ends : bytes
+        The bytes that end a reply in the protocol carried, each on its own (LF for
+        SCPI; SLCAN ends a reply with CR or BEL): the output queue drops and keeps
+        whole replies by them.
     baudrate : float
         Line rate for ``baud_timing``, bit/s.
     detect_hangup : bool
-        Release the port's slave descriptor and notice when the last host closes
-        (see the module notes). False keeps it held: closes then pass unseen and a
-        partial line or unread replies carry over to the next host.
+        Release the port's slave descriptor and notice when the host leaves (see the
+        module notes). False keeps it held: hang-ups then pass unseen and a partial
+        line or unread replies carry over to the next host.
 
     Notes
     -----
@@ -135,17 +139,26 @@ class PtyServer:
     faster on average than the line.
     """
 
-    def __init__(self, port: PtyPort, handler: Handler, *, tick: Tick | None = None,
-                 baud_timing: bool = False, read_chunk: int = DEFAULT_READ_CHUNK,
-                 output_limit: int = DEFAULT_OUTPUT_LIMIT,
-                 baudrate: float = NOMINAL_BAUD, detect_hangup: bool = True) -> None:
+    def __init__(
+        self,
+        port: PtyPort,
+        handler: Handler,
+        *,
+        tick: Tick | None = None,
+        baud_timing: bool = False,
+        read_chunk: int = DEFAULT_READ_CHUNK,
+        output_limit: int = DEFAULT_OUTPUT_LIMIT,
+        reply_ends: bytes = LF,
+        baudrate: float = NOMINAL_BAUD,
+        detect_hangup: bool = True,
+    ) -> None:
         if read_chunk < 1:
             raise ValueError("read_chunk must be at least 1 byte")
         self.port = port
         self._handler = handler
         self._tick = tick
         self._read_chunk = read_chunk
-        self._output = OutputQueue(output_limit)
+        self._output = OutputQueue(output_limit, reply_ends)
         self._stats = ServerStats()
         self._stop_requested = False
         self._closed = True  # until every resource below exists
@@ -160,7 +173,9 @@ class PtyServer:
             self._selector.close()
             raise
         self._vacancy: select.epoll | None = None
-        self._close_watch: CloseWatch | None = None
+        self._presence: HostPresence | None = None
+        self._departures_seen = 0
+        self._cut_seen = 0  # stream position where the last host that left ended
         self._closed = False
         self._interest = selectors.EVENT_READ
         self._host_present = True
@@ -172,15 +187,10 @@ class PtyServer:
             self._selector.register(port.master_fd, self._interest, _PORT)
             if detect_hangup:
                 self._vacancy = select.epoll()
-                self._selector.register(self._vacancy.fileno(), selectors.EVENT_READ,
-                                        _VACANT)
+                self._selector.register(self._vacancy.fileno(), selectors.EVENT_READ, _VACANT)
                 port.release_slave()
                 self._vacate()  # no host has opened the port yet
-                with contextlib.suppress(TransportError):  # without inotify: hang-ups only
-                    self._close_watch = CloseWatch(port.path)
-                if self._close_watch is not None:
-                    self._selector.register(self._close_watch.fileno(),
-                                            selectors.EVENT_READ, _CLOSED)
+                self._presence = HostPresence(port.master_fd, self._wake)
         except BaseException:
             self.close()
             raise
@@ -222,6 +232,10 @@ class PtyServer:
     def stop(self) -> None:
         """Ask :meth:`run` to return; safe from a signal handler or another thread."""
         self._stop_requested = True
+        self._wake()
+
+    def _wake(self) -> None:
+        # Safe from any thread and from a signal handler.
         if self._closed:
             return  # no loop to wake, and the pipe's descriptor number may be reused
         # A full pipe already wakes the loop.
@@ -235,13 +249,14 @@ class PtyServer:
         Call it from the loop's own thread (the handler, the tick, or an engine
         observer run inside the tick): the queue is not locked. With no host on the
         port the bytes are dropped and counted in ``ServerStats.discarded_bytes`` (a
-        host that opened the port but has not written yet is found and gets them).
+        host that opened the port but has not written yet is found and gets them), and
+        so are bytes sent as the server learns that the host has left (made for it).
         """
         if self._closed:
             raise TransportError("server is closed")
         if not data:
             return
-        if not self._host_present and not self._host_returned():
+        if self._catch_up() or (not self._host_present and not self._host_returned()):
             self._stats.discarded_bytes += len(data)  # nobody is there to read it
             return
         self._output.push(bytes(data))
@@ -264,8 +279,9 @@ class PtyServer:
             raise TransportError("server is closed")
         if companion is self or companion in self._companions:
             raise ValueError("companion already served")
-        self._selector.register(companion._selector.fileno(), selectors.EVENT_READ,
-                                (_COMPANION, companion))
+        self._selector.register(
+            companion._selector.fileno(), selectors.EVENT_READ, (_COMPANION, companion)
+        )
         self._companions.append(companion)
 
     def run(self) -> None:
@@ -286,12 +302,10 @@ class PtyServer:
         for key, mask in self._selector.select(wait):
             if key.data == _WAKE:
                 self._drain_wake()
+                self._catch_up()  # the presence thread counted a departure, maybe
                 continue
             if key.data == _VACANT:
                 self._check_vacancy()
-                continue
-            if key.data == _CLOSED:
-                self._check_closes()
                 continue
             if isinstance(key.data, tuple):
                 companion: PtyServer = key.data[1]
@@ -315,11 +329,11 @@ class PtyServer:
         with contextlib.suppress(TransportError):
             self._write_host()  # best effort: whatever fits without blocking
         self._companions.clear()
+        if self._presence is not None:
+            self._presence.close()  # before the master it polls is closed
         self._selector.close()
         if self._vacancy is not None:
             self._vacancy.close()
-        if self._close_watch is not None:
-            self._close_watch.close()
         os.close(self._wake_r)
         os.close(self._wake_w)
         self.port.close()
@@ -327,8 +341,12 @@ class PtyServer:
     def __enter__(self) -> PtyServer:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
         self.close()
 
     # -- loop internals -------------------------------------------------------------
@@ -339,8 +357,7 @@ class PtyServer:
             candidates.append(max(0.0, self._next_tick - now))
         if self._rx_pacer is not None and self._rx_pacer.allowance(now) == 0:
             candidates.append(self._rx_pacer.wait(now))
-        if (self._tx_pacer is not None and self._output
-                and self._tx_pacer.allowance(now) == 0):
+        if self._tx_pacer is not None and self._output and self._tx_pacer.allowance(now) == 0:
             candidates.append(self._tx_pacer.wait(now))
         if self._stop_requested:
             candidates.append(0.0)
@@ -352,8 +369,11 @@ class PtyServer:
             pass  # the master is parked in the vacancy epoll
         elif self._rx_pacer is None or self._rx_pacer.allowance(now) > 0:
             interest |= selectors.EVENT_READ
-        if (self._host_present and self._output
-                and (self._tx_pacer is None or self._tx_pacer.allowance(now) > 0)):
+        if (
+            self._host_present
+            and self._output
+            and (self._tx_pacer is None or self._tx_pacer.allowance(now) > 0)
+        ):
             interest |= selectors.EVENT_WRITE
         if interest == self._interest:
             return
@@ -379,16 +399,17 @@ class PtyServer:
             count = min(count, self._rx_pacer.allowance(time.monotonic()))
             if count <= 0:
                 return
-        # A close reported before this read came after every byte read so far.
-        self._check_closes()
+        # The leaving host's last bytes, and its partial line, go before these.
+        self._catch_up()
         try:
-            data = os.read(self.port.master_fd, count)
+            data = self._read(count)
         except BlockingIOError:
             return
         except OSError as exc:
             if exc.errno == errno.EIO and self._vacancy is not None:
-                # Every byte the host sent has been read: the last host closed.
-                self._hang_up()
+                # Every byte the host sent has been read: the last open is gone.
+                self._port_left()
+                self._vacate()
                 return
             # With the port's own slave descriptor held open this cannot be a host
             # hanging up; it is a real fault of the pty.
@@ -398,36 +419,93 @@ class PtyServer:
         if self._rx_pacer is not None:
             self._rx_pacer.spend(len(data), time.monotonic())
         self._stats.bytes_in += len(data)
+        end = self._stats.bytes_in  # the stream position after these bytes
+        sender_gone = not self._note_sender()
         reply = self._handler.feed(data)
-        if reply:
-            self._output.push(bytes(reply))
-            self._write_host()
+        if sender_gone:
+            self._presence.passed()  # type: ignore[union-attr]
+        self._catch_up()  # the line may have run for seconds
+        if not reply:
+            return
+        if self._cut_seen >= end:
+            # The host that sent these bytes left (before or while they ran): the
+            # replies were for it, not for the next host.
+            self._stats.discarded_bytes += len(reply)
+            return
+        self._output.push(bytes(reply))
+        self._write_host()
+
+    def _read(self, count: int) -> bytes:
+        if self._presence is None:
+            return os.read(self.port.master_fd, count)
+        return self._presence.read(count)
 
     # -- hang-ups --------------------------------------------------------------------
 
-    def _discard_input(self) -> None:
+    def _catch_up(self) -> bool:
+        """Act on departures counted since the last call; True if there was one."""
+        if self._presence is None:
+            return False
+        departures, cut = self._presence.departed()
+        if departures == self._departures_seen:
+            return False
+        self._departures_seen, self._cut_seen = departures, cut
+        self._feed_leftovers()
         discard_input = getattr(self._handler, "discard_input", None)
         if callable(discard_input):
             discard_input()
-
-    def _check_closes(self) -> None:
-        if self._close_watch is not None and self._close_watch.drain():
-            self._stats.closes += 1
-            self._discard_input()
-
-    def _hang_up(self) -> None:
-        self._check_closes()
-        self._discard_input()
         self._stats.discarded_bytes += self._output.clear()
         # Replies already in the pty but unread are as stale as the queued ones;
-        # pyserial flushes them on open anyway, so failing here is not fatal.
+        # pyserial flushes them on open anyway, so failing here is not fatal. (The
+        # flush's own open and close come after the departure was counted, while the
+        # presence thread is not watching: they count as nothing.)
         with contextlib.suppress(TransportError):
             self.port.discard_to_host()
-        if self._close_watch is not None:
-            # The flush's own open and close: nothing is pending to lose right now.
-            self._close_watch.drain()
-        self._vacate()
         self._stats.hangups += 1  # last: another thread watching it sees the work done
+        return True
+
+    def _feed_leftovers(self) -> None:
+        """Run what the host that left sent before it closed; its replies go nowhere.
+
+        The bytes up to the departure's cut: a next host's come after them.
+        """
+        assert self._presence is not None
+        while (waiting := self._cut_seen - self._presence.position) > 0:
+            try:
+                data = self._presence.read(min(waiting, self._read_chunk))
+            except OSError:  # EAGAIN, or EIO: nothing more
+                return
+            if not data:
+                return
+            self._stats.bytes_in += len(data)
+            self._stats.discarded_bytes += len(self._handler.feed(data))
+
+    def _port_left(self) -> None:
+        """The loop itself saw the hang-up."""
+        assert self._presence is not None
+        self._presence.left()
+        self._catch_up()
+
+    def _note_sender(self) -> bool:
+        """Note the host whose bytes were just read; False if it has left already.
+
+        Bytes stay readable after their host closed the port: they are no sign of a
+        host then.
+        """
+        if self._presence is None:
+            return True
+        if self._hung_up_now():
+            return False
+        self._presence.arrived()
+        return True
+
+    def _hung_up_now(self) -> bool:
+        """Whether no one has the port open (checked once, without waiting)."""
+        if self._presence is None:
+            return False  # the port holds its own slave descriptor
+        probe = select.poll()
+        probe.register(self.port.master_fd, select.POLLIN)
+        return any(mask & select.POLLHUP for _, mask in probe.poll(0))
 
     def _vacate(self) -> None:
         assert self._vacancy is not None
@@ -442,6 +520,7 @@ class PtyServer:
     def _check_vacancy(self) -> None:
         assert self._vacancy is not None
         events = self._vacancy.poll(0)
+        self._catch_up()  # the last host's leftovers go before a new host is served
         if self._host_present:
             return
         if any(mask & select.EPOLLIN for _, mask in events) or self._host_returned():
@@ -452,13 +531,10 @@ class PtyServer:
 
     def _host_returned(self) -> bool:
         """Whether a host has the port open (checked once, without waiting)."""
-        probe = select.poll()
-        probe.register(self.port.master_fd, select.POLLIN)
-        found = probe.poll(0)
-        hung_up = any(mask & select.POLLHUP for _, mask in found)
-        if not hung_up:
-            self._occupy()
-        return not hung_up
+        if self._hung_up_now():
+            return False
+        self._occupy()
+        return True
 
     def _occupy(self) -> None:
         if self._host_present:
@@ -466,12 +542,15 @@ class PtyServer:
         assert self._vacancy is not None
         self._vacancy.unregister(self.port.master_fd)
         self._host_present = True
+        self._note_sender()
         # Register the master now: a companion is polled only when its own selector
         # is ready, so waiting for the next poll could wait forever.
         self._update_interest(time.monotonic())
 
     def _write_host(self) -> None:
-        if not self._host_present:
+        if not self._host_present or (self._output and self._hung_up_now()):
+            if self._host_present:
+                self._port_left()  # gone before the loop saw it: the replies are its own
             self._stats.discarded_bytes += self._output.clear()
             return
         fd = self.port.master_fd

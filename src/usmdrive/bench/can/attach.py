@@ -20,7 +20,7 @@ import can
 
 from usmdrive.bench.can.errors import CanSpecError
 from usmdrive.bench.can.node import CanBench
-from usmdrive.bench.can.slcan import SlcanAdapter, SlcanBus
+from usmdrive.bench.can.slcan import REPLY_ENDS, SlcanAdapter, SlcanBus
 from usmdrive.transport import PtyPort, PtyServer
 
 if TYPE_CHECKING:
@@ -28,8 +28,8 @@ if TYPE_CHECKING:
 
 #: unsent bytes the adapter's pty server holds at most (ample for a virtual-time burst)
 SLCAN_OUTPUT_LIMIT = 1 << 18
-#: unsent bytes beyond which bus frames are dropped whole (below the server's limit,
-#: whose eviction works on LF-terminated lines and SLCAN ends frames with CR)
+#: unsent bytes beyond which bus frames are dropped whole and flagged as an overrun
+#: (below the server's limit, so the adapter, not the queue, decides what is lost)
 SLCAN_BACKLOG_LIMIT = 1 << 17
 
 USAGE = "virtual:CHANNEL, slcan or socketcan:IFACE"
@@ -60,7 +60,8 @@ def _slcan(engine: Engine) -> tuple[CanBench, PtyServer]:
         # pty; the next host's open drops them.
         adapter = SlcanAdapter(clock=lambda: engine.time_s, on_open=port.discard_to_host)
         handler = SlcanPort(adapter)
-        server = PtyServer(port, handler, output_limit=SLCAN_OUTPUT_LIMIT)
+        server = PtyServer(port, handler, output_limit=SLCAN_OUTPUT_LIMIT,
+                           reply_ends=REPLY_ENDS)
     except BaseException:
         port.close()
         raise

@@ -46,6 +46,8 @@ import can
 OK = b"\r"
 #: the reply to a command that was refused
 ERROR = b"\a"
+#: the bytes that end what the adapter sends (a reply or a received frame)
+REPLY_ENDS = OK + ERROR
 
 #: ``Sn`` codes, bit/s (S9 as python-can's slcan interface uses it)
 BITRATES: dict[str, int] = {
