@@ -46,8 +46,10 @@ def test_companion_port_is_answered_by_the_main_loop() -> None:
 
 def test_send_queues_unsolicited_bytes_larger_than_the_pty_buffer() -> None:
     payload = bytes(range(256)) * 1024  # 256 KiB: more than the pty holds at once
-    with PtyServer(PtyPort(), IdnHandler()) as main, \
-            PtyServer(PtyPort(), EchoHandler(), output_limit=len(payload) + 1) as side:
+    with (
+        PtyServer(PtyPort(), IdnHandler()) as main,
+        PtyServer(PtyPort(), EchoHandler(), output_limit=len(payload) + 1) as side,
+    ):
         main.add_companion(side)
         with serial.Serial(side.port.path, timeout=0) as host:
             side.send(payload)
@@ -88,8 +90,9 @@ def test_serve_pty_announces_companion_paths_after_the_main_port() -> None:
         return 0.0
 
     with side, quiet, pytest.raises(KeyboardInterrupt):
-        session.serve_pty(IdnHandler(), tick=tick, announce=announced,
-                          companions=[(side, True), (quiet, False)])
+        session.serve_pty(
+            IdnHandler(), tick=tick, announce=announced, companions=[(side, True), (quiet, False)]
+        )
     lines = announced.getvalue().splitlines()
     assert len(lines) == 2
     assert lines[1] == side.port.path

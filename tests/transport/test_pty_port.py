@@ -31,8 +31,14 @@ def test_slave_line_settings_are_raw_8n1_115200_without_flow_control_or_echo() -
         assert ispeed == ospeed == termios.B115200
         assert cflag & termios.CSIZE == termios.CS8
         assert not cflag & (termios.PARENB | termios.CSTOPB | termios.CRTSCTS)
-        assert not iflag & (termios.IXON | termios.IXOFF | termios.ICRNL | termios.INLCR
-                            | termios.IGNCR | termios.ISTRIP)
+        assert not iflag & (
+            termios.IXON
+            | termios.IXOFF
+            | termios.ICRNL
+            | termios.INLCR
+            | termios.IGNCR
+            | termios.ISTRIP
+        )
         assert not oflag & termios.OPOST
         assert not lflag & (termios.ECHO | termios.ICANON | termios.ISIG | termios.IEXTEN)
         assert cc[termios.VMIN] == 1
@@ -82,7 +88,10 @@ def test_link_refuses_any_existing_path_and_leaves_it_alone(tmp_path, make) -> N
     assert isinstance(info.value, UsmdriveError)
     after = os.lstat(link)
     assert (after.st_ino, after.st_mode, after.st_mtime_ns) == (
-        before_stat.st_ino, before_stat.st_mode, before_stat.st_mtime_ns)
+        before_stat.st_ino,
+        before_stat.st_mode,
+        before_stat.st_mtime_ns,
+    )
     assert open_fds() == before_fds
 
 

@@ -47,13 +47,18 @@ SERVER_SCRIPT = textwrap.dedent("""
 
 @pytest.mark.parametrize("receiver", ["main-thread", "other-thread"])
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
-def test_signal_stops_a_serving_subprocess_cleanly_and_removes_its_link(tmp_path, signum,
-                                                                        receiver) -> None:
+def test_signal_stops_a_serving_subprocess_cleanly_and_removes_its_link(
+    tmp_path, signum, receiver
+) -> None:
     script = tmp_path / "tiny_server.py"
     script.write_text(SERVER_SCRIPT)
     link = tmp_path / "usm0"
-    proc = subprocess.Popen([sys.executable, str(script), str(link), receiver],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, str(script), str(link), receiver],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         path = proc.stdout.readline().strip()
         assert path.startswith("/dev/pts/")

@@ -3,20 +3,25 @@
 ``decode(buf)`` looks at the start of ``buf`` and returns ``(used, frame)``, pymodbus
 style: ``used`` bytes may be dropped from the front of the buffer; ``used == 0`` means
 "need more bytes". ``used > 0`` with ``frame is None`` means bytes were discarded
-(the head of an over-long line) and ``decode`` should be called again.
+(a line end, an empty line, the head of an over-long line) and ``decode`` should be
+called again.
 
-Rules: a line ends with LF; one CR right before the LF is dropped. A line of more than
-``max_line`` bytes (CR LF excluded) is discarded up to its LF and yields one
-:attr:`FrameKind.OVERRUN` frame. A line of acceptable length with any byte outside
-printable ASCII (TAB counts as white space) yields one :attr:`FrameKind.INVALID`
-frame. While a line is unterminated the caller never needs to hold more than
-``max_line + 2`` of its bytes. The frames depend only on the byte stream, not on how
-it was chunked.
+Rules: a line ends with LF, CR LF or a lone CR (what picocom and many terminals send);
+a CR LF pair is one line end, never an empty line, however the CR and the LF are split
+between reads. The CR that ends a line is left at the front of the buffer, so the next
+call sees whether an LF follows it; a CR at the front is dropped (with that LF) and
+yields nothing. An empty line yields no frame either. A line of more than ``max_line`` bytes (terminator
+excluded) is discarded up to its line end and yields one :attr:`FrameKind.OVERRUN`
+frame. A line of acceptable length with any byte outside printable ASCII (TAB counts as
+white space) yields one :attr:`FrameKind.INVALID` frame. While a line is unterminated
+the caller never needs to hold more than ``max_line + 1`` of its bytes. The frames
+depend only on the byte stream, not on how it was chunked.
 """
 
 from __future__ import annotations
 
 import enum
+import re
 from dataclasses import dataclass
 
 #: default longest line, bytes, CR LF excluded
@@ -24,6 +29,9 @@ MAX_LINE = 256
 
 #: bytes allowed inside a line: printable ASCII and TAB
 _ALLOWED = bytes(range(0x20, 0x7F)) + b"\t"
+_CR, _LF = 0x0D, 0x0A
+#: either byte that ends a line
+_LINE_END = re.compile(b"[\r\n]")
 
 
 class FrameKind(enum.Enum):
@@ -67,25 +75,35 @@ def decode(buf: bytes | bytearray, *, max_line: int = MAX_LINE) -> tuple[int, Fr
     frame : Frame or None
         The frame, or None when more bytes are needed or bytes were discarded.
     """
-    # A line that fits has its LF at index <= max_line + 1 (max_line bytes + CR).
-    window = max_line + 2
-    end = buf.find(b"\n", 0, window + 1)
-    if end < 0:
-        if len(buf) <= window:
+    if not buf:
+        return 0, None
+    if buf[0] == _CR:
+        # The end of the line before (or of an empty line): wait for the next byte,
+        # an LF that belongs to it.
+        if len(buf) == 1:
             return 0, None
-        end = buf.find(b"\n", window + 1)
-        if end < 0:
+        return (2 if buf[1] == _LF else 1), None
+    if buf[0] == _LF:
+        return 1, None  # an empty line
+    # A line that fits has its end at index <= max_line.
+    found = _LINE_END.search(buf, 0, max_line + 1)
+    if found is None:
+        if len(buf) <= max_line:
+            return 0, None
+        found = _LINE_END.search(buf, max_line + 1)
+        if found is None:
             # Over-long and unterminated: keep only a tail that is still over-long,
-            # so the LF, when it comes, still reports an overrun.
-            return len(buf) - window, None
+            # so the line end, when it comes, still reports an overrun.
+            return len(buf) - (max_line + 1), None
+    end = found.start()
+    # A CR stays for the next call, which drops it with the LF that may follow.
+    used = end if buf[end] == _CR else end + 1
+    if end > max_line:
+        return used, Frame(FrameKind.OVERRUN)
     line = bytes(buf[:end])
-    if line.endswith(b"\r"):
-        line = line[:-1]
-    if len(line) > max_line:
-        return end + 1, Frame(FrameKind.OVERRUN)
     if line.translate(None, _ALLOWED):
-        return end + 1, Frame(FrameKind.INVALID)
-    return end + 1, Frame(FrameKind.LINE, line.decode("ascii"))
+        return used, Frame(FrameKind.INVALID)
+    return used, Frame(FrameKind.LINE, line.decode("ascii"))
 
 
 def decode_all(buf: bytes | bytearray, *, max_line: int = MAX_LINE) -> tuple[int, list[Frame]]:
@@ -94,8 +112,8 @@ def decode_all(buf: bytes | bytearray, *, max_line: int = MAX_LINE) -> tuple[int
     Returns
     -------
     used : int
-        Bytes consumed (the rest is an unterminated line, at most ``max_line + 2`` bytes
-        of it worth keeping).
+        Bytes consumed (the rest is an unterminated line, at most ``max_line + 1`` bytes
+        of it worth keeping, or the CR that ended the last line).
     frames : list of Frame
         In stream order.
     """

@@ -31,8 +31,14 @@ class BackgroundServer:
         ``output_limit``, ``read_chunk``).
     """
 
-    def __init__(self, handler: Handler, *, tick: Tick | None = None,
-                 link: str | os.PathLike[str] | None = None, **options: object) -> None:
+    def __init__(
+        self,
+        handler: Handler,
+        *,
+        tick: Tick | None = None,
+        link: str | os.PathLike[str] | None = None,
+        **options: object,
+    ) -> None:
         port = PtyPort(link=link)
         try:
             self.server = PtyServer(port, handler, tick=tick, **options)  # type: ignore[arg-type]
@@ -40,8 +46,9 @@ class BackgroundServer:
             port.close()
             raise
         self.path = port.path
-        self._thread = threading.Thread(target=self.server.run, name=f"pty {self.path}",
-                                        daemon=True)
+        self._thread = threading.Thread(
+            target=self.server.run, name=f"pty {self.path}", daemon=True
+        )
         self._thread.start()
 
     @property
@@ -60,6 +67,10 @@ class BackgroundServer:
     def __enter__(self) -> BackgroundServer:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
         self.close()

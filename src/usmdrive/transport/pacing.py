@@ -29,8 +29,14 @@ class LinePacer:
         Bits per character on the wire (10 for 8N1).
     """
 
-    def __init__(self, baudrate: float, now: float, *, burst: int = UART_FIFO_BYTES,
-                 bits_per_byte: int = BITS_PER_BYTE_8N1) -> None:
+    def __init__(
+        self,
+        baudrate: float,
+        now: float,
+        *,
+        burst: int = UART_FIFO_BYTES,
+        bits_per_byte: int = BITS_PER_BYTE_8N1,
+    ) -> None:
         if baudrate <= 0 or burst < 1 or bits_per_byte < 1:
             raise ValueError("baudrate, burst and bits_per_byte must be positive")
         self._rate = baudrate / bits_per_byte

@@ -5,8 +5,10 @@ A host has left when the last open of the port is gone: the pty master then poll
 port probe, ``stty -F``) is not the last close and is no departure. The serve loop
 can be busy for seconds in one line (a long ``SYST:STEP``), and a new host that opens
 the port meanwhile ends the hang-up before the loop would look. So while a host is
-there a thread blocks in ``poll`` on the master: the kernel wakes it at the hang-up
-and records ``POLLHUP`` in its result at that moment, whatever the loop is doing.
+there a thread blocks in ``poll`` on the master, woken by the kernel at the hang-up
+whatever the loop is doing. The limit: the hang-up is seen only if the thread runs
+before a next host opens the port (microseconds on an idle machine, milliseconds on
+a loaded one); a host that opens sooner is taken for the same host.
 
 The loop observes the port too (a read that fails with ``EIO``, a probe before
 writing). :class:`HostPresence` keeps one count of departures for both: each period
@@ -65,6 +67,7 @@ class HostPresence:
         self._departures = 0
         self._position = 0  # bytes read from the port so far
         self._cut = 0  # where the bytes of the host that left last end
+        self._late = False  # the last departure was seen only after a new host came
         self._stopping = False
         try:
             self._signal = os.eventfd(0, os.EFD_NONBLOCK | os.EFD_CLOEXEC)
@@ -85,11 +88,13 @@ class HostPresence:
         """Bytes read from the port so far."""
         return self._position
 
-    def departed(self) -> tuple[int, int]:
-        """``(departures, cut)``: hosts that left so far, and the stream position (bytes
-        read from the port) where the bytes of the last of them end."""
+    def departed(self) -> tuple[int, int, bool]:
+        """``(departures, cut, late)``: hosts that left so far; the stream position
+        (bytes read from the port) where the bytes of the last of them end; and whether
+        that departure was seen only once a new host had the port open, when nothing
+        tells the two hosts' bytes, replies and partial lines apart."""
         with self._lock:
-            return self._departures, self._cut
+            return self._departures, self._cut, self._late
 
     def read(self, count: int) -> bytes:
         """Read up to ``count`` bytes from the port (``os.read``, same errors)."""
@@ -107,17 +112,13 @@ class HostPresence:
             self._period += 1
         self._poke()
 
-    def left(self) -> bool:
-        """The loop found the port hung up; True if that departure was not counted yet."""
+    def left(self) -> None:
+        """The loop found the port hung up (a read failed with ``EIO``, or bytes it just
+        read have no host any more): the host that sent them has left."""
         with self._lock:
-            return self._end(self._period)
-
-    def passed(self) -> None:
-        """The loop read bytes of a host that had left before it was seen: count it."""
-        with self._lock:
-            if not self._present:
-                self._departures += 1
-                self._cut = self._position + self._unread()
+            if not self._end(self._period, late_possible=False) and self._position > self._cut:
+                # Bytes came since the last departure from a host never seen: count it.
+                self._count(late=False)
 
     def close(self, timeout: float = 5.0) -> None:
         """Stop the thread and release the eventfd; idempotent."""
@@ -131,15 +132,33 @@ class HostPresence:
         os.close(self._signal)
         self._signal = -1
 
-    def _end(self, period: int) -> bool:
+    def _end(self, period: int, *, late_possible: bool) -> bool:
         # Lock held. A hang-up seen for a period already ended (by the other observer)
-        # is the same departure. Every byte in the pty now was sent before it.
+        # is the same departure.
         if not self._present or period != self._period:
             return False
-        self._present = False
-        self._departures += 1
-        self._cut = self._position + self._unread()
+        late = late_possible and not self._hung_up()
+        self._count(late=late)
+        if late:
+            self._period += 1  # the host there now is another one: watch it too
+        else:
+            self._present = False
         return True
+
+    def _count(self, *, late: bool) -> None:
+        # Lock held. While no one has the port open every byte in it is the leaving
+        # host's. The loop sees a hang-up as it happens; this thread, on a loaded
+        # machine, can run only once a new host has opened the port and written: its
+        # bytes are then in the pty too, and are taken as the new host's.
+        self._departures += 1
+        self._late = late
+        unread = self._unread() if not late and self._hung_up() else 0
+        self._cut = max(self._cut, self._position + unread)
+
+    def _hung_up(self) -> bool:
+        probe = select.poll()
+        probe.register(self._master, 0)
+        return any(mask & select.POLLHUP for _, mask in probe.poll(0))
 
     def _unread(self) -> int:
         try:
@@ -174,7 +193,7 @@ class HostPresence:
                 return
             if any(fd == self._master and mask & _GONE for fd, mask in events):
                 with self._lock:
-                    counted = self._end(period)
+                    counted = self._end(period, late_possible=True)
                 if counted:
                     self._on_departure()
             self._drain()

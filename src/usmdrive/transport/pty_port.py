@@ -46,18 +46,35 @@ def raw_8n1_attributes(attributes: list, baudrate: int) -> list:
     try:
         speed = _SPEEDS[baudrate]
     except KeyError as exc:
-        raise TransportError(f"unsupported baud rate {baudrate}; one of {sorted(_SPEEDS)}") \
-            from exc
+        raise TransportError(f"unsupported baud rate {baudrate}; one of {sorted(_SPEEDS)}") from exc
     attrs = [*attributes[:_CC], list(attributes[_CC])]
-    attrs[_IFLAG] &= ~(termios.IGNBRK | termios.BRKINT | termios.PARMRK | termios.ISTRIP
-                       | termios.INLCR | termios.IGNCR | termios.ICRNL | termios.IXON
-                       | termios.IXOFF | termios.IXANY | termios.INPCK)
+    attrs[_IFLAG] &= ~(
+        termios.IGNBRK
+        | termios.BRKINT
+        | termios.PARMRK
+        | termios.ISTRIP
+        | termios.INLCR
+        | termios.IGNCR
+        | termios.ICRNL
+        | termios.IXON
+        | termios.IXOFF
+        | termios.IXANY
+        | termios.INPCK
+    )
     attrs[_OFLAG] &= ~termios.OPOST
-    attrs[_CFLAG] &= ~(termios.CSIZE | termios.PARENB | termios.CSTOPB
-                       | getattr(termios, "CRTSCTS", 0))
+    attrs[_CFLAG] &= ~(
+        termios.CSIZE | termios.PARENB | termios.CSTOPB | getattr(termios, "CRTSCTS", 0)
+    )
     attrs[_CFLAG] |= termios.CS8 | termios.CREAD | termios.CLOCAL
-    attrs[_LFLAG] &= ~(termios.ECHO | termios.ECHOE | termios.ECHOK | termios.ECHONL
-                       | termios.ICANON | termios.ISIG | termios.IEXTEN)
+    attrs[_LFLAG] &= ~(
+        termios.ECHO
+        | termios.ECHOE
+        | termios.ECHOK
+        | termios.ECHONL
+        | termios.ICANON
+        | termios.ISIG
+        | termios.IEXTEN
+    )
     attrs[_ISPEED] = speed
     attrs[_OSPEED] = speed
     attrs[_CC][termios.VMIN] = 1
@@ -93,8 +110,13 @@ class PtyPort:
         The stable link, if one was requested.
     """
 
-    def __init__(self, *, link: str | os.PathLike[str] | None = None, mode: int = 0o600,
-                 baudrate: int = NOMINAL_BAUD) -> None:
+    def __init__(
+        self,
+        *,
+        link: str | os.PathLike[str] | None = None,
+        mode: int = 0o600,
+        baudrate: int = NOMINAL_BAUD,
+    ) -> None:
         self.link = None if link is None else Path(link)
         if self.link is not None and os.path.lexists(self.link):
             raise LinkExistsError(f"link path {self.link} already exists; not replacing it")
@@ -124,8 +146,9 @@ class PtyPort:
             # symlink() never follows or replaces: it fails if the name exists at all.
             os.symlink(self.path, self.link)
         except FileExistsError as exc:
-            raise LinkExistsError(f"link path {self.link} already exists; not replacing it") \
-                from exc
+            raise LinkExistsError(
+                f"link path {self.link} already exists; not replacing it"
+            ) from exc
         except OSError as exc:
             raise TransportError(f"cannot create link {self.link}: {exc}") from exc
         # Pin the link's inode with an O_PATH descriptor: while it is held, no file made
@@ -256,8 +279,12 @@ class PtyPort:
     def __enter__(self) -> PtyPort:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
         self.close()
 
     def __repr__(self) -> str:

@@ -420,10 +420,8 @@ class PtyServer:
             self._rx_pacer.spend(len(data), time.monotonic())
         self._stats.bytes_in += len(data)
         end = self._stats.bytes_in  # the stream position after these bytes
-        sender_gone = not self._note_sender()
+        self._note_sender()
         reply = self._handler.feed(data)
-        if sender_gone:
-            self._presence.passed()  # type: ignore[union-attr]
         self._catch_up()  # the line may have run for seconds
         if not reply:
             return
@@ -446,10 +444,16 @@ class PtyServer:
         """Act on departures counted since the last call; True if there was one."""
         if self._presence is None:
             return False
-        departures, cut = self._presence.departed()
+        departures, cut, late = self._presence.departed()
         if departures == self._departures_seen:
             return False
-        self._departures_seen, self._cut_seen = departures, cut
+        self._departures_seen = departures
+        if late:
+            # A new host was there before this was seen: what is queued, in the pty or
+            # half a line may be its own. Nothing is dropped (PROTOCOL.md section 1).
+            self._stats.hangups += 1
+            return True
+        self._cut_seen = cut
         self._feed_leftovers()
         discard_input = getattr(self._handler, "discard_input", None)
         if callable(discard_input):
@@ -486,18 +490,18 @@ class PtyServer:
         self._presence.left()
         self._catch_up()
 
-    def _note_sender(self) -> bool:
-        """Note the host whose bytes were just read; False if it has left already.
+    def _note_sender(self) -> None:
+        """Note the host whose bytes were just read.
 
-        Bytes stay readable after their host closed the port: they are no sign of a
-        host then.
+        Bytes stay readable after their host closed the port: if no one has it open
+        now, they are the last of a host that came and went unseen.
         """
         if self._presence is None:
-            return True
+            return
         if self._hung_up_now():
-            return False
-        self._presence.arrived()
-        return True
+            self._presence.left()
+        else:
+            self._presence.arrived()
 
     def _hung_up_now(self) -> bool:
         """Whether no one has the port open (checked once, without waiting)."""
@@ -542,7 +546,8 @@ class PtyServer:
         assert self._vacancy is not None
         self._vacancy.unregister(self.port.master_fd)
         self._host_present = True
-        self._note_sender()
+        if self._presence is not None and not self._hung_up_now():
+            self._presence.arrived()
         # Register the master now: a companion is polled only when its own selector
         # is ready, so waiting for the next poll could wait forever.
         self._update_interest(time.monotonic())

@@ -12,11 +12,17 @@ from usmdrive.transport.pty_server import Handler, PtyServer, ServerStats, Tick
 from usmdrive.transport.signals import install_signal_handlers
 
 
-def serve_pty(handler: Handler, *, tick: Tick | None = None,
-              link: str | os.PathLike[str] | None = None, baud_timing: bool = False,
-              mode: int = 0o600, announce: TextIO | None = None,
-              companions: Sequence[tuple[PtyServer, bool]] = (),
-              on_server: Callable[[PtyServer], None] | None = None) -> ServerStats:
+def serve_pty(
+    handler: Handler,
+    *,
+    tick: Tick | None = None,
+    link: str | os.PathLike[str] | None = None,
+    baud_timing: bool = False,
+    mode: int = 0o600,
+    announce: TextIO | None = None,
+    companions: Sequence[tuple[PtyServer, bool]] = (),
+    on_server: Callable[[PtyServer], None] | None = None,
+) -> ServerStats:
     """Open a pty, print its path, serve ``handler`` until SIGINT/SIGTERM, clean up.
 
     Parameters

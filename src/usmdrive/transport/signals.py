@@ -13,9 +13,9 @@ from usmdrive.transport.pty_server import PtyServer
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
-def install_signal_handlers(server: PtyServer,
-                            signals: Iterable[signal.Signals] = STOP_SIGNALS
-                            ) -> Callable[[], None]:
+def install_signal_handlers(
+    server: PtyServer, signals: Iterable[signal.Signals] = STOP_SIGNALS
+) -> Callable[[], None]:
     """Make the given signals stop ``server`` (its loop then returns from ``run``).
 
     The handler calls :meth:`PtyServer.stop`. Python runs signal handlers in the
@@ -60,8 +60,9 @@ def install_signal_handlers(server: PtyServer,
         restore_handlers()
         if previous_wakeup is not None:
             signal.set_wakeup_fd(previous_wakeup)
-        raise UsageError(f"signal handlers can only be installed in the main thread: {exc}") \
-            from exc
+        raise UsageError(
+            f"signal handlers can only be installed in the main thread: {exc}"
+        ) from exc
 
     def restore() -> None:
         restore_handlers()
