@@ -7,6 +7,8 @@ command table, not a test double.
 
 from __future__ import annotations
 
+import re
+
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -41,7 +43,7 @@ def _frames(stream: bytes, pieces: list[bytes]) -> list:
         buf += piece
         used, got = decode_all(buf)
         del buf[:used]
-        assert len(buf) <= MAX_LINE + 2 or b"\n" not in buf
+        assert len(buf) <= MAX_LINE + 1
         frames.extend(got)
     return frames
 
@@ -80,11 +82,13 @@ def test_any_bytes_in_any_chunking_give_the_same_commands_and_errors(
 def test_framer_holds_at_most_a_line_and_reports_each_bad_line_once(stream: bytes) -> None:
     used, frames = decode_all(stream)
     rest = stream[used:]
-    assert b"\n" not in rest
-    lines = stream[:used].split(b"\n")[:-1] if used else []
+    # What is held is an unterminated line, or the CR that ended the last one.
+    assert b"\n" not in rest and b"\r" not in rest[1:]
+    # The model: CR LF, a lone CR or LF ends a line; empty lines give no frame.
+    *lines, _ = re.split(rb"\r\n|\r|\n", stream)
+    lines = [line for line in lines if line]
     assert len(frames) == len(lines)
-    for line, frame in zip(lines, frames, strict=True):
-        body = line[:-1] if line.endswith(b"\r") else line
+    for body, frame in zip(lines, frames, strict=True):
         if len(body) > MAX_LINE:
             assert frame.kind is FrameKind.OVERRUN
         elif frame.kind is FrameKind.LINE:
@@ -111,7 +115,7 @@ _READS_ERRORS = (CommandId.ESR, CommandId.STB, CommandId.SYST_ERR, CommandId.SYS
 def test_a_valid_line_after_garbage_runs_as_if_alone(garbage: bytes, units: list[usm.ScpiText],
                                                      data: st.DataObject) -> None:
     line = usm.join_units([u.text for u in units]).encode("ascii") + data.draw(
-        st.sampled_from([b"\n", b"\r\n"]))
+        st.sampled_from([b"\n", b"\r\n", b"\r"]))
     alone = RecordingInstrument()
     expected = Interpreter(alone).feed(line)
     noisy = RecordingInstrument()

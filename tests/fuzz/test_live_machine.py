@@ -205,9 +205,9 @@ class DriveMachine(RuleBasedStateMachine):
                 self.model.apply(command)
 
     # ------------------------------------------------------------- rules
-    @rule(units=_UNITS, crlf=st.booleans())
-    def send_commands(self, units: list[usm.ScpiText], crlf: bool) -> None:
-        self._run(units, terminator=b"\r\n" if crlf else b"\n")
+    @rule(units=_UNITS, terminator=st.sampled_from([b"\n", b"\r\n", b"\r"]))
+    def send_commands(self, units: list[usm.ScpiText], terminator: bytes) -> None:
+        self._run(units, terminator=terminator)
 
     @rule(value=_STEP_VALUES, header=st.sampled_from(["SYST:STEP", "system:step", ":SYST:STEP"]))
     def step_time(self, value: tuple[str, object], header: str) -> None:
@@ -216,10 +216,10 @@ class DriveMachine(RuleBasedStateMachine):
                                 command=Command(CommandId.SYST_STEP, False, (seconds,)))])
 
     @rule(garbage=usm.garbage_bytes(max_size=2 * MAX_LINE, allow_newline=False),
-          bad=st.sampled_from([b"\x00", b"\x7f", b"\xff", b"\x1b", b"\r"]), where=st.floats(0, 1))
+          bad=st.sampled_from([b"\x00", b"\x7f", b"\xff", b"\x1b"]), where=st.floats(0, 1))
     def send_a_bad_line(self, garbage: bytes, bad: bytes, where: float) -> None:
-        # A byte outside printable ASCII (or a CR not right before the LF) discards the
-        # whole line with one -101; an over-long line gives one -363 whatever it holds.
+        # A byte outside printable ASCII discards the whole line with one -101; an
+        # over-long line gives one -363 whatever it holds.
         k = int(where * len(garbage))
         line = garbage[:k] + bad + garbage[k:] + b"X"
         self.live.send(line + b"\n")

@@ -529,7 +529,8 @@ def garbage_bytes(*, max_size: int = 300, allow_newline: bool = True,
     max_size : int
         Longest result, bytes (roughly: pieces are joined).
     allow_newline : bool
-        Whether LF may occur (False: the garbage stays within one line).
+        Whether a line end (LF or CR) may occur (False: the garbage stays within one
+        line).
     """
     pieces = st.one_of(st.binary(max_size=16), st.sampled_from(_INTERESTING),
                        st.sampled_from([b"FREQ", b"MEAS:", b"SYST:ERR?", b"47.5kHz", b"MAX",
@@ -537,7 +538,7 @@ def garbage_bytes(*, max_size: int = 300, allow_newline: bool = True,
     data = st.lists(pieces, max_size=max(1, max_size // 8)).map(b"".join).map(
         lambda b: b[:max_size])
     if not allow_newline:
-        data = data.map(lambda b: b.replace(b"\n", b""))
+        data = data.map(lambda b: b.replace(b"\n", b"").replace(b"\r", b""))
     return data
 
 
