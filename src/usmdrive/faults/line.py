@@ -26,21 +26,53 @@ if TYPE_CHECKING:
 HELD_LIMIT = 64 * 1024
 #: bits per byte on the line that can flip (8N1: the data bits)
 DATA_BITS = 8
+#: uniform draws per byte of the stream: whether it is lost, then one per data bit
+DRAWS_PER_BYTE = 1 + DATA_BITS
 
 
 def corrupt(data: bytes, drop: float, flip: float, rng: np.random.Generator) -> bytes:
     """``data`` with each byte lost with probability ``drop`` and each bit of the
-    survivors flipped with probability ``flip``."""
+    survivors flipped with probability ``flip``.
+
+    Every byte takes :data:`DRAWS_PER_BYTE` uniform draws from ``rng``, lost or not, so
+    which bytes are hit depends only on the generator's state and the byte's place in
+    the stream: a stream corrupted piece by piece with one generator gives the same
+    bytes however it is cut. With no fault in force nothing is drawn (see
+    :class:`LineNoise` for a stream that keeps its place then too).
+    """
     if not data or (drop <= 0.0 and flip <= 0.0):
         return data
     raw = np.frombuffer(data, dtype=np.uint8)
-    if drop > 0.0:
-        raw = raw[rng.random(raw.size) >= drop]
-    if flip > 0.0 and raw.size:
-        flips = rng.random((raw.size, DATA_BITS)) < flip
-        mask = (flips * (1 << np.arange(DATA_BITS))).sum(axis=1).astype(np.uint8)
-        raw = raw ^ mask
-    return raw.tobytes()
+    draws = rng.random((raw.size, DRAWS_PER_BYTE))
+    flips = draws[:, 1:] < flip
+    mask = (flips * (1 << np.arange(DATA_BITS))).sum(axis=1).astype(np.uint8)
+    return (raw ^ mask)[draws[:, 0] >= drop].tobytes()
+
+
+class LineNoise:
+    """The faults of one direction of the line, drawn per byte of its stream.
+
+    Byte *k* of the stream always takes draws *k*·9 … *k*·9 + 8 of the generator,
+    whether a fault is in force or not (the generator is advanced past a clean
+    stretch), so a seed and the bytes decide the outcome, whatever the chunking and
+    whenever a fault is injected.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        This direction's own stream; its bit generator must support ``advance``
+        (PCG64, the default, does: one 64-bit step per uniform draw).
+    """
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self._rng = rng
+
+    def apply(self, data: bytes, drop: float, flip: float) -> bytes:
+        """``data`` through the line; the stream's place moves on by ``len(data)``."""
+        if data and drop <= 0.0 and flip <= 0.0:
+            self._rng.bit_generator.advance(len(data) * DRAWS_PER_BYTE)
+            return data
+        return corrupt(data, drop, flip, self._rng)
 
 
 class FaultyLine:
@@ -55,15 +87,23 @@ class FaultyLine:
     clock : callable
         Simulated time now, s (the engine's ``time``).
     rng : numpy.random.Generator
-        Decides which bytes are lost and which bits flip.
+        Decides which bytes are lost and which bits flip: one independent stream is
+        spawned from it for each direction, each drawn per byte (:class:`LineNoise`).
     """
 
-    def __init__(self, handler: Handler, faults: FaultInjector, clock: Callable[[], float],
-                 rng: np.random.Generator) -> None:
+    def __init__(
+        self,
+        handler: Handler,
+        faults: FaultInjector,
+        clock: Callable[[], float],
+        rng: np.random.Generator,
+    ) -> None:
         self._handler = handler
         self._faults = faults
         self._clock = clock
-        self._rng = rng
+        to_drive, to_host = rng.spawn(2)
+        self._to_drive = LineNoise(to_drive)
+        self._to_host = LineNoise(to_host)
         self._held: deque[tuple[float, bytes]] = deque()
         #: whole replies dropped because the held ones exceeded HELD_LIMIT
         self.dropped_replies = 0
@@ -76,8 +116,8 @@ class FaultyLine:
     def feed(self, data: bytes) -> bytes:
         """Host bytes in (through the line), reply bytes out (through the line)."""
         line = self._faults.line()
-        reply = self._handler.feed(corrupt(data, line.drop, line.flip, self._rng))
-        reply = corrupt(reply, line.drop, line.flip, self._rng)
+        reply = self._handler.feed(self._to_drive.apply(data, line.drop, line.flip))
+        reply = self._to_host.apply(reply, line.drop, line.flip)
         if reply:
             release = self._clock() + line.delay_s
             if self._held:
