@@ -118,7 +118,7 @@ class HostPresence:
         with self._lock:
             if not self._end(self._period, late_possible=False) and self._position > self._cut:
                 # Bytes came since the last departure from a host never seen: count it.
-                self._count(late=False)
+                self._count(*self._unread_and_vacant(), late_possible=False)
 
     def close(self, timeout: float = 5.0) -> None:
         """Stop the thread and release the eventfd; idempotent."""
@@ -137,23 +137,30 @@ class HostPresence:
         # is the same departure.
         if not self._present or period != self._period:
             return False
-        late = late_possible and not self._hung_up()
-        self._count(late=late)
-        if late:
+        if self._count(*self._unread_and_vacant(), late_possible=late_possible):
             self._period += 1  # the host there now is another one: watch it too
         else:
             self._present = False
         return True
 
-    def _count(self, *, late: bool) -> None:
-        # Lock held. While no one has the port open every byte in it is the leaving
-        # host's. The loop sees a hang-up as it happens; this thread, on a loaded
-        # machine, can run only once a new host has opened the port and written: its
-        # bytes are then in the pty too, and are taken as the new host's.
+    def _unread_and_vacant(self) -> tuple[int, bool]:
+        # Counted first, then the hang-up checked: if no one has the port open after
+        # the count, no one could have written the bytes counted but the leaving host.
+        unread = self._unread()
+        return unread, self._hung_up()
+
+    def _count(self, unread: int, vacant: bool, *, late_possible: bool) -> bool:
+        """Count a departure (lock held); True if it was seen late.
+
+        The loop sees a hang-up as it happens; this thread, on a loaded machine, can
+        run only once a new host has opened the port and written: its bytes are then
+        in the pty too, and are taken as the new host's.
+        """
+        late = late_possible and not vacant
         self._departures += 1
         self._late = late
-        unread = self._unread() if not late and self._hung_up() else 0
-        self._cut = max(self._cut, self._position + unread)
+        self._cut = max(self._cut, self._position + (unread if vacant else 0))
+        return late
 
     def _hung_up(self) -> bool:
         probe = select.poll()
