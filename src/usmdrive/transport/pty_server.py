@@ -441,7 +441,8 @@ class PtyServer:
     # -- hang-ups --------------------------------------------------------------------
 
     def _catch_up(self) -> bool:
-        """Act on departures counted since the last call; True if there was one."""
+        """Act on departures counted since the last call; True if that dropped what the
+        leaving host had left (False also for one seen only after a new host came)."""
         if self._presence is None:
             return False
         departures, cut, late = self._presence.departed()
@@ -452,7 +453,7 @@ class PtyServer:
             # A new host was there before this was seen: what is queued, in the pty or
             # half a line may be its own. Nothing is dropped (PROTOCOL.md section 1).
             self._stats.hangups += 1
-            return True
+            return False
         self._cut_seen = cut
         self._feed_leftovers()
         discard_input = getattr(self._handler, "discard_input", None)
