@@ -34,8 +34,10 @@ def test_lf_cr_lf_and_a_lone_cr_end_a_line() -> None:
     assert decode(b"FREQ?\r") == (5, Frame(FrameKind.LINE, "FREQ?"))
     assert decode(b"\rMODE?\r") == (1, None)
     assert frames_of(b"FREQ?\rMODE?\r\nFREQ 1\n")[0] == [
-        Frame(FrameKind.LINE, "FREQ?"), Frame(FrameKind.LINE, "MODE?"),
-        Frame(FrameKind.LINE, "FREQ 1")]
+        Frame(FrameKind.LINE, "FREQ?"),
+        Frame(FrameKind.LINE, "MODE?"),
+        Frame(FrameKind.LINE, "FREQ 1"),
+    ]
 
 
 def test_a_lone_cr_at_the_end_waits_for_the_next_byte_only() -> None:
@@ -77,8 +79,10 @@ def test_byte_outside_printable_ascii_invalidates_the_line(bad: bytes) -> None:
 
 
 def test_a_cr_inside_a_line_ends_it() -> None:
-    assert frames_of(b"FREQ \r47500\n")[0] == [Frame(FrameKind.LINE, "FREQ "),
-                                                Frame(FrameKind.LINE, "47500")]
+    assert frames_of(b"FREQ \r47500\n")[0] == [
+        Frame(FrameKind.LINE, "FREQ "),
+        Frame(FrameKind.LINE, "47500"),
+    ]
     assert frames_of(b"A\r\r\n")[0] == [Frame(FrameKind.LINE, "A")]  # then an empty line
 
 
@@ -93,8 +97,10 @@ def test_one_byte_too_long_is_an_overrun() -> None:
     body = b"A" * (MAX_LINE + 1)
     assert decode(body + b"\n") == (MAX_LINE + 2, Frame(FrameKind.OVERRUN))
     assert decode(body + b"\r\n") == (MAX_LINE + 1, Frame(FrameKind.OVERRUN))
-    assert frames_of(body + b"\rFREQ?\r")[0] == [Frame(FrameKind.OVERRUN),
-                                                 Frame(FrameKind.LINE, "FREQ?")]
+    assert frames_of(body + b"\rFREQ?\r")[0] == [
+        Frame(FrameKind.OVERRUN),
+        Frame(FrameKind.LINE, "FREQ?"),
+    ]
 
 
 def test_overrun_wins_over_invalid_character() -> None:

@@ -10,12 +10,13 @@ Rules: a line ends with LF, CR LF or a lone CR (what picocom and many terminals 
 a CR LF pair is one line end, never an empty line, however the CR and the LF are split
 between reads. The CR that ends a line is left at the front of the buffer, so the next
 call sees whether an LF follows it; a CR at the front is dropped (with that LF) and
-yields nothing. An empty line yields no frame either. A line of more than ``max_line`` bytes (terminator
-excluded) is discarded up to its line end and yields one :attr:`FrameKind.OVERRUN`
-frame. A line of acceptable length with any byte outside printable ASCII (TAB counts as
-white space) yields one :attr:`FrameKind.INVALID` frame. While a line is unterminated
-the caller never needs to hold more than ``max_line + 1`` of its bytes. The frames
-depend only on the byte stream, not on how it was chunked.
+yields nothing. An empty line yields no frame either. A line of more than
+``max_line`` bytes (terminator excluded) is discarded up to its line end and yields
+one :attr:`FrameKind.OVERRUN` frame. A line of acceptable length with any byte outside
+printable ASCII (TAB counts as white space) yields one :attr:`FrameKind.INVALID`
+frame. While a line is unterminated the caller never needs to hold more than
+``max_line + 1`` of its bytes. The frames depend only on the byte stream, not on how
+it was chunked.
 """
 
 from __future__ import annotations
