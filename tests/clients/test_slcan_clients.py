@@ -200,3 +200,18 @@ def test_version_reply_after_reopening_the_adapter(
         with serial.Serial(path, 115200, timeout=5.0) as adapter:
             adapter.write(b"V\r")
             assert adapter.read(6) == b"V1001\r", f"open {attempt + 1}"
+
+
+def test_a_command_cut_off_by_a_hang_up_is_not_joined_to_the_next(
+    bench: tuple[ServeProcess, serial.Serial],
+) -> None:
+    served, _ = bench
+    path = served.companions[0]
+    with serial.Serial(path, 115200, timeout=5.0) as adapter:
+        adapter.write(b"t10")  # half a frame, then the client is gone
+        adapter.flush()
+        time.sleep(0.3)  # read by the server before the close
+    time.sleep(0.3)
+    with serial.Serial(path, 115200, timeout=5.0) as adapter:
+        adapter.write(b"V\r")
+        assert adapter.read(6) == b"V1001\r"  # not BEL for "t10V"

@@ -46,6 +46,9 @@ class SlcanPort:
         self.adapter = adapter
         self.bench: CanBench | None = None
 
+    def discard_input(self) -> None:
+        self.adapter.discard_input()
+
     def feed(self, data: bytes) -> bytes:
         reply = self.adapter.feed(data)
         if self.bench is not None and self.adapter.inbox:

@@ -131,6 +131,11 @@ class SlcanAdapter:
                 self._line.append(byte)
         return bytes(replies)
 
+    def discard_input(self) -> None:
+        """Forget a partial command (its host hung up before its CR)."""
+        self._line.clear()
+        self._overlong = False
+
     def command(self, text: str) -> bytes:
         """Carry out one command (without its CR); returns the reply."""
         if not text:
