@@ -46,6 +46,8 @@ import can
 OK = b"\r"
 #: the reply to a command that was refused
 ERROR = b"\a"
+#: the bytes that end what the adapter sends (a reply or a received frame)
+REPLY_ENDS = OK + ERROR
 
 #: ``Sn`` codes, bit/s (S9 as python-can's slcan interface uses it)
 BITRATES: dict[str, int] = {
@@ -128,6 +130,11 @@ class SlcanAdapter:
             else:
                 self._line.append(byte)
         return bytes(replies)
+
+    def discard_input(self) -> None:
+        """Forget a partial command (its host hung up before its CR)."""
+        self._line.clear()
+        self._overlong = False
 
     def command(self, text: str) -> bytes:
         """Carry out one command (without its CR); returns the reply."""
