@@ -40,11 +40,6 @@ def test_all_ports_at_once_for_a_few_seconds(short_soak) -> None:
     assert short_soak["log"]["not_written_after_failure"] > 0, short_soak
 
 
-@pytest.mark.xfail(
-    reason="issue 13.1: the output queue frames by LF, so a hang-up with an "
-    "SLCAN reply half sent leaves the adapter deaf",
-    strict=False,
-)
 def test_the_slcan_port_answers_after_the_soak(short_soak) -> None:
     assert short_soak["answering_at_end"]["slcan"], short_soak
 
