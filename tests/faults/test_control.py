@@ -46,25 +46,33 @@ def _errors(control: ControlInterpreter) -> list[int]:
         codes.append(code)
 
 
-@pytest.mark.parametrize(("line", "fault"), [
-    ("FAULT:INJ SENS:NACK,STAT", SensorNack(Vibrator.STAT)),
-    ("fault:inject sensor:nack, rotor", SensorNack(Vibrator.ROT)),
-    ("FAULT:INJ SENSOR:FROZEN,ROT", SensorFrozen(Vibrator.ROT)),
-    ("FAULT:INJ I2C:STUCK", I2cStuck()),
-    ("FAULT:INJ BRID:SHOR,AP", BridgeShort(Group.AP)),
-    ("FAULT:INJ BRIDGE:SHORT,a", BridgeShort(Group.A)),
-    ("FAULT:INJ PIEZ:OPEN,BP", GroupOpen(Group.BP)),
-    ("FAULT:INJ SUPP:SAG,9.5", SupplySag(9.5)),
-    ("FAULT:INJ SUPPLY:SAG,9500 MV", SupplySag(9.5)),
-    ("FAULT:INJ ROT:JAM", RotorJam()),
-    ("FAULT:INJ RES:JUMP,-250", ResonanceJump(-250.0)),
-    ("FAULT:INJ RES:JUMP,0.2KHZ,STAT", ResonanceJump(200.0, Vibrator.STAT)),
-    ("FAULT:INJ RESONANCE:JUMP,100,BOTH", ResonanceJump(100.0)),
-    ("FAULT:INJ LINE:DROP,0.01", LineDrop(0.01)),
-    ("FAULT:INJ LINE:FLIP,1e-3", LineFlip(0.001)),
-    ("FAULT:INJ LINE:DEL,50 MS", LineDelay(0.05)),
-    (":FAULT:INJ SENS:NACK,STAT", SensorNack(Vibrator.STAT)),
-])
+@pytest.mark.parametrize(
+    ("line", "fault"),
+    [
+        ("FAULT:INJ SENS:NACK,STAT", SensorNack(Vibrator.STAT)),
+        ("fault:inject sensor:nack, rotor", SensorNack(Vibrator.ROT)),
+        ("FAULT:INJ SENSOR:FROZEN,ROT", SensorFrozen(Vibrator.ROT)),
+        ("FAULT:INJ I2C:STUCK", I2cStuck()),
+        ("FAULT:INJ BRID:SHOR,AP", BridgeShort(Group.AP)),
+        ("FAULT:INJ BRIDGE:SHORT,a", BridgeShort(Group.A)),
+        ("FAULT:INJ PIEZ:OPEN,BP", GroupOpen(Group.BP)),
+        ("FAULT:INJ SUPP:SAG,9.5", SupplySag(9.5)),
+        ("FAULT:INJ SUPPLY:SAG,9500 MV", SupplySag(9.5)),
+        ("FAULT:INJ ROT:JAM", RotorJam()),
+        ("FAULT:INJ RES:JUMP,-250", ResonanceJump(-250.0)),
+        ("FAULT:INJ RES:JUMP,0.2KHZ,STAT", ResonanceJump(200.0, Vibrator.STAT)),
+        ("FAULT:INJ RESONANCE:JUMP,100,BOTH", ResonanceJump(100.0)),
+        ("FAULT:INJ LINE:DROP,0.01", LineDrop(0.01)),
+        ("FAULT:INJ LINE:FLIP,1e-3", LineFlip(0.001)),
+        ("FAULT:INJ LINE:DEL,50 MS", LineDelay(0.05)),
+        ("FAULT:INJ LINE:DEL,MAX", LineDelay(10.0)),
+        ("FAULT:INJ SUPP:SAG,MIN", SupplySag(0.0)),
+        ("FAULT:INJ RES:JUMP,0.01 MHZ", ResonanceJump(10000.0)),
+        ("FAULT:INJ LINE:DROP,1e-999999999", LineDrop(0.0)),
+        ("FAULT:INJ SUPP:SAG,+9.5E0 v", SupplySag(9.5)),
+        (":FAULT:INJ SENS:NACK,STAT", SensorNack(Vibrator.STAT)),
+    ],
+)
 def test_every_fault_is_injected_by_name(port, line: str, fault) -> None:
     engine, control, log = port
     assert _q(control, line) == ""
@@ -97,37 +105,52 @@ def test_identity_time_and_replies_in_order(port) -> None:
     assert _q(control, "SYSTEM:ERROR:NEXT?") == '0,"No error"\n'
 
 
-@pytest.mark.parametrize(("line", "code"), [
-    ("FAULT:INJ FOO:BAR", -224),  # no such fault
-    ("FAULT:INJ SENS:NACK,MIDDLE", -224),  # no such vibrator
-    ("FAULT:INJ BRID:SHOR,C", -224),  # no such group
-    ("FAULT:INJ SENS:NACK", -109),  # needs its vibrator
-    ("FAULT:INJ", -109),
-    ("FAULT:INJ ROT:JAM,1", -108),  # takes nothing
-    ("FAULT:INJ SENS:NACK,STAT,ROT", -108),
-    ("FAULT:INJ SUPP:SAG,200", -222),  # beyond the range
-    ("FAULT:INJ SUPP:SAG,-1", -222),
-    ("FAULT:INJ LINE:DROP,1.5", -222),
-    ("FAULT:INJ LINE:DEL,0", -222),
-    ("FAULT:INJ RES:JUMP,20 KHZ", -222),
-    ("FAULT:INJ SUPP:SAG,9 HZ", -104),  # wrong unit
-    ("FAULT:INJ SUPP:SAG,STAT", -104),  # a keyword for a number
-    ("FAULT:INJ SENS:NACK,3", -104),  # a number for a keyword
-    ("FAULT:INJ 'SENS:NACK'", -104),
-    ("FAULT:INJ SENS:NACK,,STAT", -102),
-    ("FAULT:INJ? SENS:NACK,STAT", -100),  # set only
-    ("FAULT:LIST", -100),  # query only
-    ("FAULT:LIST? ALL", -108),
-    ("FAULT:CLE ALL,SENS:NACK", -108),
-    ("FAULT:CLE SUPP:SAG,STAT", -108),  # no target
-    ("FAULT:CLE", -109),
-    ("FAULT:FOO ROT:JAM", -113),
-    ("FREQ 47000", -113),  # the host's commands are not here
-    ("*RST", -113),
-    ("FAULT:INJ(ROT:JAM)", -102),
-    ("FAULT:INJ ROT:JAM\x01", -101),
-    ("X" * 300, -363),
-])
+@pytest.mark.parametrize(
+    ("line", "code"),
+    [
+        ("FAULT:INJ FOO:BAR", -224),  # no such fault
+        ("FAULT:INJ SENS:NACK,MIDDLE", -224),  # no such vibrator
+        ("FAULT:INJ BRID:SHOR,C", -224),  # no such group
+        ("FAULT:INJ SENS:NACK", -109),  # needs its vibrator
+        ("FAULT:INJ", -109),
+        ("FAULT:INJ ROT:JAM,1", -108),  # takes nothing
+        ("FAULT:INJ SENS:NACK,STAT,ROT", -108),
+        ("FAULT:INJ SUPP:SAG,200", -222),  # beyond the range
+        ("FAULT:INJ SUPP:SAG,-1", -222),
+        ("FAULT:INJ LINE:DROP,1.5", -222),
+        ("FAULT:INJ LINE:DEL,0", -222),
+        ("FAULT:INJ RES:JUMP,20 KHZ", -222),
+        ("FAULT:INJ SUPP:SAG,9 HZ", -104),  # wrong unit
+        ("FAULT:INJ SUPP:SAG,STAT", -224),  # a keyword for a number, as VOLT STAT on the host
+        ("FAULT:INJ SUPP:SAG,'9'", -104),  # a string for a number
+        ("FAULT:INJ SUPP:SAG,9.5.3", -102),  # no number, as VOLT 9.5.3 on the host
+        ("FAULT:INJ LINE:DEL,DEF", -224),  # no default (MIN and MAX are the range's ends)
+        # numbers beyond a decimal context: saturated and out of range, as on the host port
+        ("FAULT:INJ SUPP:SAG,1E+999999999", -222),
+        ("FAULT:INJ RES:JUMP,1e999999999", -222),
+        ("FAULT:INJ LINE:DROP,-1e999999999", -222),
+        ("FAULT:INJ RES:JUMP,1e999999 KHZ", -222),
+        ("FAULT:INJ RES:JUMP,-1e999999 KHZ", -222),
+        ("FAULT:INJ LINE:DEL,1e999999999999999999 MS", -222),
+        ("FAULT:INJ LINE:DEL,1e-999999999 US", -222),  # 0 s: the range is open at 0
+        ("FAULT:INJ SUPP:SAG,1e99999999999999999999999", -222),
+        ("FAULT:INJ SENS:NACK,3", -104),  # a number for a keyword
+        ("FAULT:INJ 'SENS:NACK'", -104),
+        ("FAULT:INJ SENS:NACK,,STAT", -102),
+        ("FAULT:INJ? SENS:NACK,STAT", -100),  # set only
+        ("FAULT:LIST", -100),  # query only
+        ("FAULT:LIST? ALL", -108),
+        ("FAULT:CLE ALL,SENS:NACK", -108),
+        ("FAULT:CLE SUPP:SAG,STAT", -108),  # no target
+        ("FAULT:CLE", -109),
+        ("FAULT:FOO ROT:JAM", -113),
+        ("FREQ 47000", -113),  # the host's commands are not here
+        ("*RST", -113),
+        ("FAULT:INJ(ROT:JAM)", -102),
+        ("FAULT:INJ ROT:JAM\x01", -101),
+        ("X" * 300, -363),
+    ],
+)
 def test_bad_commands_get_scpi_errors_and_change_nothing(port, line: str, code: int) -> None:
     engine, control, log = port
     engine.faults.inject(SupplySag(10.0))
@@ -135,6 +158,13 @@ def test_bad_commands_get_scpi_errors_and_change_nothing(port, line: str, code: 
     assert _errors(control) == [code]
     assert engine.faults.active() == (SupplySag(10.0),)
     assert log == []
+
+
+def test_negative_zero_and_subnormal_numbers_are_plain_zero(port) -> None:
+    _, control, _ = port
+    control.feed(b"FAULT:INJ SUPP:SAG,-0;FAULT:INJ RES:JUMP,1e-320\n")
+    assert _errors(control) == []
+    assert _q(control, "FAULT:LIST?") == '"SUPP:SAG,0.0","RES:JUMP,0.0"\n'
 
 
 def test_an_error_in_one_command_leaves_the_others_of_the_line(port) -> None:

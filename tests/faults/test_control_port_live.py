@@ -21,14 +21,31 @@ class Bench:
 
     def __init__(self, tmp_path: Path, *extra: str) -> None:
         self.control_path = tmp_path / "usm-control"
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual",
-             "--control", str(self.control_path), *extra],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+        # stderr to a file: a pipe nobody reads would fill and block the server
+        self.stderr_path = tmp_path / "serve-stderr.txt"
+        with self.stderr_path.open("w") as stderr:
+            self.proc = subprocess.Popen(
+                [
+                    sys.executable,
+                    "-m",
+                    "usmdrive",
+                    "serve",
+                    "--clock",
+                    "virtual",
+                    "--control",
+                    str(self.control_path),
+                    *extra,
+                ],
+                stdout=subprocess.PIPE,
+                stderr=stderr,
+                text=True,
+                cwd=tmp_path,
+            )
         assert self.proc.stdout is not None
         self.host_path = self.proc.stdout.readline().strip()
         if not self.host_path:
-            raise RuntimeError(f"serve printed no port: {self.proc.stderr.read()}")
+            self.proc.wait(30)
+            raise RuntimeError(f"serve printed no port: {self.stderr()}")
         try:
             self.host = serial.Serial(self.host_path, 115200, timeout=10)
             self.control = serial.Serial(str(self.control_path), 115200, timeout=10)
@@ -62,12 +79,16 @@ class Bench:
         text = self.host_q("SYST:ERR:ALL?")
         return [c for c in (int(x) for x in text.split(",")[::2]) if c != 0]
 
+    def stderr(self) -> str:
+        """What the server has written to stderr so far."""
+        return self.stderr_path.read_text()
+
     def close(self) -> tuple[int, str]:
         for port in (self.host, self.control):
             if not port.closed:
                 port.close()
-        err = stop_process(self.proc, 20.0)
-        return self.proc.returncode, err
+        stop_process(self.proc, 20.0)
+        return self.proc.returncode, self.stderr()
 
 
 @pytest.fixture(scope="module")
@@ -138,8 +159,13 @@ def test_undervoltage_and_recovery(bench: Bench) -> None:
 
 def test_bad_control_commands_get_errors_there_and_change_nothing(bench: Bench) -> None:
     bench.ctl_w("FAULT:INJ ROT:JAM")
-    for line in ("FAULT:INJ NOPE", "FAULT:INJ SUPP:SAG,500", "FAULT:BOGUS", "FAULT:INJ SENS:NACK",
-                 "OUTP ON"):
+    for line in (
+        "FAULT:INJ NOPE",
+        "FAULT:INJ SUPP:SAG,500",
+        "FAULT:BOGUS",
+        "FAULT:INJ SENS:NACK",
+        "OUTP ON",
+    ):
         bench.control.write(line.encode() + b"\n")
     assert bench.ctl_q("SYST:ERR?") == '-224,"Illegal parameter value"'
     assert bench.ctl_q("SYST:ERR?") == '-222,"Data out of range"'
@@ -152,6 +178,30 @@ def test_bad_control_commands_get_errors_there_and_change_nothing(bench: Bench) 
     assert bench.host_errors() == []  # the host saw nothing of it
     bench.host_w("FAULT:COUN?")  # and the host has none of the control commands
     assert bench.host_errors() == [-113]
+
+
+@pytest.mark.parametrize(
+    "line",
+    [
+        "FAULT:INJ SUPP:SAG,1E+999999999",
+        "FAULT:INJ RES:JUMP,1e999999999",
+        "FAULT:INJ LINE:DROP,-1e999999999",
+        "FAULT:INJ RES:JUMP,1e999999 KHZ",
+    ],
+)
+def test_a_number_beyond_any_float_is_out_of_range_and_the_server_stays(
+    bench: Bench, line: str
+) -> None:
+    # Each of these killed serve (decimal.Overflow out of the control port's own parser).
+    bench.ctl_w("FAULT:INJ ROT:JAM")
+    bench.control.write(line.encode() + b"\n")
+    assert bench.ctl_q("SYST:ERR?") == '-222,"Data out of range"'
+    assert bench.ctl_q("SYST:ERR?") == '0,"No error"'
+    assert bench.ctl_q("FAULT:LIST?") == '"ROT:JAM"'
+    assert bench.host_q("*IDN?").startswith("usmdrive,USM-DV emulator,")
+    assert bench.host_errors() == []
+    assert bench.proc.poll() is None
+    assert "Traceback" not in bench.stderr()
 
 
 def test_delayed_replies_arrive_after_simulated_time(bench: Bench) -> None:
@@ -183,9 +233,13 @@ def test_dropped_bytes_on_the_host_line(bench: Bench) -> None:
 def test_an_existing_control_path_is_refused(tmp_path: Path) -> None:
     taken = tmp_path / "usm-control"
     taken.write_text("mine")
-    proc = subprocess.run([sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual",
-                           "--control", str(taken)], capture_output=True, text=True,
-                          timeout=60, cwd=tmp_path)
+    proc = subprocess.run(
+        [sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual", "--control", str(taken)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 2
     assert "usm-control" in proc.stderr
     assert taken.read_text() == "mine"
@@ -251,4 +305,3 @@ def test_a_host_that_hangs_up_leaves_nothing_behind_with_the_control_port(tmp_pa
     finally:
         code, _ = b.close()
     assert code == 0
-

@@ -27,12 +27,16 @@ import enum
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
-from decimal import Decimal, InvalidOperation
+from decimal import Decimal
+from types import MappingProxyType
 from typing import TYPE_CHECKING
 
 from usmdrive import __version__
 from usmdrive.faults.kinds import (
     FAULT_CLASSES,
+    MAX_DELAY_S,
+    MAX_JUMP_HZ,
+    MAX_SAG_V,
     Fault,
     FaultConflictError,
     FaultKind,
@@ -40,10 +44,13 @@ from usmdrive.faults.kinds import (
     Group,
 )
 from usmdrive.protocol import Vibrator
+from usmdrive.protocol.arguments import NumericParam
 from usmdrive.protocol.errors import ErrorCode, ErrorQueue, ScpiError
 from usmdrive.protocol.formatting import format_error, format_reply
 from usmdrive.protocol.framer import Frame, FrameKind, decode
+from usmdrive.protocol.lexer import lex_parameter
 from usmdrive.protocol.mnemonics import HeaderPattern
+from usmdrive.protocol.units import HERTZ, SECOND, Unit
 
 if TYPE_CHECKING:
     from usmdrive.faults.injector import FaultInjector
@@ -51,7 +58,6 @@ if TYPE_CHECKING:
 IDENTITY = f"usmdrive,USM-DV fault injector,0001,{__version__}"
 
 _HEADER = re.compile(r"\s*(:?[A-Za-z*][A-Za-z0-9_:]*)(\?)?(?:\s+(.*?))?\s*$", re.DOTALL)
-_NUMBER = re.compile(r"([+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?)\s*([A-Za-z]*)")
 _KEYWORD = re.compile(r"[A-Za-z][A-Za-z0-9_:]*")
 
 
@@ -76,43 +82,57 @@ class _Spec:
     query: bool  #: True: query only; False: set only
 
 
-SPECS = tuple(_Spec(HeaderPattern.parse(text), op, query) for text, op, query in (
-    ("*IDN", Op.IDN, True),
-    ("*OPC", Op.OPC, True),
-    ("*CLS", Op.CLS, False),
-    ("SYSTem:ERRor[:NEXT]", Op.ERR, True),
-    ("SYSTem:TIME", Op.TIME, True),
-    ("FAULT:INJect", Op.INJ, False),
-    ("FAULT:CLEar", Op.CLE, False),
-    ("FAULT:LIST", Op.LIST, True),
-    ("FAULT:COUNt", Op.COUN, True),
-))
+SPECS = tuple(
+    _Spec(HeaderPattern.parse(text), op, query)
+    for text, op, query in (
+        ("*IDN", Op.IDN, True),
+        ("*OPC", Op.OPC, True),
+        ("*CLS", Op.CLS, False),
+        ("SYSTem:ERRor[:NEXT]", Op.ERR, True),
+        ("SYSTem:TIME", Op.TIME, True),
+        ("FAULT:INJect", Op.INJ, False),
+        ("FAULT:CLEar", Op.CLE, False),
+        ("FAULT:LIST", Op.LIST, True),
+        ("FAULT:COUNt", Op.COUN, True),
+    )
+)
 
 #: how each fault is spelled on the control port
-FAULT_NAMES: dict[FaultKind, HeaderPattern] = {kind: HeaderPattern.parse(text) for kind, text in (
-    (FaultKind.SENSOR_NACK, "SENSor:NACK"),
-    (FaultKind.SENSOR_FROZEN, "SENSor:FROZen"),
-    (FaultKind.I2C_STUCK, "I2C:STUCK"),
-    (FaultKind.BRIDGE_SHORT, "BRIDge:SHORt"),
-    (FaultKind.GROUP_OPEN, "PIEZo:OPEN"),
-    (FaultKind.SUPPLY_SAG, "SUPPly:SAG"),
-    (FaultKind.ROTOR_JAM, "ROTor:JAM"),
-    (FaultKind.RESONANCE_JUMP, "RESonance:JUMP"),
-    (FaultKind.LINE_DROP, "LINE:DROP"),
-    (FaultKind.LINE_FLIP, "LINE:FLIP"),
-    (FaultKind.LINE_DELAY, "LINE:DELay"),
-)}
-
-#: suffix -> scale of each quantity a fault argument can have ("" is the base unit)
-UNITS: dict[str, dict[str, float]] = {
-    "V": {"": 1.0, "V": 1.0, "MV": 1e-3},
-    "HZ": {"": 1.0, "HZ": 1.0, "KHZ": 1e3},
-    "S": {"": 1.0, "S": 1.0, "MS": 1e-3, "US": 1e-6},
-    "1": {"": 1.0},
+FAULT_NAMES: dict[FaultKind, HeaderPattern] = {
+    kind: HeaderPattern.parse(text)
+    for kind, text in (
+        (FaultKind.SENSOR_NACK, "SENSor:NACK"),
+        (FaultKind.SENSOR_FROZEN, "SENSor:FROZen"),
+        (FaultKind.I2C_STUCK, "I2C:STUCK"),
+        (FaultKind.BRIDGE_SHORT, "BRIDge:SHORt"),
+        (FaultKind.GROUP_OPEN, "PIEZo:OPEN"),
+        (FaultKind.SUPPLY_SAG, "SUPPly:SAG"),
+        (FaultKind.ROTOR_JAM, "ROTor:JAM"),
+        (FaultKind.RESONANCE_JUMP, "RESonance:JUMP"),
+        (FaultKind.LINE_DROP, "LINE:DROP"),
+        (FaultKind.LINE_FLIP, "LINE:FLIP"),
+        (FaultKind.LINE_DELAY, "LINE:DELay"),
+    )
 }
 
-_VIBRATORS = {"STAT": Vibrator.STAT, "STATOR": Vibrator.STAT, "ROT": Vibrator.ROT,
-              "ROTOR": Vibrator.ROT}
+#: the bus voltage a sag goes to: a DC voltage, not the host's peak to peak
+BUS_VOLT = Unit("V", MappingProxyType({"V": Decimal(1), "MV": Decimal("1e-3")}))
+
+#: each number a fault takes, parsed and range-checked as the host port's numbers are
+NUMBERS: dict[FaultKind, NumericParam] = {
+    FaultKind.SUPPLY_SAG: NumericParam(BUS_VOLT, 0.0, MAX_SAG_V),
+    FaultKind.RESONANCE_JUMP: NumericParam(HERTZ, -MAX_JUMP_HZ, MAX_JUMP_HZ),
+    FaultKind.LINE_DROP: NumericParam(None, 0.0, 1.0),
+    FaultKind.LINE_FLIP: NumericParam(None, 0.0, 1.0),
+    FaultKind.LINE_DELAY: NumericParam(SECOND, 0.0, MAX_DELAY_S, low_open=True),
+}
+
+_VIBRATORS = {
+    "STAT": Vibrator.STAT,
+    "STATOR": Vibrator.STAT,
+    "ROT": Vibrator.ROT,
+    "ROTOR": Vibrator.ROT,
+}
 _GROUPS = {g.value: g for g in Group}
 
 
@@ -142,18 +162,12 @@ def _keyword(token: str) -> str:
     return token.upper()
 
 
-def _number(unit: str) -> Callable[[str], float]:
+def _number(kind: FaultKind) -> Callable[[str], float]:
+    param = NUMBERS[kind]
+
     def convert(token: str) -> float:
-        m = _NUMBER.fullmatch(token)
-        if m is None:
-            raise _error(ErrorCode.DATA_TYPE_ERROR, f"expected a number, got {token!r}")
-        scale = UNITS[unit].get(m.group(2).upper())
-        if scale is None:
-            raise _error(ErrorCode.DATA_TYPE_ERROR, f"suffix {m.group(2)!r} is not {unit}")
-        try:
-            return float(Decimal(m.group(1)) * Decimal(repr(scale)))
-        except InvalidOperation as exc:
-            raise _error(ErrorCode.DATA_OUT_OF_RANGE, f"{token!r} is too large") from exc
+        return float(param.convert(lex_parameter(token)))
+
     return convert
 
 
@@ -164,13 +178,15 @@ ARGUMENTS: dict[FaultKind, tuple[tuple[Callable[[str], object], bool], ...]] = {
     FaultKind.I2C_STUCK: (),
     FaultKind.BRIDGE_SHORT: ((_group, True),),
     FaultKind.GROUP_OPEN: ((_group, True),),
-    FaultKind.SUPPLY_SAG: ((_number("V"), True),),
+    FaultKind.SUPPLY_SAG: ((_number(FaultKind.SUPPLY_SAG), True),),
     FaultKind.ROTOR_JAM: (),
-    FaultKind.RESONANCE_JUMP: ((_number("HZ"), True),
-                               (lambda t: _vibrator(t, both=True), False)),
-    FaultKind.LINE_DROP: ((_number("1"), True),),
-    FaultKind.LINE_FLIP: ((_number("1"), True),),
-    FaultKind.LINE_DELAY: ((_number("S"), True),),
+    FaultKind.RESONANCE_JUMP: (
+        (_number(FaultKind.RESONANCE_JUMP), True),
+        (lambda t: _vibrator(t, both=True), False),
+    ),
+    FaultKind.LINE_DROP: ((_number(FaultKind.LINE_DROP), True),),
+    FaultKind.LINE_FLIP: ((_number(FaultKind.LINE_FLIP), True),),
+    FaultKind.LINE_DELAY: ((_number(FaultKind.LINE_DELAY), True),),
 }
 
 
@@ -191,8 +207,9 @@ def parse_fault(tokens: list[str]) -> Fault:
     specs = ARGUMENTS[kind]
     args = tokens[1:]
     if len(args) > len(specs):
-        raise _error(ErrorCode.PARAMETER_NOT_ALLOWED, f"{kind.value} takes {len(specs)} "
-                     "argument(s)")
+        raise _error(
+            ErrorCode.PARAMETER_NOT_ALLOWED, f"{kind.value} takes {len(specs)} argument(s)"
+        )
     if len(args) < sum(required for _, required in specs):
         raise _error(ErrorCode.MISSING_PARAMETER, f"{kind.value} needs its argument")
     values = [convert(token) for (convert, _), token in zip(specs, args, strict=False)]
@@ -215,8 +232,13 @@ class ControlInterpreter:
         Told of every fault change, as text (``"inject SUPP:SAG,9.0"``), for a log.
     """
 
-    def __init__(self, faults: FaultInjector, clock: Callable[[], float], *,
-                 on_change: Callable[[str], None] | None = None) -> None:
+    def __init__(
+        self,
+        faults: FaultInjector,
+        clock: Callable[[], float],
+        *,
+        on_change: Callable[[str], None] | None = None,
+    ) -> None:
         self._faults = faults
         self._clock = clock
         self._on_change = on_change
@@ -272,13 +294,16 @@ class ControlInterpreter:
             raise _error(ErrorCode.SYNTAX_ERROR, "empty parameter")
         common = typed.startswith("*")
         words = (typed[1:].upper(),) if common else tuple(typed.lstrip(":").upper().split(":"))
-        spec = next((s for s in SPECS if s.header.common == common
-                     and s.header.matches(words)), None)
+        spec = next(
+            (s for s in SPECS if s.header.common == common and s.header.matches(words)), None
+        )
         if spec is None:
             raise _error(ErrorCode.UNDEFINED_HEADER, f"no command {typed!r}")
         if query != spec.query:
-            raise _error(ErrorCode.COMMAND_ERROR, f"{spec.header.text} "
-                         + ("has no query form" if query else "is a query only"))
+            raise _error(
+                ErrorCode.COMMAND_ERROR,
+                f"{spec.header.text} " + ("has no query form" if query else "is a query only"),
+            )
         return self._execute(spec.op, tokens)
 
     def _execute(self, op: Op, tokens: list[str]) -> str | None:
@@ -328,8 +353,11 @@ class ControlInterpreter:
             if FAULT_CLASSES[kind].target_field is None:
                 raise _error(ErrorCode.PARAMETER_NOT_ALLOWED, f"{kind.value} has no target")
             # BOTH (a jump of both resonances, as injected) clears every jump
-            target = (_group(tokens[1]) if kind in (FaultKind.BRIDGE_SHORT, FaultKind.GROUP_OPEN)
-                      else _vibrator(tokens[1], both=kind is FaultKind.RESONANCE_JUMP))
+            target = (
+                _group(tokens[1])
+                if kind in (FaultKind.BRIDGE_SHORT, FaultKind.GROUP_OPEN)
+                else _vibrator(tokens[1], both=kind is FaultKind.RESONANCE_JUMP)
+            )
         self._faults.clear(kind, target)
         self._changed(f"clear {kind.value}" + (f",{target.value}" if target else ""))
 

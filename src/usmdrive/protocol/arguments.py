@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import decimal
 import enum
-import math
+import sys
 from dataclasses import dataclass
 from decimal import Decimal
 
@@ -37,6 +37,11 @@ _LIMIT_WORDS = (
     (Mnemonic.parse("MAXimum"), Limit.MAX),
     (Mnemonic.parse("DEFault"), Limit.DEF),
 )
+
+
+#: decimal scaling by a suffix: 28 digits (more than a double holds), any exponent the
+#: lexer lets through, and no traps (an overflow is Infinity, out of every range)
+_SCALING = decimal.Context(prec=28, Emax=decimal.MAX_EMAX, Emin=decimal.MIN_EMIN, traps=[])
 
 
 def _error(code: ErrorCode, detail: str) -> ScpiError:
@@ -91,6 +96,16 @@ class NumericParam:
             raise _error(ErrorCode.ILLEGAL_PARAMETER_VALUE, f"{which.value} is not defined here")
         return int(value) if self.integer else float(value)
 
+    @property
+    def resolution(self) -> float:
+        """The smallest magnitude the setting holds apart from 0, in the base unit.
+
+        One part in 2**52 of the largest magnitude of the range: a setting is held to a
+        double's precision at its full scale, and a value below that quantises to 0 as
+        the register would (a subnormal set point would reach the drive otherwise).
+        """
+        return sys.float_info.epsilon * max(abs(self.low), abs(self.high))
+
     def convert(self, token: Token) -> float | int:
         """The token as a number in the base unit, range-checked."""
         if isinstance(token, WordToken):
@@ -101,25 +116,35 @@ class NumericParam:
             raise _error(ErrorCode.ILLEGAL_PARAMETER_VALUE, f"unknown keyword {word!r}")
         if not isinstance(token, NumberToken):
             raise _wrong_type(token, "a number")
-        value = self._scaled(token)
-        if self.integer and math.isfinite(value):
-            value = float(math.floor(value + 0.5))
-        in_range = (self.low < value if self.low_open else self.low <= value) and value <= self.high
-        if not in_range:
+        exact = self._scaled(token)
+        if self.integer:
+            # NR1 data: rounded half up in decimal (a float would round 255.4999...9 to
+            # 255.5 first) and range-checked before int() (1E+999999999 is a valid number).
+            whole = exact.to_integral_value(
+                rounding=decimal.ROUND_HALF_UP if exact >= 0 else decimal.ROUND_HALF_DOWN
+            )
+            if not self._admits(whole):
+                raise _error(ErrorCode.DATA_OUT_OF_RANGE, f"{token.text} outside {self.describe()}")
+            return int(whole)
+        value = float(exact)
+        if abs(value) < self.resolution:
+            value = 0.0  # also makes -0 plain 0
+        if not self._admits(value):
             raise _error(ErrorCode.DATA_OUT_OF_RANGE, f"{token.text} outside {self.describe()}")
-        return int(value) if self.integer else value
+        return value
 
-    def _scaled(self, token: NumberToken) -> float:
-        factor = Decimal(1)
-        if token.suffix is not None:
-            found = None if self.unit is None else self.unit.factor(token.suffix)
-            if found is None:
-                raise _error(ErrorCode.DATA_TYPE_ERROR, f"suffix {token.suffix!r} not accepted")
-            factor = found
-        try:
-            return float(token.value * factor)
-        except (decimal.Overflow, decimal.InvalidOperation):
-            return math.inf
+    def _admits(self, value: float | Decimal) -> bool:
+        low_ok = self.low < value if self.low_open else self.low <= value
+        return low_ok and value <= self.high
+
+    def _scaled(self, token: NumberToken) -> Decimal:
+        """The token's value times its suffix's factor (exact without a suffix)."""
+        if token.suffix is None:
+            return token.value
+        found = None if self.unit is None else self.unit.factor(token.suffix)
+        if found is None:
+            raise _error(ErrorCode.DATA_TYPE_ERROR, f"suffix {token.suffix!r} not accepted")
+        return _SCALING.multiply(token.value, found)
 
     def describe(self) -> str:
         """The range as text, e.g. ``40000..60000 Hz``."""

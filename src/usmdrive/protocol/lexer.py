@@ -28,8 +28,7 @@ from usmdrive.protocol.errors import ErrorCode, ScpiError
 _WS = " \t"
 #: characters allowed outside quoted strings
 _ALLOWED_OUTSIDE_STRINGS = frozenset(
-    "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789"
-    "_:*?;,.+-#'\" \t"
+    "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_:*?;,.+-#'\" \t"
 )
 _HEADER_CHARS = re.compile(r"[A-Za-z0-9_:*]*")
 _MNEMONIC = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
@@ -222,6 +221,20 @@ def _decimal(mantissa: str) -> Decimal:
         if exponent.startswith("-"):
             return Decimal(0)
         return Decimal("-Infinity") if mantissa.startswith("-") else Decimal("Infinity")
+
+
+def lex_parameter(text: str) -> Token:
+    """Lex one parameter as the host port does (white space around it ignored).
+
+    Raises
+    ------
+    ScpiError
+        -102 for text that is no parameter (an empty one, a bad number or string).
+    """
+    stripped = text.strip(_WS)
+    if not stripped:
+        raise _error(ErrorCode.SYNTAX_ERROR, "empty parameter")
+    return _token(stripped)
 
 
 def _token(text: str) -> Token:
