@@ -11,6 +11,8 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
+import os
+import stat
 import tomllib
 import types
 import typing
@@ -57,9 +59,40 @@ def param(
     )
 
 
-def _check_range(key: str, value: float, meta: Mapping[str, Any]) -> None:
+#: longest rendering of a refused value in a message, characters
+SHOWN_CHARS = 60
+
+
+def shown(raw: object) -> str:
+    """A refused value for a one-line message: its repr, cut to :data:`SHOWN_CHARS`."""
+    try:
+        text = repr(raw)
+    except (RecursionError, ValueError):  # a deep list; an int beyond str()'s digits
+        text = f"<{type(raw).__name__}>"
+    return text if len(text) <= SHOWN_CHARS else text[: SHOWN_CHARS - 3] + "..."
+
+
+def finite_float(key: str, raw: int | float) -> float:
+    """``raw`` (an int or a float read from TOML) as a finite float.
+
+    Raises
+    ------
+    ParameterError
+        ``raw`` is NaN, infinite, or an integer beyond any float (a 400-digit one).
+    """
+    try:
+        value = float(raw)
+    except OverflowError:
+        digits = int(abs(raw).bit_length() * math.log10(2)) + 1
+        raise ParameterError(
+            f"{key}: out of range, got an integer of about {digits} digits"
+        ) from None
     if not math.isfinite(value):
         raise ParameterError(f"{key}: must be a finite number, got {value!r}")
+    return value
+
+
+def _check_range(key: str, value: float, meta: Mapping[str, Any]) -> None:
     low, high = meta.get("low"), meta.get("high")
     if low is not None:
         if meta.get("low_open") and value <= low:
@@ -78,26 +111,26 @@ def _convert(key: str, tp: Any, raw: Any, meta: Mapping[str, Any]) -> Any:
     if isinstance(tp, type) and issubclass(tp, enum.Enum):
         allowed = [m.value for m in tp]
         if raw not in allowed:
-            raise ParameterError(f"{key}: must be one of {allowed}, got {raw!r}")
+            raise ParameterError(f"{key}: must be one of {allowed}, got {shown(raw)}")
         return tp(raw)
     if tp is bool:
         if not isinstance(raw, bool):
-            raise ParameterError(f"{key}: expected true or false, got {raw!r}")
+            raise ParameterError(f"{key}: expected true or false, got {shown(raw)}")
         return raw
     if tp is int:
         if isinstance(raw, bool) or not isinstance(raw, int):
-            raise ParameterError(f"{key}: expected an integer, got {raw!r}")
-        _check_range(key, float(raw), meta)
+            raise ParameterError(f"{key}: expected an integer, got {shown(raw)}")
+        _check_range(key, finite_float(key, raw), meta)
         return raw
     if tp is float:
         if isinstance(raw, bool) or not isinstance(raw, int | float):
-            raise ParameterError(f"{key}: expected a number, got {raw!r}")
-        value = float(raw)
+            raise ParameterError(f"{key}: expected a number, got {shown(raw)}")
+        value = finite_float(key, raw)
         _check_range(key, value, meta)
         return value
     if tp is str:
         if not isinstance(raw, str):
-            raise ParameterError(f"{key}: expected a string, got {raw!r}")
+            raise ParameterError(f"{key}: expected a string, got {shown(raw)}")
         return raw
     raise ParameterError(f"{key}: unsupported parameter type {tp!r}")  # pragma: no cover
 
@@ -189,19 +222,82 @@ def merge(base: Mapping[str, Any], override: Mapping[str, Any], prefix: str = ""
     return out
 
 
+#: largest parameter or scenario file read, bytes (the published set is about 10 kB)
+MAX_FILE_BYTES = 1 << 20
+
+_FILE_KINDS = (
+    (stat.S_ISDIR, "a directory"),
+    (stat.S_ISFIFO, "a FIFO"),
+    (stat.S_ISSOCK, "a socket"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+)
+
+
 def read_toml(path: Path, kind: str = "parameter file") -> dict[str, Any]:
     """Read a TOML file, turning every failure into a one-line ParameterError naming
-    ``kind`` (what the file is for: parameter file, scenario file)."""
+    ``kind`` (what the file is for: parameter file, scenario file).
+
+    Only a regular file of at most :data:`MAX_FILE_BYTES` is read: a FIFO, a device
+    or a socket is refused without waiting on it.
+    """
+    text = _read_regular(path, kind)
     try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise ParameterError(f"{path}: no such {kind}") from None
-    except IsADirectoryError:
-        raise ParameterError(f"{path}: is a directory, not a {kind}") from None
-    except PermissionError:
-        raise ParameterError(f"{path}: permission denied") from None
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError(f"{path}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise ParameterError(
+            f"{path}: not valid TOML (arrays or tables nested too deeply)"
+        ) from None
+    except ValueError:
+        # int() refuses integers of more than sys.get_int_max_str_digits() digits
+        raise ParameterError(f"{path}: not valid TOML (an integer too long to read)") from None
+
+
+def _not_regular(path: Path, mode: int, kind: str) -> ParameterError:
+    what = next((name for test, name in _FILE_KINDS if test(mode)), "not a regular file")
+    return ParameterError(f"{path}: is {what}, not a {kind}")
+
+
+def _read_regular(path: Path, kind: str) -> str:
+    """The text of a regular file; a one-line ParameterError for anything else."""
+    # O_NONBLOCK: opening a FIFO must not wait for a writer (it is refused below)
+    flags = os.O_RDONLY | os.O_NONBLOCK | os.O_NOCTTY | os.O_CLOEXEC
+    try:
+        fd = os.open(path, flags)
+    except FileNotFoundError:
+        raise ParameterError(f"{path}: no such {kind}") from None
+    except PermissionError:
+        raise ParameterError(f"{path}: permission denied") from None
+    except OSError as exc:
+        try:
+            mode = os.stat(path).st_mode
+        except OSError:
+            mode = stat.S_IFREG
+        if not stat.S_ISREG(mode):
+            raise _not_regular(path, mode, kind) from None
+        raise ParameterError(f"{path}: cannot be read ({exc.strerror})") from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise _not_regular(path, info.st_mode, kind)
+        chunks: list[bytes] = []
+        size = 0
+        while size <= MAX_FILE_BYTES:  # one byte past the limit tells a file too large
+            chunk = os.read(fd, MAX_FILE_BYTES + 1 - size)
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+    except OSError as exc:
+        raise ParameterError(f"{path}: cannot be read ({exc.strerror})") from None
+    finally:
+        os.close(fd)
+    data = b"".join(chunks)
+    if len(data) > MAX_FILE_BYTES:
+        raise ParameterError(f"{path}: larger than {MAX_FILE_BYTES} bytes, not a {kind}")
+    try:
+        return data.decode("utf-8")
     except UnicodeDecodeError:
         raise ParameterError(f"{path}: not UTF-8 text") from None

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import bisect
 import dataclasses
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,7 +38,7 @@ from typing import Any
 
 from usmdrive.errors import ParameterError
 from usmdrive.params import Params
-from usmdrive.params.schema import read_toml
+from usmdrive.params.schema import finite_float, read_toml, shown
 
 MAX_BREAKPOINTS = 10000
 
@@ -100,19 +99,23 @@ class Scenario:
             return params
         plant = params.plant
         stator = dataclasses.replace(
-            plant.stator, resonance_hz=plant.stator.resonance_hz + self.resonance_offset_hz)
+            plant.stator, resonance_hz=plant.stator.resonance_hz + self.resonance_offset_hz
+        )
         rotor = dataclasses.replace(
-            plant.rotor, resonance_hz=plant.rotor.resonance_hz + self.resonance_offset_hz)
-        return dataclasses.replace(params, plant=dataclasses.replace(plant, stator=stator,
-                                                                      rotor=rotor))
+            plant.rotor, resonance_hz=plant.rotor.resonance_hz + self.resonance_offset_hz
+        )
+        return dataclasses.replace(
+            params, plant=dataclasses.replace(plant, stator=stator, rotor=rotor)
+        )
 
 
 def _number(where: str, raw: Any, low: float, high: float) -> float:
-    if isinstance(raw, bool) or not isinstance(raw, int | float) or not math.isfinite(raw):
-        raise ParameterError(f"{where}: expected a finite number, got {raw!r}")
-    if not low <= raw <= high:
-        raise ParameterError(f"{where}: {raw} is outside {low:g}..{high:g}")
-    return float(raw)
+    if isinstance(raw, bool) or not isinstance(raw, int | float):
+        raise ParameterError(f"{where}: expected a finite number, got {shown(raw)}")
+    value = finite_float(where, raw)
+    if not low <= value <= high:
+        raise ParameterError(f"{where}: {value:g} is outside {low:g}..{high:g}")
+    return value
 
 
 def _profile(name: str, rows: Any, key: str, low: float, high: float) -> Profile:
@@ -126,7 +129,7 @@ def _profile(name: str, rows: Any, key: str, low: float, high: float) -> Profile
         where = f"{name}[{i}]"
         unknown = set(row) - {"t", key}
         if unknown:
-            raise ParameterError(f"{where}: unknown key {sorted(unknown)[0]!r}")
+            raise ParameterError(f"{where}: unknown key {shown(sorted(unknown)[0])}")
         for field in ("t", key):
             if field not in row:
                 raise ParameterError(f"{where}.{field}: missing")
@@ -149,15 +152,19 @@ def from_mapping(data: Mapping[str, Any]) -> Scenario:
     bad = set(start) - {"resonance_offset_hz", "initial_temp_c"}
     if bad:
         raise ParameterError(f"start.{sorted(bad)[0]}: unknown key")
-    offset = _number("start.resonance_offset_hz", start.get("resonance_offset_hz", 0.0),
-                     -5000.0, 5000.0)
-    initial = (_number("start.initial_temp_c", start["initial_temp_c"], -40.0, 150.0)
-               if "initial_temp_c" in start else None)
+    offset = _number(
+        "start.resonance_offset_hz", start.get("resonance_offset_hz", 0.0), -5000.0, 5000.0
+    )
+    initial = (
+        _number("start.initial_temp_c", start["initial_temp_c"], -40.0, 150.0)
+        if "initial_temp_c" in start
+        else None
+    )
     load = _profile("load", data.get("load", []), "torque_nm", 0.0, 2.0)
-    ambient = (_profile("ambient", data["ambient"], "temp_c", -40.0, 100.0)
-               if "ambient" in data else None)
-    return Scenario(load=load, ambient=ambient, resonance_offset_hz=offset,
-                    initial_temp_c=initial)
+    ambient = (
+        _profile("ambient", data["ambient"], "temp_c", -40.0, 100.0) if "ambient" in data else None
+    )
+    return Scenario(load=load, ambient=ambient, resonance_offset_hz=offset, initial_temp_c=initial)
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -165,10 +172,14 @@ def load_scenario(path: str | Path) -> Scenario:
     return from_mapping(read_toml(Path(path), "scenario file"))
 
 
-def write_scenario(path: Path, *, load: Sequence[tuple[float, float]] = (),
-                   ambient: Sequence[tuple[float, float]] = (),
-                   resonance_offset_hz: float = 0.0,
-                   initial_temp_c: float | None = None) -> Path:
+def write_scenario(
+    path: Path,
+    *,
+    load: Sequence[tuple[float, float]] = (),
+    ambient: Sequence[tuple[float, float]] = (),
+    resonance_offset_hz: float = 0.0,
+    initial_temp_c: float | None = None,
+) -> Path:
     """Write a scenario file from breakpoints ``(t, value)``; returns ``path``."""
     lines = ["[start]", f"resonance_offset_hz = {float(resonance_offset_hz)!r}"]
     if initial_temp_c is not None:
