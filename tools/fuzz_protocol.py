@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Coverage-guided fuzzing of the SCPI protocol layer with atheris (libFuzzer).
 
-Three targets, chosen per input by its first byte (or fixed with ``--target``):
+Five targets, chosen per input by its first byte (or fixed with ``--target``):
 
 ``framer``
     The bytes framed whole and in pieces (cut where the second byte's generator
@@ -15,6 +15,16 @@ Three targets, chosen per input by its first byte (or fixed with ``--target``):
     are printable ASCII lines, the buffer and the queue within their bounds.
     ``SYST:STEP`` is capped at :data:`MAX_STEP_S` so one input cannot run for
     minutes of simulated time (everything else reaches the firmware unchanged).
+``control``
+    The bytes as a ``--control`` port's input, fed whole (line by line) and in pieces
+    to two control interpreters, each over its own engine's faults: the same replies,
+    error queue and active faults; printable reply lines; a bounded queue; and every
+    line of one command that pushes an error changes no fault and logs nothing.
+``slcan``
+    The bytes as an SLCAN host's input to the adapter of ``serve --can slcan`` with
+    the CAN bench behind it, fed whole (command by command) and in pieces: the same
+    replies, adapter state, bench counters and brake; exactly one well-formed reply
+    per CR; and a refused command (BEL) changes nothing.
 
 Any exception or broken property is a crash: libFuzzer stops and writes the input to
 ``--crash-dir`` (``crash-<sha1>``; ``timeout-<sha1>`` for an input that runs longer
@@ -39,6 +49,8 @@ The summary is one JSON object on stdout; libFuzzer's own log goes to stderr.
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import functools
 import hashlib
 import itertools
 import json
@@ -50,13 +62,19 @@ import tempfile
 import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # imported at run time only once coverage measures (see --coverage)
+    from cantools.database.can import Database
+
+    from usmdrive.params import Params
 
 #: the longest simulated time one SYST:STEP of a fuzz input may advance, s
 MAX_STEP_S = 0.05
 #: error code of a firmware failure caught by the interpreter
 FIRMWARE_ERROR = 100
 #: the fuzz targets, in the order of the selector byte
-TARGETS = ("framer", "parser", "interpreter")
+TARGETS = ("framer", "parser", "interpreter", "control", "slcan")
 #: seed inputs drawn from the Hypothesis strategies
 SEED_COUNT = 200
 #: inputs of the Hypothesis fallback kept in the corpus at most
@@ -110,7 +128,9 @@ class Harness:
         #: the replies of the last interpreter input (for --replay and tests)
         self.last_replies = b""
         self._targets: dict[str, Callable[[bytes], None]] = {
-            "framer": self._framer, "parser": self._parser, "interpreter": self._interpreter}
+            "framer": self._framer, "parser": self._parser, "interpreter": self._interpreter,
+            "control": lambda body: fuzz_control_port(self._params, *self._pieces(body)),
+            "slcan": lambda body: fuzz_slcan(self._params, *self._pieces(body))}
 
     # ------------------------------------------------------------ inputs
     def __call__(self, data: bytes) -> None:
@@ -225,6 +245,238 @@ class Harness:
             (self.finding_dir / name).write_bytes(data)
 
 
+# ------------------------------------------------- control port and SLCAN
+#: most entries either error queue holds
+QUEUE_SIZE = 16
+
+
+def _printable_lines(replies: bytes, end: bytes) -> None:
+    if replies and not replies.endswith(end):
+        raise BrokenPropertyError(f"a reply is not ended by {end!r}: {replies[-40:]!r}")
+    if replies.replace(end, b"").translate(None, bytes(range(0x20, 0x7F))):
+        raise BrokenPropertyError(f"a reply is not printable ASCII: {replies[:80]!r}")
+
+
+def _commands_of_line(line: bytes) -> int:
+    """How many commands the control port makes of one line (a trailing ``;`` ends none)."""
+    units = line.rstrip(b"\n").rstrip(b"\r").split(b";")
+    if not units[-1].strip():
+        units.pop()
+    return len(units)
+
+
+def _control_run(params: Params, pieces: list[bytes], *, per_line: bool) -> tuple:
+    """A control interpreter over a fresh engine's faults, fed ``pieces``.
+
+    With ``per_line``, each piece is one line: one that holds a single command and
+    pushes an error must leave the active faults and the change log as they were.
+    """
+    from usmdrive.faults.control import ControlInterpreter
+    from usmdrive.sim import ClockKind, Engine
+
+    engine = Engine(params, ClockKind.VIRTUAL)
+    changes: list[str] = []
+    control = ControlInterpreter(engine.faults, engine.time, on_change=changes.append)
+    queue = control.error_queue
+    pushes = 0
+    push = queue.push
+
+    def counted(code: int, text: str | None = None) -> None:
+        nonlocal pushes
+        pushes += 1
+        push(code, text)
+
+    queue.push = counted  # type: ignore[method-assign]
+    replies = bytearray()
+    for piece in pieces:
+        before = (engine.faults.active(), len(changes), pushes)
+        replies += control.feed(piece)
+        single = per_line and _commands_of_line(piece) <= 1
+        if single and pushes > before[2] and (engine.faults.active(), len(changes)) != before[:2]:
+            raise BrokenPropertyError(f"a refused control line changed the faults: {piece!r}")
+        if len(queue) > QUEUE_SIZE:
+            raise BrokenPropertyError(f"control error queue holds {len(queue)} entries")
+    faults = tuple(f.describe() for f in engine.faults.active())
+    return bytes(replies), queue.pop_all(), faults, tuple(changes)
+
+
+def fuzz_control_port(params: Params, data: bytes, pieces: list[bytes]) -> bytes:
+    """The ``control`` target: whole (line by line) against ``pieces``; returns the replies."""
+    lines = re.findall(rb"[^\n]*\n|[^\n]+$", data)
+    whole = _control_run(params, lines, per_line=True)
+    if whole != _control_run(params, pieces, per_line=False):
+        raise BrokenPropertyError("the control port's result depends on the chunking")
+    _printable_lines(whole[0], b"\n")
+    return whole[0]
+
+
+#: one SLCAN reply: done, refused, a frame sent, or the V, N and F answers
+_SLCAN_REPLY = re.compile(rb"\r|\a|[zZ]\r|V[0-9]{4}\r|N[0-9A-Za-z]{4}\r|F[0-9A-F]{2}\r")
+
+
+@functools.cache
+def _can_database() -> Database:
+    """The bench's DBC, parsed once (cantools takes tens of milliseconds)."""
+    from usmdrive.bench.can.messages import load_database
+
+    return load_database()
+
+
+def _slcan_run(params: Params, pieces: list[bytes], *, per_command: bool) -> tuple:
+    """The SLCAN adapter as ``serve --can slcan`` wires it (bench behind), fed ``pieces``.
+
+    With ``per_command``, each piece is one command (up to its CR): it must get exactly
+    one well-formed reply, and a refusal (BEL) must change nothing.
+    """
+    from usmdrive.bench.can.attach import SlcanPort
+    from usmdrive.bench.can.node import CanBench
+    from usmdrive.bench.can.slcan import ERROR, SlcanAdapter, SlcanBus
+    from usmdrive.sim import ClockKind, Engine
+
+    engine = Engine(params, ClockKind.VIRTUAL)
+    adapter = SlcanAdapter(clock=lambda: engine.time_s)
+    port = SlcanPort(adapter)
+    to_host = bytearray()
+    port.bench = CanBench(engine, SlcanBus(adapter, to_host.extend), database=_can_database())
+
+    def state() -> tuple:
+        return (
+            adapter.is_open,
+            adapter.listen_only,
+            adapter.timestamps,
+            adapter.bitrate,
+            adapter.btr,
+            adapter._flags,
+            len(adapter.inbox),
+            dataclasses.astuple(port.bench.counters),
+            engine.bench.brake_nm,
+            engine.firmware.settings,
+        )
+
+    replies = bytearray()
+    for piece in pieces:
+        before = state()
+        reply = port.feed(piece)
+        if per_command and piece.endswith(b"\r"):
+            if not _SLCAN_REPLY.fullmatch(reply):
+                raise BrokenPropertyError(f"SLCAN reply {reply!r} to {piece!r}")
+            if reply == ERROR and state() != before:
+                raise BrokenPropertyError(f"a refused SLCAN command changed state: {piece!r}")
+        replies += reply
+    if adapter.is_open:  # the bench's broadcasts (10 ms and slower) reach the host
+        engine.step(0.011)
+    port.bench.close()
+    _printable_lines(bytes(to_host), b"\r")
+    return bytes(replies), bytes(to_host), state()
+
+
+def fuzz_slcan(params: Params, data: bytes, pieces: list[bytes]) -> bytes:
+    """The ``slcan`` target: whole (command by command) against ``pieces``; the replies."""
+    commands = re.findall(rb"[^\r]*\r|[^\r]+$", data)
+    whole = _slcan_run(params, commands, per_command=True)
+    if whole != _slcan_run(params, pieces, per_command=False):
+        raise BrokenPropertyError("the SLCAN adapter's result depends on the chunking")
+    return whole[0]
+
+
+def port_seed_inputs() -> list[bytes]:
+    """Seed inputs of the control and SLCAN targets: every fault and SLCAN command,
+    well formed and not, numbers in range, beyond it and beyond any float."""
+    from usmdrive.faults.control import ARGUMENTS, FAULT_NAMES, NUMBERS
+
+    control = TARGETS.index("control")
+    lines = [b"*IDN?;*OPC?;SYST:TIME?", b"FAULT:LIST?;FAULT:COUN?;SYST:ERR?", b"FAULT:CLE ALL"]
+    for kind, name in FAULT_NAMES.items():
+        head = f"FAULT:INJ {name.short_form()}"
+        number = NUMBERS.get(kind)
+        if number is None:
+            args = ["STAT", "A", "ROT", "BP", "BOTH", "X"][: max(1, len(ARGUMENTS[kind]))]
+            lines += [f"{head},{a}".encode() for a in args] + [head.encode()]
+        else:
+            for value in (
+                repr(number.high),
+                repr(number.low),
+                "1E+999999999",
+                "-1e999999999",
+                "1e999999 KHZ",
+                "1e-320",
+                "-0",
+                "MAX",
+                "MIN",
+                "DEF",
+                "9.5.3",
+                "'1'",
+            ):
+                lines.append(f"{head},{value}".encode())
+        lines.append(f"FAULT:CLE {name.short_form()}".encode())
+    slcan = TARGETS.index("slcan")
+    commands = [
+        b"S6",
+        b"s031C",
+        b"O",
+        b"L",
+        b"C",
+        b"V",
+        b"N",
+        b"F",
+        b"Z1",
+        b"Z0",
+        b"t1232AABB",
+        b"T1234567F8" + b"00" * 8,
+        b"r7FF0",
+        b"R1FFFFFFF8",
+        b"t8001",
+        b"t12390",
+        b"T2000000000",
+        b"S99",
+        b"",
+        b"X" * 80,
+    ]
+    seeds = [bytes([control, 3]) + line + b"\n" for line in lines]
+    seeds.append(bytes([control, 7]) + b"\n".join(lines) + b"\n")
+    seeds += [bytes([slcan, 5]) + b"O\r" + c + b"\r" for c in commands]
+    seeds.append(bytes([slcan, 9]) + b"\r".join(commands) + b"\r")
+    return seeds
+
+
+def port_dictionary_tokens() -> list[str]:
+    """The control port's and SLCAN's words, for libFuzzer's ``-dict``."""
+    from usmdrive.faults.control import FAULT_NAMES, NUMBERS, SPECS
+
+    tokens = {
+        "FAULT:INJ ",
+        "FAULT:CLE ",
+        "ALL",
+        "BOTH",
+        "STAT",
+        "ROT",
+        "AP",
+        "BP",
+        "\r",
+        "1E+999999999",
+        "t",
+        "T",
+        "r",
+        "R",
+        "S6",
+        "O",
+        "L",
+        "C",
+        "F",
+        "Z1",
+        "V",
+        "N",
+    }
+    for spec in SPECS:
+        tokens.add(spec.header.short_form())
+    for name in FAULT_NAMES.values():
+        tokens.add(name.short_form())
+    for number in NUMBERS.values():
+        if number.unit is not None:
+            tokens.update(number.unit.suffixes)
+    return sorted(tokens)
+
+
 # ------------------------------------------------------------------ seeds
 def seed_inputs(count: int) -> list[bytes]:
     """Inputs for every target, drawn from the protocol's Hypothesis strategies."""
@@ -254,7 +506,7 @@ def write_seeds(corpus: Path, count: int) -> int:
     """Add seed inputs to ``corpus`` (named by content); returns how many were new."""
     corpus.mkdir(parents=True, exist_ok=True)
     new = 0
-    for data in seed_inputs(count):
+    for data in [*seed_inputs(count), *port_seed_inputs()]:
         path = corpus / ("seed-" + hashlib.sha1(data).hexdigest())
         if not path.exists():
             path.write_bytes(data)
@@ -286,7 +538,7 @@ def dictionary_tokens() -> list[str]:
 def write_dictionary(path: Path) -> None:
     """Write :func:`dictionary_tokens` in libFuzzer's dictionary format."""
     lines = []
-    for token in dictionary_tokens():
+    for token in sorted({*dictionary_tokens(), *port_dictionary_tokens()}):
         escaped = "".join(c if c.isalnum() or c in " :;?*,#.+-_" else f"\\x{ord(c):02x}"
                           for c in token)
         lines.append(f'"{escaped}"')
@@ -308,6 +560,8 @@ def run_child(args: argparse.Namespace) -> None:
     import atheris
 
     with atheris.instrument_imports(include=["usmdrive"]):
+        import usmdrive.bench.can.attach
+        import usmdrive.faults.control
         import usmdrive.protocol
         import usmdrive.sim  # noqa: F401
     harness = Harness(args.target, Path(args.crash_dir), args.strict_firmware)
@@ -428,13 +682,14 @@ def replay(paths: Iterable[Path], target: str | None) -> Harness:
 
 
 def measure_coverage(paths: list[Path], target: str | None) -> dict[str, object]:
-    """Line and branch coverage of ``usmdrive.protocol`` from replaying ``paths``."""
+    """Line and branch coverage of ``usmdrive.protocol`` from replaying ``paths`` (and,
+    under ``ports``, of the modules behind the control and SLCAN targets)."""
     import coverage
 
     loaded = [name for name in sys.modules if name.startswith("usmdrive")]
     if loaded:
         raise RuntimeError(f"usmdrive is imported before coverage starts: {loaded[:3]}")
-    cov = coverage.Coverage(branch=True, source=["usmdrive.protocol"], data_file=None)
+    cov = coverage.Coverage(branch=True, source=_measured_dirs(), data_file=None)
     cov.start()
     try:
         replay(paths, target)
@@ -443,9 +698,12 @@ def measure_coverage(paths: list[Path], target: str | None) -> dict[str, object]
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "coverage.json"
         cov.json_report(outfile=str(out))
-        totals = json.loads(out.read_text())["totals"]
+        files = json.loads(out.read_text())["files"]
+    totals = _summed(summary for name, summary in _file_summaries(files)
+                     if "/protocol/" in name)
     return {
         "inputs_replayed": len(paths),
+        "ports": port_coverage(files),
         "line_percent": round(100.0 * totals["covered_lines"] / max(totals["num_statements"], 1),
                               1),
         "branch_percent": round(100.0 * totals["covered_branches"]
@@ -453,6 +711,49 @@ def measure_coverage(paths: list[Path], target: str | None) -> dict[str, object]
         "lines": f"{totals['covered_lines']}/{totals['num_statements']}",
         "branches": f"{totals['covered_branches']}/{totals['num_branches']}",
     }
+
+
+#: the modules behind the control and SLCAN targets, whose coverage is reported apart
+PORT_MODULES = ("usmdrive.faults.control", "usmdrive.bench.can.slcan")
+
+
+def _measured_dirs() -> list[str]:
+    """The directories of ``usmdrive.protocol`` and of :data:`PORT_MODULES`, found
+    without importing the package (coverage must start first)."""
+    from importlib.machinery import PathFinder
+
+    spec = PathFinder.find_spec("usmdrive")
+    if spec is None or not spec.submodule_search_locations:
+        raise RuntimeError("usmdrive is not installed")
+    root = Path(next(iter(spec.submodule_search_locations)))
+    modules = ("usmdrive.protocol", *(m.rpartition(".")[0] for m in PORT_MODULES))
+    return sorted({str(root.joinpath(*m.split(".")[1:])) for m in modules})
+
+
+def _file_summaries(files: dict) -> list[tuple[str, dict]]:
+    return [(name.replace("\\", "/"), data["summary"]) for name, data in files.items()]
+
+
+def _summed(summaries: Iterable[dict]) -> dict[str, int]:
+    keys = ("covered_lines", "num_statements", "covered_branches", "num_branches")
+    totals = dict.fromkeys(keys, 0)
+    for summary in summaries:
+        for key in keys:
+            totals[key] += summary[key]
+    return totals
+
+
+def port_coverage(files: dict) -> dict[str, str]:
+    """Covered lines and branches of each of :data:`PORT_MODULES` (``covered/total``)."""
+    out = {}
+    for module in PORT_MODULES:
+        suffix = module.replace(".", "/") + ".py"
+        t = _summed(summary for name, summary in _file_summaries(files) if name.endswith(suffix))
+        out[module] = (
+            f"lines {t['covered_lines']}/{t['num_statements']}, "
+            f"branches {t['covered_branches']}/{t['num_branches']}"
+        )
+    return out
 
 
 # ------------------------------------------------------------------ main

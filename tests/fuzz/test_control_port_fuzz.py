@@ -1,0 +1,239 @@
+"""The control port (``serve --control``) under Hypothesis: no exception escapes, a bad
+command gets its SCPI error and changes nothing, numbers parse as on the host port.
+
+The stream properties are the ``control`` target of ``tools/fuzz_protocol.py`` (one
+check, two fuzzers): the bytes fed line by line and in any chunking to control
+interpreters over real engines' faults must give the same replies, queue and faults,
+printable reply lines, a bounded queue, and no change from a refused one-command line.
+The short runs are in the default suite; the ``fuzz``-marked ones are the deep budget.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from decimal import Decimal
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from tests.fuzz.profiles import budget
+from tests.fuzz.test_fuzz_tool import _load_tool
+from usmdrive import params
+from usmdrive.faults import FaultKind, SupplySag
+from usmdrive.faults.control import FAULT_NAMES, NUMBERS, SPECS, ControlInterpreter, Op
+from usmdrive.protocol import ScpiError, parse_line
+from usmdrive.sim import ClockKind, Engine
+from usmdrive.testing import strategies as usm
+
+TOOL = _load_tool()
+#: the FAULT:INJect header
+INJECT = next(spec.header for spec in SPECS if spec.op is Op.INJ)
+PUBLISHED = params.load()
+
+#: the faults that take a number, and where it goes among their arguments (first)
+NUMBERED = sorted(NUMBERS, key=lambda kind: kind.value)
+#: the faults that take nothing or keywords only, with one valid argument list each
+KEYWORDED = {
+    FaultKind.SENSOR_NACK: "STAT",
+    FaultKind.SENSOR_FROZEN: "ROT",
+    FaultKind.I2C_STUCK: "",
+    FaultKind.BRIDGE_SHORT: "AP",
+    FaultKind.GROUP_OPEN: "B",
+    FaultKind.ROTOR_JAM: "",
+}
+
+
+def fault_name(kind: FaultKind) -> st.SearchStrategy[str]:
+    """A fault's name in any accepted spelling (short or long words, any case)."""
+    return usm.header_spelling(FAULT_NAMES[kind], absolute=False)
+
+
+@st.composite
+def valid_injection(draw: st.DrawFn) -> tuple[str, FaultKind, float | None]:
+    """``FAULT:INJ`` of a fault with a valid argument; the number it must hold (if any)."""
+    head = draw(usm.header_spelling(INJECT))
+    kind = draw(st.sampled_from([*NUMBERED, *KEYWORDED]))
+    name = draw(fault_name(kind))
+    if kind in NUMBERS:
+        text, value = draw(usm.parameter_values(NUMBERS[kind]))
+        return f"{head} {name},{text}", kind, float(value)
+    arg = KEYWORDED[kind]
+    return f"{head} {name}" + (f",{arg}" if arg else ""), kind, None
+
+
+#: numeric arguments beyond every fault's range (-222 on both ports)
+OUT_OF_RANGE = st.one_of(
+    st.sampled_from(
+        [
+            "1E+999999999",
+            "-1e999999999",
+            "1e99999999999999999999999",
+            "9" * 200,
+            "-" + "9" * 200,
+        ]
+    ),
+    st.integers(6, 999999999).map(lambda e: f"1e{e}"),
+)
+#: arguments that are no acceptable number (wrong suffix, string, malformed, keyword);
+#: the code expected is the one the host port gives the same text
+MALFORMED = st.sampled_from(
+    [
+        "9 NM",
+        "9 DEG",
+        "9 FOO",
+        "1 KV",
+        "1e",
+        "'9'",
+        '"9"',
+        "#2ab",
+        "9.5.3",
+        "--1",
+        "1e+-3",
+        "+",
+        ".",
+        "STAT",
+        "ON",
+        "NAN",
+        "INF",
+    ]
+)
+
+
+def host_code(text: str) -> int:
+    """The error the host port gives ``text`` as a number (``*ESE``: no unit, no range
+    the texts of MALFORMED could reach)."""
+    (error,) = parse_line(f"*ESE {text}")
+    assert isinstance(error, ScpiError), error
+    return error.code
+
+
+BAD_NUMBERS = st.one_of(
+    st.tuples(OUT_OF_RANGE, st.just(-222)),
+    MALFORMED.map(lambda text: (text, host_code(text))),
+    st.just(("DEF", -224)),  # no fault argument has a default
+)
+
+
+def _port() -> tuple[Engine, ControlInterpreter, list[str]]:
+    engine = Engine(PUBLISHED, ClockKind.VIRTUAL)
+    log: list[str] = []
+    return engine, ControlInterpreter(engine.faults, engine.time, on_change=log.append), log
+
+
+def _control_lines(max_lines: int) -> st.SearchStrategy[bytes]:
+    line = st.one_of(
+        valid_injection().map(lambda t: t[0]),
+        st.tuples(st.sampled_from(NUMBERED).flatmap(fault_name), BAD_NUMBERS).map(
+            lambda t: f"FAULT:INJ {t[0]},{t[1][0]}"
+        ),
+        st.sampled_from(
+            [
+                "FAULT:LIST?",
+                "FAULT:COUN?",
+                "SYST:ERR?",
+                "*OPC?",
+                "*CLS",
+                "FAULT:CLE ALL",
+                "FAULT:CLE SUPP:SAG",
+                "FAULT:CLE RES:JUMP,BOTH",
+                "*IDN?",
+                "SYST:TIME?",
+                "FAULT:INJ",
+                "FAULT:CLE SENS:NACK,STAT",
+            ]
+        ),
+    ).map(lambda text: text.encode("ascii"))
+    joined = st.lists(line, min_size=1, max_size=3).map(b";".join)
+    ended = st.tuples(joined, st.sampled_from([b"\n", b"\r\n"])).map(b"".join)
+    return st.lists(st.one_of(ended, usm.garbage_line(max_size=80)), max_size=max_lines).map(
+        b"".join
+    )
+
+
+def _stream_property(stream: bytes, pieces: list[bytes]) -> None:
+    TOOL.fuzz_control_port(PUBLISHED, stream, pieces)
+
+
+@budget(25)
+@given(data=st.data())
+def test_any_stream_in_any_chunking(data: st.DataObject) -> None:
+    stream = data.draw(_control_lines(8))
+    _stream_property(stream, data.draw(usm.chunked(stream)))
+
+
+@pytest.mark.fuzz
+@budget(40, deep_run=True)
+@given(data=st.data())
+def test_any_stream_in_any_chunking_deep(data: st.DataObject) -> None:
+    stream = data.draw(_control_lines(16))
+    _stream_property(stream, data.draw(usm.chunked(stream, max_pieces=40)))
+
+
+@budget(60)
+@given(stream=usm.garbage_bytes(max_size=400), data=st.data())
+def test_garbage_in_any_chunking(stream: bytes, data: st.DataObject) -> None:
+    _stream_property(stream, data.draw(usm.chunked(stream)))
+
+
+@budget(40)
+@given(injection=valid_injection())
+def test_a_valid_injection_holds_the_number_the_host_parser_reads(injection) -> None:
+    line, kind, value = injection
+    engine, control, log = _port()
+    assert control.feed(line.encode("ascii") + b"\n") == b""
+    assert control.error_queue.pop_all() == []
+    (fault,) = engine.faults.active()
+    assert fault.kind is kind
+    if value is not None:
+        held = getattr(fault, dataclasses.fields(fault)[0].name)
+        assert held == value
+    assert log == [f"inject {fault.describe()}"]
+
+
+@budget(50)
+@given(kind=st.sampled_from(NUMBERED), bad=BAD_NUMBERS, data=st.data())
+def test_a_bad_number_gets_the_host_ports_code_and_changes_nothing(
+    kind, bad, data: st.DataObject
+) -> None:
+    text, code = bad
+    engine, control, log = _port()
+    engine.faults.inject(SupplySag(10.0))
+    name = data.draw(fault_name(kind))
+    assert control.feed(f"FAULT:INJ {name},{text}\n".encode("ascii")) == b""
+    assert [c for c, _ in control.error_queue.pop_all()] == [code]
+    assert engine.faults.active() == (SupplySag(10.0),)
+    assert log == []
+
+
+@budget(40)
+@given(kind=st.sampled_from(NUMBERED), exponent=st.integers(0, 999999999), data=st.data())
+def test_a_number_in_any_exponent_is_a_reply_not_a_crash(
+    kind, exponent: int, data: st.DataObject
+) -> None:
+    mantissa = data.draw(
+        st.decimals(
+            allow_nan=False,
+            allow_infinity=False,
+            places=3,
+            min_value=Decimal(-1000),
+            max_value=Decimal(1000),
+        )
+    )
+    sign = data.draw(st.sampled_from(["", "+", "-"]))
+    suffixes = ["", *sorted(NUMBERS[kind].unit.suffixes)] if NUMBERS[kind].unit else [""]
+    suffix = data.draw(st.sampled_from(suffixes))
+    text = f"{mantissa}e{sign}{exponent} {suffix}".strip()
+    _, control, _ = _port()
+    assert control.feed(f"FAULT:INJ {FAULT_NAMES[kind].short_form()},{text}\n".encode()) == b""
+    codes = [c for c, _ in control.error_queue.pop_all()]
+    assert codes in ([], [-222])
+
+
+def test_the_tool_runs_the_control_target_by_its_selector_byte() -> None:
+    harness = TOOL.Harness(None)
+    selector = TOOL.TARGETS.index("control")
+    harness(bytes([selector, 0]) + b"FAULT:INJ SUPP:SAG,1E+999999999;SYST:ERR?\n")
+    assert harness.runs == 1
+    replies = TOOL.fuzz_control_port(PUBLISHED, b"SYST:ERR?\n", [b"SYST:E", b"RR?\n"])
+    assert replies == b'0,"No error"\n'

@@ -1,0 +1,142 @@
+"""The SLCAN adapter of ``serve --can slcan`` under Hypothesis: no exception escapes, one
+well-formed reply per command, a refused command (BEL) changes nothing.
+
+The stream properties are the ``slcan`` target of ``tools/fuzz_protocol.py``: the bytes
+fed command by command and in any chunking to adapters wired to the CAN bench (over
+real engines) as serve wires them must give the same replies, adapter state, bench
+counters and brake, and the frames the bench broadcasts are printable lines. The
+short runs are in the default suite; the ``fuzz``-marked ones are the deep budget.
+"""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from tests.fuzz.profiles import budget
+from tests.fuzz.test_fuzz_tool import _load_tool
+from usmdrive import params
+from usmdrive.bench.can.slcan import BITRATES, ERROR, SlcanAdapter
+from usmdrive.testing import strategies as usm
+
+TOOL = _load_tool()
+PUBLISHED = params.load()
+
+_HEX = "0123456789ABCDEFabcdef"
+
+
+@st.composite
+def frame_command(draw: st.DrawFn) -> bytes:
+    """A transmit command, well formed or off by a little (id, length or data)."""
+    kind = draw(st.sampled_from("tTrR"))
+    width = 8 if kind in "TR" else 3
+    ident = draw(st.text(_HEX, min_size=width - 1, max_size=width + 1))
+    dlc = draw(st.sampled_from("0123456789AX"))
+    size = 2 * int(dlc) if dlc.isdigit() and kind in "tT" else 0
+    data = draw(st.text(_HEX + "GZ ", min_size=max(0, size - 1), max_size=size + 1))
+    return (kind + ident + dlc + data).encode("ascii")
+
+
+COMMANDS = st.one_of(
+    frame_command(),
+    st.sampled_from(
+        [
+            b"O",
+            b"L",
+            b"C",
+            b"V",
+            b"N",
+            b"F",
+            b"Z0",
+            b"Z1",
+            b"Z2",
+            b"",
+            b"S",
+            b"s031C",
+            b"s03",
+            b"s0G1C",
+            b"OX",
+            b"CC",
+            b"VV",
+            b"x",
+            b"\x00",
+            b"\xff",
+        ]
+    ),
+    st.sampled_from(sorted(BITRATES)).map(lambda n: b"S" + n.encode()),
+    st.binary(max_size=12).map(lambda b: b.replace(b"\r", b"")),
+    st.just(b"t" * 70),  # beyond the 64 characters kept
+)
+STREAM = st.lists(st.tuples(COMMANDS, st.sampled_from([b"\r", b"\r\n", b"\n\r"])), max_size=20).map(
+    lambda cs: b"".join(c + end for c, end in cs)
+)
+
+
+def _stream_property(stream: bytes, pieces: list[bytes]) -> None:
+    TOOL.fuzz_slcan(PUBLISHED, stream, pieces)
+
+
+@budget(30)
+@given(data=st.data())
+def test_any_command_stream_in_any_chunking(data: st.DataObject) -> None:
+    stream = data.draw(STREAM)
+    _stream_property(stream, data.draw(usm.chunked(stream)))
+
+
+@pytest.mark.fuzz
+@budget(30, deep_run=True)
+@given(data=st.data())
+def test_any_command_stream_in_any_chunking_deep(data: st.DataObject) -> None:
+    stream = data.draw(STREAM)
+    _stream_property(stream, data.draw(usm.chunked(stream, max_pieces=40)))
+
+
+@budget(40)
+@given(stream=st.binary(max_size=300), data=st.data())
+def test_any_bytes_in_any_chunking(stream: bytes, data: st.DataObject) -> None:
+    _stream_property(stream, data.draw(usm.chunked(stream)))
+
+
+def _adapter_state(adapter: SlcanAdapter) -> tuple:
+    return (
+        adapter.is_open,
+        adapter.listen_only,
+        adapter.timestamps,
+        adapter.bitrate,
+        adapter.btr,
+        len(adapter.inbox),
+    )
+
+
+@budget(100)
+@given(opened=st.sampled_from([b"", b"O\r", b"L\r"]), command=COMMANDS)
+def test_a_refused_command_changes_nothing_and_an_accepted_frame_is_the_one_sent(
+    opened: bytes, command: bytes
+) -> None:
+    adapter = SlcanAdapter()
+    adapter.feed(opened)
+    before = _adapter_state(adapter)
+    reply = adapter.feed(command + b"\r")
+    assert reply.endswith((b"\r", ERROR)) and reply.count(b"\r") + reply.count(ERROR) == 1
+    if reply == ERROR:
+        assert _adapter_state(adapter) == before
+    elif reply in (b"z\r", b"Z\r"):
+        (frame,) = adapter.inbox
+        text = command.decode("ascii")
+        width = 8 if text[0] in "TR" else 3
+        assert frame.arbitration_id == int(text[1 : 1 + width], 16)
+        assert frame.is_extended_id == (text[0] in "TR")
+        assert frame.is_remote_frame == (text[0] in "rR")
+        assert frame.dlc == int(text[1 + width])
+        assert bytes(frame.data) == bytes.fromhex(text[2 + width :])
+        assert opened == b"O\r"  # only an open channel that may send takes frames
+
+
+def test_the_tool_runs_the_slcan_target_by_its_selector_byte() -> None:
+    harness = TOOL.Harness(None)
+    selector = TOOL.TARGETS.index("slcan")
+    harness(bytes([selector, 0]) + b"O\rt1232AABB\rF\r")
+    assert harness.runs == 1
+    replies = TOOL.fuzz_slcan(PUBLISHED, b"V\rO\rX\r", [b"V", b"\rO\rX", b"\r"])
+    assert replies == b"V1001\r\r\a"
