@@ -379,6 +379,41 @@ def fuzz_slcan(params: Params, data: bytes, pieces: list[bytes]) -> bytes:
     return whole[0]
 
 
+#: SLCAN commands for the seeds: every command, well formed and not
+SLCAN_COMMANDS = (
+    b"S6",
+    b"S99",
+    b"S",
+    b"s031C",
+    b"s03",
+    b"s0G1C",
+    b"O",
+    b"OX",
+    b"L",
+    b"C",
+    b"CC",
+    b"V",
+    b"VV",
+    b"N",
+    b"F",
+    b"Z1",
+    b"Z0",
+    b"Z2",
+    b"x",
+    b"\x00",
+    b"\xff",
+    b"",
+    b"X" * 80,
+    b"t1232AABB",
+    b"T1234567F8" + b"00" * 8,
+    b"r7FF0",
+    b"R1FFFFFFF8",
+    b"t8001",
+    b"t12390",
+    b"T2000000000",
+)
+
+
 def port_seed_inputs() -> list[bytes]:
     """Seed inputs of the control and SLCAN targets: every fault and SLCAN command,
     well formed and not, numbers in range, beyond it and beyond any float."""
@@ -410,32 +445,10 @@ def port_seed_inputs() -> list[bytes]:
                 lines.append(f"{head},{value}".encode())
         lines.append(f"FAULT:CLE {name.short_form()}".encode())
     slcan = TARGETS.index("slcan")
-    commands = [
-        b"S6",
-        b"s031C",
-        b"O",
-        b"L",
-        b"C",
-        b"V",
-        b"N",
-        b"F",
-        b"Z1",
-        b"Z0",
-        b"t1232AABB",
-        b"T1234567F8" + b"00" * 8,
-        b"r7FF0",
-        b"R1FFFFFFF8",
-        b"t8001",
-        b"t12390",
-        b"T2000000000",
-        b"S99",
-        b"",
-        b"X" * 80,
-    ]
     seeds = [bytes([control, 3]) + line + b"\n" for line in lines]
     seeds.append(bytes([control, 7]) + b"\n".join(lines) + b"\n")
-    seeds += [bytes([slcan, 5]) + b"O\r" + c + b"\r" for c in commands]
-    seeds.append(bytes([slcan, 9]) + b"\r".join(commands) + b"\r")
+    seeds += [bytes([slcan, 5]) + b"O\r" + c + b"\r" for c in SLCAN_COMMANDS]
+    seeds.append(bytes([slcan, 9]) + b"\r".join(SLCAN_COMMANDS) + b"\r")
     return seeds
 
 

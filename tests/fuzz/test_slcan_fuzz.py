@@ -40,30 +40,7 @@ def frame_command(draw: st.DrawFn) -> bytes:
 
 COMMANDS = st.one_of(
     frame_command(),
-    st.sampled_from(
-        [
-            b"O",
-            b"L",
-            b"C",
-            b"V",
-            b"N",
-            b"F",
-            b"Z0",
-            b"Z1",
-            b"Z2",
-            b"",
-            b"S",
-            b"s031C",
-            b"s03",
-            b"s0G1C",
-            b"OX",
-            b"CC",
-            b"VV",
-            b"x",
-            b"\x00",
-            b"\xff",
-        ]
-    ),
+    st.sampled_from(TOOL.SLCAN_COMMANDS),
     st.sampled_from(sorted(BITRATES)).map(lambda n: b"S" + n.encode()),
     st.binary(max_size=12).map(lambda b: b.replace(b"\r", b"")),
     st.just(b"t" * 70),  # beyond the 64 characters kept
