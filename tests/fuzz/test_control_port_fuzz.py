@@ -11,10 +11,16 @@ The short runs are in the default suite; the ``fuzz``-marked ones are the deep b
 from __future__ import annotations
 
 import dataclasses
+import subprocess
+import sys
+from collections.abc import Iterator
 from decimal import Decimal
+from pathlib import Path
+from typing import Any
 
 import pytest
-from hypothesis import given
+import serial
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from tests.fuzz.profiles import budget
@@ -25,6 +31,7 @@ from usmdrive.faults.control import FAULT_NAMES, NUMBERS, SPECS, ControlInterpre
 from usmdrive.protocol import ScpiError, parse_line
 from usmdrive.sim import ClockKind, Engine
 from usmdrive.testing import strategies as usm
+from usmdrive.testing.plugin import stop_process
 
 TOOL = _load_tool()
 #: the FAULT:INJect header
@@ -237,3 +244,78 @@ def test_the_tool_runs_the_control_target_by_its_selector_byte() -> None:
     assert harness.runs == 1
     replies = TOOL.fuzz_control_port(PUBLISHED, b"SYST:ERR?\n", [b"SYST:E", b"RR?\n"])
     assert replies == b'0,"No error"\n'
+
+
+class LiveServe:
+    """``usmdrive serve --clock virtual`` with extra options, stderr in a file.
+
+    ``ports`` holds the paths serve prints (host port first), plus ``control`` when
+    ``--control`` was asked for.
+    """
+
+    def __init__(self, tmp_path: Path, *options: str, printed: int = 1) -> None:
+        self.stderr_path = tmp_path / "serve-stderr.txt"
+        with self.stderr_path.open("w") as stderr:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual", *options],
+                stdout=subprocess.PIPE,
+                stderr=stderr,
+                text=True,
+                cwd=tmp_path,
+            )
+        assert self.proc.stdout is not None
+        self.ports = [self.proc.stdout.readline().strip() for _ in range(printed)]
+        if not all(self.ports):
+            stop_process(self.proc)
+            raise RuntimeError(f"serve did not start: {self.stderr_path.read_text()}")
+        self.host = serial.Serial(self.ports[0], 115200, timeout=LIVE_TIMEOUT_S)
+
+    def host_query(self, line: str) -> str:
+        self.host.write(line.encode("ascii") + b"\n")
+        reply = self.host.readline()
+        assert reply.endswith(b"\n"), (line, reply)
+        return reply.decode("ascii").rstrip("\n")
+
+    def assert_alive(self) -> None:
+        """The server still runs, answers its host, and wrote no traceback."""
+        assert self.proc.poll() is None, self.stderr_path.read_text()[-3000:]
+        assert self.host_query("*IDN?").startswith("usmdrive,USM-DV emulator,")
+        assert "Traceback" not in self.stderr_path.read_text()
+
+    def close(self) -> int:
+        self.host.close()
+        stop_process(self.proc, 20.0)
+        return self.proc.returncode
+
+
+#: a reply wait on a live port, s
+LIVE_TIMEOUT_S = 20.0
+#: a fault line no drawn stream holds: its listing marks the end of a stream's replies
+SENTINEL = b"FAULT:CLE ALL;FAULT:INJ RES:JUMP,1234.5678,ROT;FAULT:LIST?;FAULT:CLE ALL;*CLS\n"
+
+
+@pytest.fixture(scope="module")
+def live_control(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[LiveServe, Any]]:
+    tmp = tmp_path_factory.mktemp("control-fuzz")
+    serve = LiveServe(tmp, "--control", str(tmp / "usm-control"))
+    control = serial.Serial(str(tmp / "usm-control"), 115200, timeout=LIVE_TIMEOUT_S)
+    yield serve, control
+    control.close()
+    assert serve.close() == 0
+
+
+@budget(8)
+@given(stream=st.one_of(_control_lines(6), usm.garbage_bytes(max_size=300)))
+@example(stream=b"FAULT:INJ SUPP:SAG,1E+999999999;FAULT:INJ RES:JUMP,1e999999 KHZ")
+def test_a_live_control_port_answers_after_any_stream(live_control, stream: bytes) -> None:
+    serve, control = live_control
+    control.write(stream + b"\n" + SENTINEL)  # the LF ends any partial line of the stream
+    while True:
+        line = control.readline()
+        assert line.endswith(b"\n"), f"no sentinel after {stream!r}"
+        if line == b'"RES:JUMP,1234.5678,ROT"\n':
+            break
+    control.write(b"FAULT:COUN?;SYST:ERR?\n")
+    assert control.readline() == b"0\n"
+    assert control.readline() == b'0,"No error"\n'
+    serve.assert_alive()

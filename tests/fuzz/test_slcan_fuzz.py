@@ -10,13 +10,22 @@ short runs are in the default suite; the ``fuzz``-marked ones are the deep budge
 
 from __future__ import annotations
 
+import re
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import can
 import pytest
+import serial
 from hypothesis import given
 from hypothesis import strategies as st
 
 from tests.fuzz.profiles import budget
+from tests.fuzz.test_control_port_fuzz import LIVE_TIMEOUT_S, LiveServe
 from tests.fuzz.test_fuzz_tool import _load_tool
 from usmdrive import params
+from usmdrive.bench.can.messages import BRAKE_CMD, load_database
 from usmdrive.bench.can.slcan import BITRATES, ERROR, SlcanAdapter
 from usmdrive.testing import strategies as usm
 
@@ -117,3 +126,61 @@ def test_the_tool_runs_the_slcan_target_by_its_selector_byte() -> None:
     assert harness.runs == 1
     replies = TOOL.fuzz_slcan(PUBLISHED, b"V\rO\rX\r", [b"V", b"\rO\rX", b"\r"])
     assert replies == b"V1001\r\r\a"
+
+
+#: one reply of the adapter: up to its CR, or a BEL
+_REPLY = re.compile(rb"[^\r\a]*\r|\a")
+
+
+@pytest.fixture(scope="module")
+def live_slcan(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[LiveServe, Any]]:
+    serve = LiveServe(tmp_path_factory.mktemp("slcan-fuzz"), "--can", "slcan", printed=2)
+    adapter = serial.Serial(serve.ports[1], 115200, timeout=LIVE_TIMEOUT_S)
+    yield serve, adapter
+    adapter.close()
+    assert serve.close() == 0
+
+
+def _replies(adapter: Any, count: int) -> list[bytes]:
+    """Read ``count`` replies (virtual time stands still: the bench broadcasts nothing)."""
+    buf = b""
+    while len(_REPLY.findall(buf)) < count:
+        chunk = adapter.read(1)
+        assert chunk, f"{len(_REPLY.findall(buf))} of {count} replies: {buf[-80:]!r}"
+        buf += chunk + adapter.read(adapter.in_waiting)
+    replies = _REPLY.findall(buf)
+    assert len(replies) == count and b"".join(replies) == buf, buf[-80:]
+    return replies
+
+
+@budget(8)
+@given(stream=st.one_of(STREAM, st.binary(max_size=300)))
+def test_a_live_slcan_port_replies_once_per_command_and_serves_on(
+    live_slcan, stream: bytes
+) -> None:
+    serve, adapter = live_slcan
+    # The CR ends any partial command; C and V close the channel and mark the end.
+    adapter.write(stream + b"\rC\rV\r")
+    replies = _replies(adapter, stream.count(b"\r") + 3)
+    assert replies[-2:] == [b"\r", b"V1001\r"]
+    serve.assert_alive()
+
+
+def test_python_can_drives_the_bench_after_fuzzing(live_slcan) -> None:
+    # Runs after the live fuzz above (same module server): a user's client still works.
+    serve, adapter = live_slcan
+    adapter.write(b"\x00\xff" * 40 + b"\rt12\r")
+    assert _replies(adapter, 2) == [b"\a", b"\a"]
+    adapter.close()  # python-can is now the adapter's only reader
+    brake = load_database().get_message_by_name(BRAKE_CMD)
+    bus = can.Bus(interface="slcan", channel=serve.ports[1], bitrate=500000, sleep_after_open=0)
+    try:
+        data = brake.encode({"BrakeSetpoint": 0.25}, strict=False)
+        bus.send(can.Message(arbitration_id=brake.frame_id, data=data, is_extended_id=False))
+        deadline = time.monotonic() + LIVE_TIMEOUT_S
+        while float(serve.host_query("LOAD:TORQ?")) != 0.25 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert float(serve.host_query("LOAD:TORQ?")) == 0.25
+    finally:
+        bus.shutdown()
+    serve.assert_alive()
