@@ -17,6 +17,11 @@ header-like paths (``SENSor:NACK``), given as the first parameter::
     FAULT:LIST?                    the active faults, "NAME,arg,..." each, or NONE
     FAULT:COUNt?                   how many faults are active
 
+Numbers are the host port's: lexed by :func:`~usmdrive.protocol.lexer.lex_parameter`
+and converted and range-checked by a :class:`~usmdrive.protocol.arguments.NumericParam`
+per fault (:data:`NUMBERS`), so the syntax, the suffixes, the saturation of any
+exponent and the error codes are those of PROTOCOL.md section 4.4.
+
 Errors go onto this port's own queue (16 entries) with the standard SCPI codes; the
 host port never sees any of it. A command that fails changes nothing.
 """
