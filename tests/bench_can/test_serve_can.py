@@ -19,6 +19,7 @@ import can
 import pytest
 import serial
 
+from tests.stderr_file import StderrFile
 from usmdrive.bench.can import dbc_path
 
 #: wall-clock bound on any one exchange with a subprocess, s (never reached when it works)
@@ -90,15 +91,16 @@ class _Emulator:
     """``usmdrive serve --clock virtual --can slcan``, with pyserial on its host port."""
 
     def __init__(self, cwd: Path) -> None:
+        self.stderr = StderrFile()
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual", "--can", "slcan"],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd)
+            stdout=subprocess.PIPE, stderr=self.stderr.handle, text=True, cwd=cwd)
         assert self.proc.stdout is not None
         self.port = self.proc.stdout.readline().strip()
         self.slcan = self.proc.stdout.readline().strip()
         if not (self.port and self.slcan):
-            _, err = self.proc.communicate(timeout=WAIT_S)
-            raise RuntimeError(f"serve --can slcan did not start: {err}")
+            self.proc.communicate(timeout=WAIT_S)
+            raise RuntimeError(f"serve --can slcan did not start: {self.stderr.text()}")
         self.host = serial.Serial(self.port, 115200, timeout=WAIT_S)
 
     def query(self, line: str) -> str:
@@ -111,10 +113,12 @@ class _Emulator:
         self.host.close()
         self.proc.send_signal(signal.SIGTERM)
         try:
-            _, err = self.proc.communicate(timeout=WAIT_S)
+            self.proc.communicate(timeout=WAIT_S)
         except subprocess.TimeoutExpired:
             self.proc.kill()
-            _, err = self.proc.communicate()
+            self.proc.communicate()
+        err = self.stderr.text()
+        self.stderr.close()
         return self.proc.returncode, err
 
 
@@ -240,9 +244,10 @@ def test_a_bad_can_spec_is_a_one_line_usage_error(tmp_path: Path) -> None:
 
 
 def test_real_clock_broadcasts_without_any_host_command(tmp_path: Path) -> None:
+    stderr = StderrFile()
     proc = subprocess.Popen(
         [sys.executable, "-m", "usmdrive", "serve", "--clock", "real", "--can", "slcan"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+        stdout=subprocess.PIPE, stderr=stderr.handle, text=True, cwd=tmp_path)
     try:
         assert proc.stdout is not None
         proc.stdout.readline()
@@ -261,8 +266,10 @@ def test_real_clock_broadcasts_without_any_host_command(tmp_path: Path) -> None:
     finally:
         proc.send_signal(signal.SIGTERM)
         try:
-            _, err = proc.communicate(timeout=WAIT_S)
+            proc.communicate(timeout=WAIT_S)
         except subprocess.TimeoutExpired:
             proc.kill()
-            _, err = proc.communicate()
+            proc.communicate()
+    err = stderr.text()
+    stderr.close()
     assert proc.returncode == 0, err

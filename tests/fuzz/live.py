@@ -8,6 +8,7 @@ from pathlib import Path
 
 import serial
 
+from tests.stderr_file import StderrFile
 from usmdrive.host.replies import split_units
 from usmdrive.testing.plugin import stop_process
 
@@ -27,18 +28,20 @@ class LiveDrive:
     """
 
     def __init__(self, cwd: Path) -> None:
+        self._stderr = StderrFile()
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual"],
             stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
+            stderr=self._stderr.handle,
             text=True,
             cwd=cwd,
         )
         assert self.proc.stdout is not None
         self.port = self.proc.stdout.readline().strip()
         if not self.port:
-            _, err = self.proc.communicate(timeout=30)
-            raise RuntimeError(f"usmdrive serve did not print a port: {err.strip()}")
+            self.proc.communicate(timeout=30)
+            err = self._stderr.text().strip()
+            raise RuntimeError(f"usmdrive serve did not print a port: {err}")
         self.serial = self._open()
         #: lines sent since start, for the report of a failing example
         self.sent = 0
@@ -102,4 +105,7 @@ class LiveDrive:
         """Stop the emulator; returns its stderr."""
         if not self.serial.closed:
             self.serial.close()
-        return stop_process(self.proc, 20.0)
+        stop_process(self.proc, 20.0)
+        err = self._stderr.text()
+        self._stderr.close()
+        return err

@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from usmdrive import cli
+
 MAX_FILE_BYTES = 1 << 20
 
 #: a start-up that waits on its file instead of refusing it shows as this timeout, s

@@ -11,6 +11,7 @@ import threading
 
 import pytest
 import serial
+from tests.stderr_file import StderrFile
 
 from usmdrive.errors import UsageError
 from usmdrive.transport import PtyPort, PtyServer, install_signal_handlers
@@ -53,10 +54,11 @@ def test_signal_stops_a_serving_subprocess_cleanly_and_removes_its_link(
     script = tmp_path / "tiny_server.py"
     script.write_text(SERVER_SCRIPT)
     link = tmp_path / "usm0"
+    stderr = StderrFile()
     proc = subprocess.Popen(
         [sys.executable, str(script), str(link), receiver],
         stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
+        stderr=stderr.handle,
         text=True,
     )
     try:
@@ -67,11 +69,13 @@ def test_signal_stops_a_serving_subprocess_cleanly_and_removes_its_link(
             host.write(b"*IDN?\n")
             assert host.readline() == b"TINY,SERVER,0,1\n"
         proc.send_signal(signum)
-        out, err = proc.communicate(timeout=20)
+        out, _ = proc.communicate(timeout=20)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
+        err = stderr.text()
+        stderr.close()
     assert proc.returncode == 0, err
     assert "stopped after 6 bytes in" in err
     assert out == ""
