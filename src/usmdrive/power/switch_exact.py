@@ -3,10 +3,22 @@
 Between two gate edges each channel's circuit (bridge topology + network + BVD load) is
 linear and time-invariant, so a segment of ``m`` clock counts is the exact map
 ``x -> expm(M m dt) x`` of the augmented state below, cached per topology and length.
-For fixed registers and diode states a whole PWM period is one affine map (composed once,
-cached); consecutive periods are applied as cached matrix powers, vectorised over the four
-channels (they are independent: the bus is stiff). Intermediate samples are only computed
-when waveforms are recorded.
+
+While a leg is dead its body diodes follow the primary current, and they commutate at
+the instant it crosses zero, not at a clock tick: inside a dead segment the loop is
+linear between such events, so the crossing is the root of the closed-form current
+(a Taylor polynomial of the exact map over the tick it falls in). At zero current the
+other diode takes over only if its level drives the current on the other way; where
+the primary voltage lies between the two diode levels neither can carry it, the current
+stays at zero and the dead node follows the primary (discontinuous conduction) until
+the primary leaves that band or a gate edge ends the dead time.
+
+For fixed registers and a period whose dead segments each keep one diode throughout
+(with a margin the current's curvature cannot close), the whole period is one affine map
+(composed once, cached); consecutive periods are applied as cached matrix powers,
+vectorised over the four channels (they are independent: the bus is stiff). A period in
+which a current comes near zero inside a dead segment is walked event by event.
+Intermediate samples are only computed when waveforms are recorded.
 
 Augmented state of one channel (SI units)::
 
@@ -21,7 +33,7 @@ from __future__ import annotations
 
 import cmath
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,31 +63,60 @@ ONE, EMF, QBUS, QDIODE = 5, 6, 7, 8
 N_AUG = 9
 #: period maps kept per channel before the cache is flushed (a ramp visits many widths)
 MAX_CACHED_PATTERNS = 2048
-#: a current this small (A) is "zero" when checking that the assumed diode state held
-SIGN_TOLERANCE_A = 1e-9
 #: segments up to 2**MAX_SEGMENT_BITS - 1 clock counts (period counter N < 16384)
 MAX_SEGMENT_BITS = 14
+#: Taylor terms of a step within one tick: the network's fastest mode turns by 0.003 rad
+#: per tick, so the ninth term is below 1e-27 of the state
+TAYLOR_ORDER = 8
+#: terms of e^{-j w t} within one tick (w dt <= 2 pi / 1666)
+DEMOD_ORDER = 6
+#: points per tick at which a run's event function is sampled where it nears zero; the
+#: first sign change brackets the earliest root
+ROOT_SAMPLES = 8
+#: bracketed Newton steps of a root (each at least halves the bracket)
+ROOT_STEPS = 60
+#: relative width (of a tick) at which a root counts as found
+ROOT_TOL = 1e-13
+#: events followed within one dead segment before its rest is taken as it runs
+MAX_EVENTS = 64
+#: the dip of a function between two tick boundaries is at most max|g''| dt^2 / 8; the
+#: margin asked of the boundary values is twice that
+CURVATURE_MARGIN = 0.25
 
 
-def diode_pieces(channel: ChannelRegisters, regs: PwmRegisters) -> tuple[Segment, ...]:
-    """The period's segments with every dead segment cut into single clock ticks.
+@dataclass(frozen=True)
+class FloatingBridge:
+    """A dead leg whose body diodes both block: the current stays at zero.
 
-    Each piece's diodes follow the current sign at its start, so a current crossing zero
-    during a dead time commutates to the other diode within one tick (10 ns at 100 MHz).
+    The primary voltage ``v_c / n`` lies between the bridge levels the two diodes would
+    give, so either would drive the current back to zero; the dead node follows the
+    primary and the bridge output is ``v_c / n``.
+
+    Attributes
+    ----------
+    low_v, high_v : float
+        Bridge level with the diodes of a positive / negative current, V (low < high).
     """
-    out: list[Segment] = []
-    for seg in bridge_segments(channel, regs):
-        if has_dead_leg(seg):
-            out.extend(Segment(seg.start + k, 1, seg.leg_a, seg.leg_b)
-                       for k in range(seg.length))
-        else:
-            out.append(seg)
-    return tuple(out)
+
+    low_v: float
+    high_v: float
+    switches_on: int = 0
+    bus_sign: int = 0
+    diode_sign: int = 0
+
+
+Topology = BridgeTopology | FloatingBridge
+#: ``visit(segment, topology, t0, t1, x)``: a piece of a period from tick ``t0`` to ``t1``
+#: (period ticks, fractional at commutations) entered in state ``x``
+PieceVisit = Callable[[Segment, Topology, float, float, np.ndarray], None]
 
 
 @dataclass(frozen=True)
 class PeriodMap:
     """One channel's PWM period as an affine map of the augmented state.
+
+    Valid for a start state where every dead segment keeps its diode throughout:
+    ``min(check_rows x) > CURVATURE_MARGIN max|curve_rows x|``.
 
     Attributes
     ----------
@@ -83,16 +124,48 @@ class PeriodMap:
         State at the period end from the state at its start.
     phasor_rows : ndarray of complex (3, 9)
         Fundamental phasors of v_c, i_L and i_1 over the period from the start state.
-    sign_rows : ndarray (n_dead, 9)
-        i_L at the start of each dead segment from the start state.
+    check_rows : ndarray (n_rows, 9)
+        The current, signed by the diode assumed, at every tick boundary of every dead
+        segment, from the start state (A).
+    curve_rows : ndarray (n_rows, 9)
+        Its second difference per tick squared there (A).
     signs : tuple of bool
-        Current sign (>= 0) assumed at each dead segment.
+        Current sign (>= 0) assumed in each dead segment.
     """
 
     phi: np.ndarray
     phasor_rows: np.ndarray
-    sign_rows: np.ndarray
+    check_rows: np.ndarray
+    curve_rows: np.ndarray
     signs: tuple[bool, ...]
+
+    def holds(self, x: np.ndarray) -> bool:
+        """True when the diodes assumed hold over the period entered in ``x``."""
+        if not len(self.signs):
+            return True
+        return bool(
+            (self.check_rows @ x).min() > CURVATURE_MARGIN * np.abs(self.curve_rows @ x).max()
+        )
+
+
+@dataclass(frozen=True)
+class PeriodWalk:
+    """One channel's period walked event by event.
+
+    Attributes
+    ----------
+    x : ndarray (9,)
+        State at the period end.
+    phasors : ndarray of complex (3,)
+        Fundamental phasors of v_c, i_L and i_1 over the period.
+    signs : tuple of bool or None
+        The diode of each dead segment where every one kept its diode with the margin a
+        :class:`PeriodMap` asks; None where a current commutated or came near zero.
+    """
+
+    x: np.ndarray
+    phasors: np.ndarray
+    signs: tuple[bool, ...] | None
 
 
 class ChannelCircuit:
@@ -110,26 +183,50 @@ class ChannelCircuit:
         self.network = network
         self.bridge = power.bridge
         self.tick_s = 1.0 / power.pwm.clock_hz
+        self.turns = network.network.turns_ratio
         self._segment_cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
         self._pattern_cache: dict[tuple, PeriodMap] = {}
-        self._tick_powers: dict[tuple, np.ndarray] = {}
+        self._tick_powers: dict[Topology, np.ndarray] = {}
         self._binary_powers: dict[tuple, list[np.ndarray]] = {}
+        self._taylor: dict[Topology, np.ndarray] = {}
+        self._events: dict[Topology, tuple[np.ndarray, np.ndarray]] = {}
+        self._legs: dict[tuple, tuple[BridgeTopology, BridgeTopology | None]] = {}
 
-    def generator(self, topo: BridgeTopology) -> np.ndarray:
+    def generator(self, topo: Topology) -> np.ndarray:
         """Augmented 9x9 state matrix of a topology, 1/s."""
-        loop_r = self.network.network.winding_resistance_ohm + \
-            topo.switches_on * self.bridge.on_resistance_ohm
+        loop_r = (
+            self.network.network.winding_resistance_ohm
+            + topo.switches_on * self.bridge.on_resistance_ohm
+        )
         a, b_u, b_e = self.network.state_matrices(loop_r)
         m = np.zeros((N_AUG, N_AUG))
         m[:N_STATES, :N_STATES] = a
-        m[:N_STATES, ONE] = b_u * topo.source_v
         m[:N_STATES, EMF] = b_e
+        if isinstance(topo, FloatingBridge):
+            m[IL] = 0.0  # no diode conducts: the current stays at zero
+            return m
+        m[:N_STATES, ONE] = b_u * topo.source_v
         m[QBUS, IL] = topo.bus_sign
         m[QDIODE, IL] = topo.diode_sign
         return m
 
-    def segment_map(self, topo: BridgeTopology, length: int,
-                    period_counts: int) -> tuple[np.ndarray, np.ndarray]:
+    def topologies(
+        self, seg: Segment, bus_v: float
+    ) -> tuple[BridgeTopology, BridgeTopology | None]:
+        """A segment's topology with the current positive, and negative where a leg is
+        dead (None where the current's sign does not matter); cached."""
+        key = (seg.leg_a, seg.leg_b, bus_v)
+        hit = self._legs.get(key)
+        if hit is None:
+            drop = self.bridge.diode_drop_v
+            pos = topology(seg, True, bus_v, drop)
+            hit = (pos, topology(seg, False, bus_v, drop) if has_dead_leg(seg) else None)
+            self._legs[key] = hit
+        return hit
+
+    def segment_map(
+        self, topo: Topology, length: int, period_counts: int
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Exact map and demodulation integral of a segment.
 
         Returns
@@ -151,7 +248,7 @@ class ChannelCircuit:
         self._segment_cache[key] = (e, f)
         return e, f
 
-    def _block_power(self, topo: BridgeTopology, period_counts: int, length: int) -> np.ndarray:
+    def _block_power(self, topo: Topology, period_counts: int, length: int) -> np.ndarray:
         """``expm(B length dt)`` of the Van Loan block ``B = [[M - j w, I], [0, 0]]``.
 
         One ``scipy.linalg.expm`` per topology and frequency (one clock tick), then exact
@@ -179,40 +276,277 @@ class ChannelCircuit:
             bit += 1
         return out
 
-    def tick_powers(self, topo: BridgeTopology, count: int) -> np.ndarray:
+    def tick_powers(self, topo: Topology, count: int) -> np.ndarray:
         """``expm(M k dt)`` for k = 0..count-1, stacked (for dense waveform samples)."""
         have = self._tick_powers.get(topo)
         if have is None or len(have) < count:
             step = expm(self.generator(topo).astype(complex) * self.tick_s).real
-            out = np.empty((count, N_AUG, N_AUG))
+            out = np.empty((max(count, 2), N_AUG, N_AUG))
             out[0] = np.eye(N_AUG)
-            for k in range(1, count):
+            for k in range(1, len(out)):
                 out[k] = step @ out[k - 1]
             self._tick_powers[topo] = out
             have = out
         return have[:count]
 
-    def resolve(self, seg: Segment, x: np.ndarray, bus_v: float) -> tuple[BridgeTopology, bool]:
-        """Topology of a segment entered in state ``x`` (diodes by the sign of i_L)."""
-        positive = bool(x[IL] >= 0.0)
-        return topology(seg, positive, bus_v, self.bridge.diode_drop_v), positive
+    def taylor(self, topo: Topology) -> np.ndarray:
+        """``(M dt)^j / j!`` for j = 0..TAYLOR_ORDER: ``x(s dt) = sum_j s^j P_j x``."""
+        hit = self._taylor.get(topo)
+        if hit is None:
+            step = self.generator(topo) * self.tick_s
+            hit = np.empty((TAYLOR_ORDER + 1, N_AUG, N_AUG))
+            hit[0] = np.eye(N_AUG)
+            for j in range(1, TAYLOR_ORDER + 1):
+                hit[j] = step @ hit[j - 1] / j
+            self._taylor[topo] = hit
+        return hit
 
-    def decide_signs(self, channel: ChannelRegisters, regs: PwmRegisters, bus_v: float,
-                     x0: np.ndarray) -> tuple[bool, ...]:
-        """Diode states of a period started in ``x0``, segment by segment."""
+    def propagate(self, topo: Topology, x: np.ndarray, ticks: float) -> np.ndarray:
+        """State ``ticks`` (any real >= 0) after ``x`` in topology ``topo``."""
+        whole = math.floor(ticks)
+        frac = ticks - whole
+        if whole:
+            x = self.tick_powers(topo, whole + 1)[whole] @ x
+        if frac > 0.0:
+            x = _polyval(frac, self.taylor(topo) @ x)
+        return x
+
+    def samples(self, topo: Topology, x: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+        """States at ``offsets`` ticks after ``x`` (ascending, one fractional part)."""
+        frac = float(offsets[0] - math.floor(offsets[0]))
+        if frac > 0.0:
+            x = self.propagate(topo, x, frac)
+        whole = np.rint(offsets - frac).astype(int)
+        return self.tick_powers(topo, int(whole[-1]) + 1)[whole] @ x
+
+    def event_rows(self, topo: Topology) -> tuple[np.ndarray, np.ndarray]:
+        """Rows ``g = W x`` that stay positive while ``topo`` holds, and ``W (M dt)^2``.
+
+        A conducting diode holds while its current keeps its sign; a floating leg while
+        the primary voltage stays inside the band between the two diode levels.
+        """
+        hit = self._events.get(topo)
+        if hit is None:
+            if isinstance(topo, FloatingBridge):
+                w = np.zeros((2, N_AUG))
+                w[0, VC], w[0, ONE] = 1.0 / self.turns, -topo.low_v
+                w[1, VC], w[1, ONE] = -1.0 / self.turns, topo.high_v
+            else:
+                w = np.zeros((1, N_AUG))
+                w[0, IL] = 1.0 if topo.diode_sign >= 0 else -1.0
+            hit = (w, 2.0 * w @ self.taylor(topo)[2])
+            self._events[topo] = hit
+        return hit
+
+    def walk_period(
+        self,
+        channel: ChannelRegisters,
+        regs: PwmRegisters,
+        bus_v: float,
+        x0: np.ndarray,
+        visit: PieceVisit | None = None,
+    ) -> PeriodWalk:
+        """One period from ``x0``, every diode commutation at the instant it happens.
+
+        Parameters
+        ----------
+        channel, regs : ChannelRegisters, PwmRegisters
+            The channel's registers and the set they belong to.
+        bus_v : float
+            Bus voltage, V.
+        x0 : ndarray (9,)
+            Augmented state at the period start.
+        visit : callable, optional
+            Called for every piece of constant topology (see :data:`PieceVisit`).
+        """
+        n = regs.period_counts
         x = x0.copy()
-        signs = []
-        for seg in diode_pieces(channel, regs):
-            topo, positive = self.resolve(seg, x, bus_v)
-            if has_dead_leg(seg):
-                signs.append(positive)
-            e, _ = self.segment_map(topo, seg.length, regs.period_counts)
-            x = e @ x
-        return tuple(signs)
+        acc = np.zeros(3, complex)
+        signs: list[bool] = []
+        clean = True
+        g_min, curve_max = math.inf, 0.0
+        for seg in bridge_segments(channel, regs):
+            pos, neg = self.topologies(seg, bus_v)
+            if neg is None:
+                if visit is not None:
+                    visit(seg, pos, seg.start, seg.start + seg.length, x)
+                e, f = self.segment_map(pos, seg.length, n)
+                acc += cmath.exp(-2j * math.pi * seg.start / n) * (f[_PICK] @ x)
+                x = e @ x
+                continue
+            x, runs, stats = self._dead_segment(seg, pos, neg, x, n, acc, visit)
+            if runs == 1 and stats is not None:
+                signs.append(stats[0])
+                g_min = min(g_min, stats[1])
+                curve_max = max(curve_max, stats[2])
+            else:
+                clean = False
+        acc *= 2.0 / (n * self.tick_s)
+        if clean and signs and not g_min > CURVATURE_MARGIN * curve_max:
+            clean = False
+        return PeriodWalk(x, acc, tuple(signs) if clean else None)
 
-    def period_map(self, channel: ChannelRegisters, regs: PwmRegisters, bus_v: float,
-                   signs: tuple[bool, ...]) -> PeriodMap:
-        """Compose (or fetch) the affine period map for given diode states."""
+    def _entry(self, x: np.ndarray, pos: BridgeTopology, neg: BridgeTopology) -> Topology:
+        """The topology a dead segment takes in state ``x``."""
+        if x[IL] > 0.0:
+            return pos
+        if x[IL] < 0.0:
+            return neg
+        primary = x[VC] / self.turns
+        if primary < pos.source_v:
+            return pos  # the positive-current diodes' level drives the current up
+        if primary > neg.source_v:
+            return neg
+        return FloatingBridge(pos.source_v, neg.source_v)
+
+    def _dead_segment(
+        self,
+        seg: Segment,
+        pos: BridgeTopology,
+        neg: BridgeTopology,
+        x: np.ndarray,
+        n: int,
+        acc: np.ndarray,
+        visit: PieceVisit | None,
+    ) -> tuple[np.ndarray, int, tuple[bool, float, float] | None]:
+        """Walk a dead segment from ``x``, adding its phasor integrals to ``acc``.
+
+        Returns the state at its end, the number of runs of constant topology, and for a
+        single run of one diode entered with a non-zero current ``(sign, min g, max|g''|)``
+        (its event function at the tick boundaries).
+        """
+        t, end = float(seg.start), float(seg.start + seg.length)
+        topo = self._entry(x, pos, neg)
+        stats = None if isinstance(topo, FloatingBridge) or x[IL] == 0.0 else (bool(x[IL] > 0.0),)
+        runs = 0
+        while True:
+            runs += 1
+            t1, x1, hit, g_min, curve_max = self._run(topo, x, t, end, n, acc, runs < MAX_EVENTS)
+            if visit is not None:
+                visit(seg, topo, t, t1, x)
+            if hit is None:
+                x = x1
+                break
+            x, t = x1, t1
+            if isinstance(topo, FloatingBridge):
+                # the primary left the band through one diode's level: that diode takes
+                # the current up from zero
+                topo = pos if hit == 0 else neg
+            else:
+                x[IL] = 0.0
+                topo = self._entry(x, pos, neg)
+        if runs == 1 and stats is not None:
+            return x, runs, (stats[0], g_min, curve_max)
+        return x, runs, None
+
+    def _run(
+        self,
+        topo: Topology,
+        x: np.ndarray,
+        t0: float,
+        end: float,
+        n: int,
+        acc: np.ndarray,
+        search: bool,
+    ) -> tuple[float, np.ndarray, int | None, float, float]:
+        """Run ``topo`` from tick ``t0`` (state ``x``) to its first event or to ``end``.
+
+        Returns the tick reached, the state there, which event row hit zero (None at
+        ``end``), and the event function's least value and largest second difference
+        at the whole-tick boundaries passed (A).
+        """
+        w, curve = self.event_rows(topo)
+        g_min, curve_max = math.inf, 0.0
+        head = math.ceil(t0) - t0
+        if head > 0.0:
+            h = min(head, end - t0)
+            if search:
+                root = self._root(topo, w, x, h)
+                if root is not None:
+                    s, row = root
+                    return t0 + s, self._piece(topo, x, t0, s, n, acc), row, g_min, curve_max
+            x = self._piece(topo, x, t0, h, n, acc)
+            t0 += h
+        k0 = round(t0)
+        m = round(end) - k0
+        if m <= 0:
+            return end, x, None, g_min, curve_max
+        states = self.tick_powers(topo, m + 1) @ x  # (m + 1, 9) at the tick boundaries
+        g = states @ w.T
+        c = np.abs(states @ curve.T)
+        margin = CURVATURE_MARGIN * float(c.max())
+        g_min, curve_max = float(g.min()), float(c.max())
+        if search:
+            low = np.minimum(g[:-1], g[1:]).min(axis=1) <= margin
+            for j in np.flatnonzero(low):
+                root = self._root(topo, w, states[j], 1.0)
+                if root is None:
+                    continue
+                s, row = root
+                if j:
+                    self._piece(topo, x, float(k0), float(j), n, acc)
+                x1 = self._piece(topo, states[j], float(k0 + j), s, n, acc)
+                return k0 + j + s, x1, row, g_min, curve_max
+        self._piece(topo, x, float(k0), float(m), n, acc)
+        return end, states[m], None, g_min, curve_max
+
+    def _root(
+        self, topo: Topology, w: np.ndarray, x: np.ndarray, h: float
+    ) -> tuple[float, int] | None:
+        """Earliest zero of an event row within ``(0, h]`` ticks from ``x``, and its row."""
+        coef = (self.taylor(topo) @ x) @ w.T  # (order + 1, rows): g(s) = sum_j s^j coef_j
+        # a row that starts at exactly zero (the current from a commutation) is searched
+        # as g(s) / s, which has the sign g takes just after the start
+        for row in np.flatnonzero(coef[0] == 0.0):
+            coef[:, row] = np.append(coef[1:, row], 0.0)
+        # sampled at h * _SAMPLES: the coefficients scaled by h^j
+        scaled = coef * (h**_ORDERS)[:, None]
+        values = _SAMPLE_POWERS @ scaled
+        s = h * _SAMPLES
+        best: tuple[float, int] | None = None
+        for row in range(coef.shape[1]):
+            col = values[:, row]
+            if not col[0] > 0.0:
+                continue  # already outside (rounding at its own event): not this run's
+            below = np.flatnonzero(col[1:] <= 0.0)
+            if not below.size:
+                continue
+            k = int(below[0]) + 1
+            if best is not None and s[k - 1] >= best[0]:
+                continue
+            root = _bracketed_root(coef[:, row], float(s[k - 1]), float(s[k]))
+            if best is None or root < best[0]:
+                best = (root, row)
+        return best
+
+    def _piece(
+        self, topo: Topology, x: np.ndarray, t0: float, ticks: float, n: int, acc: np.ndarray
+    ) -> np.ndarray:
+        """State ``ticks`` after ``x`` (entered at period tick ``t0``); adds the piece's
+        demodulation integrals of (v_c, i_L, i_1) to ``acc``."""
+        if ticks <= 0.0:
+            return x
+        turn = cmath.exp(-2j * math.pi * t0 / n)
+        if t0 == round(t0) and ticks == round(ticks):
+            e, f = self.segment_map(topo, round(ticks), n)
+            acc += turn * (f[_PICK] @ x)
+            return e @ x
+        whole = math.floor(ticks)
+        if whole:
+            e, f = self.segment_map(topo, whole, n)
+            acc += turn * (f[_PICK] @ x)
+            x = e @ x
+            t0 += whole
+            turn = cmath.exp(-2j * math.pi * t0 / n)
+        frac = ticks - whole
+        coef = self.taylor(topo) @ x  # (order + 1, 9)
+        acc += turn * self.tick_s * (_demod_weights(frac, 2.0 * math.pi / n) @ coef[:, _PICK])
+        return _polyval(frac, coef)
+
+    def period_map(
+        self, channel: ChannelRegisters, regs: PwmRegisters, bus_v: float, signs: tuple[bool, ...]
+    ) -> PeriodMap:
+        """Compose (or fetch) the affine period map for one diode per dead segment."""
         key = (channel, regs.period_counts, regs.dead_counts, bus_v, signs)
         hit = self._pattern_cache.get(key)
         if hit is not None:
@@ -223,23 +557,87 @@ class ChannelCircuit:
         n = regs.period_counts
         prefix = np.eye(N_AUG)
         rows = np.zeros((3, N_AUG), complex)
-        sign_rows = []
-        pick = [VC, IL, I1]
+        check, curve = [], []
         k_dead = 0
-        for seg in diode_pieces(channel, regs):
-            positive = True
-            if has_dead_leg(seg):
-                positive = signs[k_dead]
+        for seg in bridge_segments(channel, regs):
+            pos, neg = self.topologies(seg, bus_v)
+            topo = pos
+            if neg is not None:
+                topo = pos if signs[k_dead] else neg
                 k_dead += 1
-                sign_rows.append(prefix[IL].copy())
-            topo = topology(seg, positive, bus_v, self.bridge.diode_drop_v)
+                w, c = self.event_rows(topo)
+                inside = self.tick_powers(topo, seg.length + 1) @ prefix  # (L + 1, 9, 9)
+                check.append(w[0] @ inside)
+                curve.append(c[0] @ inside)
             e, f = self.segment_map(topo, seg.length, n)
-            rows += cmath.exp(-2j * math.pi * seg.start / n) * (f[pick] @ prefix)
+            rows += cmath.exp(-2j * math.pi * seg.start / n) * (f[_PICK] @ prefix)
             prefix = e @ prefix
         rows *= 2.0 / (n * self.tick_s)
-        pmap = PeriodMap(prefix, rows, np.array(sign_rows).reshape(-1, N_AUG), signs)
+        pmap = PeriodMap(
+            prefix,
+            rows,
+            np.concatenate(check).reshape(-1, N_AUG) if check else np.zeros((0, N_AUG)),
+            np.concatenate(curve).reshape(-1, N_AUG) if curve else np.zeros((0, N_AUG)),
+            signs,
+        )
         self._pattern_cache[key] = pmap
         return pmap
+
+
+#: the demodulated states: piezo voltage, primary current, motional current
+_PICK = [VC, IL, I1]
+#: powers of a Taylor polynomial
+_ORDERS = np.arange(TAYLOR_ORDER + 1)
+#: where a tick's event function is sampled, and those points' powers
+_SAMPLES = np.linspace(0.0, 1.0, ROOT_SAMPLES + 1)
+_SAMPLE_POWERS = _SAMPLES[:, None] ** _ORDERS[None, :]
+#: demodulation weights per phase step (see _demod_weights)
+_DEMOD_TABLES: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _polyval(s: float, coef: np.ndarray) -> np.ndarray:
+    """``sum_j s^j coef[j]`` over the leading axis."""
+    return (s ** _ORDERS[: len(coef)]) @ coef
+
+
+def _demod_weights(h: float, phase_per_tick: float) -> np.ndarray:
+    """``int_0^h s^j e^{-j phi s} ds`` for j = 0..TAYLOR_ORDER (``phi`` rad per tick)."""
+    table = _DEMOD_TABLES.get(phase_per_tick)
+    if table is None:
+        j = np.arange(TAYLOR_ORDER + 1)[:, None]
+        k = np.arange(DEMOD_ORDER + 1)[None, :]
+        factorial = np.array([math.factorial(int(v)) for v in k[0]], float)
+        table = ((-1j * phase_per_tick) ** k / factorial / (j + k + 1), j + k + 1)
+        _DEMOD_TABLES[phase_per_tick] = table
+    weight, power = table
+    return (weight * (h ** np.arange(TAYLOR_ORDER + DEMOD_ORDER + 2))[power]).sum(axis=1)
+
+
+def _bracketed_root(coef: np.ndarray, lo: float, hi: float) -> float:
+    """Root of ``sum_j s^j coef[j]`` in ``[lo, hi]`` where it is > 0 at lo, <= 0 at hi.
+
+    Newton steps, each kept inside the bracket (else a bisection), the bracket shrunk
+    by the sign at every iterate.
+    """
+    c = [float(v) for v in coef[::-1]]  # highest power first, for Horner
+    d = [float(v) * k for v, k in zip(coef[:0:-1], range(len(coef) - 1, 0, -1), strict=True)]
+    s = 0.5 * (lo + hi)
+    for _ in range(ROOT_STEPS):
+        value = 0.0
+        for v in c:
+            value = value * s + v
+        if value > 0.0:
+            lo = s
+        else:
+            hi = s
+        if hi - lo <= ROOT_TOL:
+            break
+        slope = 0.0
+        for v in d:
+            slope = slope * s + v
+        step = s - value / slope if slope != 0.0 else 0.5 * (lo + hi)
+        s = step if lo < step < hi else 0.5 * (lo + hi)
+    return hi
 
 
 @dataclass(frozen=True)
@@ -319,16 +717,26 @@ class EnergyBalance:
 
 
 def _gate_tuple(seg: Segment) -> tuple[bool, bool, bool, bool]:
-    return (seg.leg_a is LegState.HIGH, seg.leg_a is LegState.LOW,
-            seg.leg_b is LegState.HIGH, seg.leg_b is LegState.LOW)
+    return (
+        seg.leg_a is LegState.HIGH,
+        seg.leg_a is LegState.LOW,
+        seg.leg_b is LegState.HIGH,
+        seg.leg_b is LegState.LOW,
+    )
 
 
 def idle_registers(params: Params) -> PwmRegisters:
     """All bridges off at 47.5 kHz (what the chain starts with)."""
     pwm = params.power.pwm
     n = period_counts_for(47500.0, pwm.clock_hz)
-    regs = channel_settings(Mode.DUAL, Direction.FWD, 0, 0.0, n,
-                            dead_counts=dead_counts_for(pwm.dead_time_s, pwm.clock_hz))
+    regs = channel_settings(
+        Mode.DUAL,
+        Direction.FWD,
+        0,
+        0.0,
+        n,
+        dead_counts=dead_counts_for(pwm.dead_time_s, pwm.clock_hz),
+    )
     off = ChannelRegisters(False, 0, 0)
     return PwmRegisters(regs.period_counts, regs.dead_counts, (off,) * N_CHANNELS)
 
@@ -348,13 +756,19 @@ class SwitchChain:
         Largest number of periods applied at once as matrix powers.
     """
 
-    def __init__(self, params: Params, loads: Sequence[Bvd] | None = None,
-                 registers: PwmRegisters | None = None, block_periods: int = 64) -> None:
+    def __init__(
+        self,
+        params: Params,
+        loads: Sequence[Bvd] | None = None,
+        registers: PwmRegisters | None = None,
+        block_periods: int = 64,
+    ) -> None:
         self.params = params
         loads = channel_loads(params) if loads is None else loads
         power = params.power
-        self.circuits = tuple(ChannelCircuit(MatchingNetwork(power.network, tuple(b)), power)
-                              for b in loads)
+        self.circuits = tuple(
+            ChannelCircuit(MatchingNetwork(power.network, tuple(b)), power) for b in loads
+        )
         self.tick_s = 1.0 / power.pwm.clock_hz
         self.pwm = PwmGenerator(power.pwm.clock_hz, registers or idle_registers(params))
         self.pwm.started = False  # period 0 latches whatever is written before it runs
@@ -371,8 +785,8 @@ class SwitchChain:
         self._powers_built = [False] * N_CHANNELS
         self._single = np.zeros((N_CHANNELS, N_AUG + 3, N_AUG), complex)
         self._phasor_rows = np.zeros((N_CHANNELS, 3, N_AUG), complex)
-        self._sign_rows = np.zeros((N_CHANNELS, 0, N_AUG))
-        self._signs = np.zeros((N_CHANNELS, 0), bool)
+        self._check_rows = np.zeros((N_CHANNELS, 0, N_AUG))
+        self._curve_rows = np.zeros((N_CHANNELS, 0, N_AUG))
 
     @property
     def bus_voltage(self) -> float:
@@ -414,31 +828,35 @@ class SwitchChain:
     def _setting_key(self, c: int, regs: PwmRegisters) -> tuple:
         return (regs.channels[c], regs.period_counts, regs.dead_counts, self.bus_voltage)
 
-    def _decide(self, c: int, regs: PwmRegisters) -> None:
-        """(Re)build channel c's period map with diodes decided from its present state."""
-        circuit = self.circuits[c]
-        ch = regs.channels[c]
-        signs = circuit.decide_signs(ch, regs, self.bus_voltage, self.x[c])
-        pmap = circuit.period_map(ch, regs, self.bus_voltage, signs)
+    def _install(self, c: int, regs: PwmRegisters, pmap: PeriodMap | None) -> None:
+        """Make ``pmap`` channel c's period map for ``regs`` (None: walk every period)."""
         self._maps[c] = pmap
         self._map_keys[c] = self._setting_key(c, regs)
         pw = self._powers[c]
         pw[0] = np.eye(N_AUG)
-        pw[1] = pmap.phi
+        pw[1] = pmap.phi if pmap is not None else np.eye(N_AUG)
         self._powers_built[c] = False  # higher powers only when a block needs them
-        self._phasor_rows[c] = pmap.phasor_rows
-        n_dead = max(len(m.signs) for m in self._maps if m is not None)
-        rows = np.zeros((N_CHANNELS, n_dead, N_AUG))
-        signs_arr = np.ones((N_CHANNELS, n_dead), bool)
+        self._phasor_rows[c] = pmap.phasor_rows if pmap is not None else 0.0
+        n_rows = max([len(m.check_rows) for m in self._maps if m is not None], default=0)
+        # padding rows read the constant 1 (a current of 1 A, no curvature): never binding
+        check = np.zeros((N_CHANNELS, n_rows, N_AUG))
+        check[:, :, ONE] = 1.0
+        curve = np.zeros((N_CHANNELS, n_rows, N_AUG))
         for k, m in enumerate(self._maps):
-            if m is not None and m.signs:
-                rows[k, : len(m.signs)] = m.sign_rows
-                signs_arr[k, : len(m.signs)] = m.signs
-        self._sign_rows, self._signs = rows, signs_arr
-        # one stacked complex map for single-period calls: next state, phasors, diode checks
+            if m is not None and len(m.check_rows):
+                check[k, : len(m.check_rows)] = m.check_rows
+                curve[k, : len(m.curve_rows)] = m.curve_rows
+        self._check_rows, self._curve_rows = check, curve
+        # one stacked complex map for single-period calls: next state, phasors, checks
         self._single = np.concatenate(
-            [np.stack([m.phi if m is not None else np.eye(N_AUG) for m in self._maps]),
-             self._phasor_rows, rows], axis=1).astype(complex)
+            [
+                np.stack([m.phi if m is not None else np.eye(N_AUG) for m in self._maps]),
+                self._phasor_rows,
+                check,
+                curve,
+            ],
+            axis=1,
+        ).astype(complex)
 
     def _build_powers(self) -> None:
         for c in range(N_CHANNELS):
@@ -448,27 +866,70 @@ class SwitchChain:
                     pw[k] = pw[1] @ pw[k - 1]
                 self._powers_built[c] = True
 
+    def _mapped(self, regs: PwmRegisters) -> bool:
+        """Every channel has a period map for ``regs`` (no walk needed)."""
+        return all(
+            self._maps[c] is not None and self._map_keys[c] == self._setting_key(c, regs)
+            for c in range(N_CHANNELS)
+        )
+
     def _advance_one(self) -> PeriodRecord | None:
-        """One period with the cached map (None when the map must be rebuilt first)."""
+        """One period with the cached maps (None where one must be walked or rebuilt)."""
         regs = self.pwm.begin_period()
-        keys = self._map_keys
-        if any(keys[c] != self._setting_key(c, regs) for c in range(N_CHANNELS)):
+        if not self._mapped(regs):
             return None
         out = np.einsum("cij,cj->ci", self._single, self.x)
-        if self._signs.shape[1]:
-            currents = out[:, N_AUG + 3:].real
-            wrong = ((currents >= 0.0) != self._signs) & (np.abs(currents) > SIGN_TOLERANCE_A)
-            if wrong.any():
-                return None
+        n_rows = self._check_rows.shape[1]
+        if (
+            n_rows
+            and not _maps_hold(
+                out[:, N_AUG + 3 : N_AUG + 3 + n_rows].real, out[:, N_AUG + 3 + n_rows :].real
+            ).all()
+        ):
+            return None
         period_s = regs.period_counts * self.tick_s
         t0 = self.time_s
         x_next = out[:, :N_AUG].real
         bus = (x_next[:, QBUS] - self.x[:, QBUS]) / period_s
         self.x = x_next
         self.pwm.end_periods(1)
-        phasors = out[:, N_AUG:N_AUG + 3]
-        return PeriodRecord(np.array([t0]), np.array([period_s]), phasors[None, :, 0],
-                            phasors[None, :, 1], phasors[None, :, 2], bus[None, :])
+        phasors = out[:, N_AUG : N_AUG + 3]
+        return PeriodRecord(
+            np.array([t0]),
+            np.array([period_s]),
+            phasors[None, :, 0],
+            phasors[None, :, 1],
+            phasors[None, :, 2],
+            bus[None, :],
+        )
+
+    def _step_walked(self, regs: PwmRegisters) -> tuple[np.ndarray, np.ndarray]:
+        """One period, each channel by its map where the map holds, else walked.
+
+        A walk that finds every dead segment on one diode installs the map of that
+        pattern for the periods after. Returns the phasors (4, 3) and the bus charge (4,).
+        """
+        phasors = np.empty((N_CHANNELS, 3), complex)
+        charge = np.empty(N_CHANNELS)
+        for c, circuit in enumerate(self.circuits):
+            x = self.x[c]
+            pmap = self._maps[c] if self._map_keys[c] == self._setting_key(c, regs) else None
+            if pmap is not None and pmap.holds(x):
+                x_next = pmap.phi @ x
+                phasors[c] = pmap.phasor_rows @ x
+            else:
+                walk = circuit.walk_period(regs.channels[c], regs, self.bus_voltage, x)
+                x_next, phasors[c] = walk.x, walk.phasors
+                if walk.signs is not None:
+                    pmap = circuit.period_map(regs.channels[c], regs, self.bus_voltage, walk.signs)
+                    # composed from the start state the walk was run from: the map is
+                    # that walk (to rounding), so the periods after can use it
+                    self._install(c, regs, pmap)
+                elif pmap is not None or self._map_keys[c] != self._setting_key(c, regs):
+                    self._install(c, regs, None)
+            charge[c] = x_next[QBUS] - x[QBUS]
+            self.x[c] = x_next
+        return phasors, charge
 
     def advance(self, n_periods: int) -> PeriodRecord:
         """Simulate ``n_periods`` whole PWM periods (shadow registers latched at each start).
@@ -491,61 +952,61 @@ class SwitchChain:
         bus = np.empty((n_periods, N_CHANNELS))
         period_list = np.empty(n_periods)
         done = 0
-        retried = False
         while done < n_periods:
             regs = self.pwm.begin_period()
-            for c in range(N_CHANNELS):
-                if self._map_keys[c] != self._setting_key(c, regs):
-                    self._decide(c, regs)
             period_s = regs.period_counts * self.tick_s
             pending = self.pwm.shadow is not regs
             k_len = 1 if pending else min(self.block_periods, n_periods - done)
-            if k_len > 1:
-                self._build_powers()
-            # states at the starts of periods done .. done + k_len, all channels
-            starts = np.einsum("ckij,cj->cki", self._powers[:, : k_len + 1], self.x)
-            accepted = k_len
-            if self._signs.shape[1]:
-                currents = np.einsum("cki,cdi->ckd", starts[:, :k_len], self._sign_rows)
-                wrong = ((currents >= 0.0) != self._signs[:, None, :]) & \
-                    (np.abs(currents) > SIGN_TOLERANCE_A)
-                bad = np.flatnonzero(wrong.any(axis=(0, 2)))
-                if bad.size:
-                    accepted = int(bad[0])
+            accepted = 0
+            if self._mapped(regs):
+                if k_len > 1:
+                    self._build_powers()
+                # states at the starts of periods done .. done + k_len, all channels
+                starts = np.einsum("ckij,cj->cki", self._powers[:, : k_len + 1], self.x)
+                accepted = k_len
+                if self._check_rows.shape[1]:
+                    block = starts[:, :k_len]
+                    holds = _maps_hold(
+                        np.einsum("cki,cdi->ckd", block, self._check_rows),
+                        np.einsum("cki,cdi->ckd", block, self._curve_rows),
+                    )
+                    bad = np.flatnonzero(~holds.all(axis=0))
+                    if bad.size:
+                        accepted = int(bad[0])
             if accepted == 0:
-                if retried:
-                    accepted = 1  # decided from this very state: take it as it is
-                else:
-                    # a diode changed state in this period: decide the pattern afresh
-                    for c in range(N_CHANNELS):
-                        self._decide(c, regs)
-                    retried = True
-                    continue
-            retried = False
+                phasors[done], charge = self._step_walked(regs)
+                bus[done] = charge / period_s
+                period_list[done] = period_s
+                self.pwm.end_periods(1)
+                done += 1
+                continue
             block = starts[:, :accepted]
-            phasors[done:done + accepted] = np.einsum("cki,cqi->kcq", block, self._phasor_rows)
-            dq = starts[:, 1:accepted + 1, QBUS] - block[:, :, QBUS]
-            bus[done:done + accepted] = dq.T / period_s
-            period_list[done:done + accepted] = period_s
+            phasors[done : done + accepted] = np.einsum("cki,cqi->kcq", block, self._phasor_rows)
+            dq = starts[:, 1 : accepted + 1, QBUS] - block[:, :, QBUS]
+            bus[done : done + accepted] = dq.T / period_s
+            period_list[done : done + accepted] = period_s
             self.x = starts[:, accepted].copy()
             self.pwm.end_periods(accepted)
             done += accepted
         t_start = t0 + np.concatenate(([0.0], np.cumsum(period_list)[:-1]))
-        return PeriodRecord(t_start, period_list, phasors[:, :, 0], phasors[:, :, 1],
-                            phasors[:, :, 2], bus)
+        return PeriodRecord(
+            t_start, period_list, phasors[:, :, 0], phasors[:, :, 1], phasors[:, :, 2], bus
+        )
 
-    def _walk(self, visit) -> PwmRegisters:
-        """Run one period segment by segment, calling ``visit(c, seg, topo, x_start)``."""
+    def _walk(
+        self, visit: Callable[[int, Segment, Topology, float, float, np.ndarray], None]
+    ) -> PwmRegisters:
+        """Walk one period, calling ``visit(c, seg, topo, t0, t1, x_start)`` per piece."""
         regs = self.pwm.begin_period()
         for c, circuit in enumerate(self.circuits):
-            x = self.x[c].copy()
-            for seg in diode_pieces(regs.channels[c], regs):
-                topo, _ = circuit.resolve(seg, x, self.bus_voltage)
-                visit(c, seg, topo, x)
-                e, _ = circuit.segment_map(topo, seg.length, regs.period_counts)
-                x = e @ x
-            self.x[c] = x
-        self._map_keys = [None] * N_CHANNELS
+
+            def piece(
+                seg: Segment, topo: Topology, t0: float, t1: float, x: np.ndarray, c: int = c
+            ) -> None:
+                visit(c, seg, topo, t0, t1, x)
+
+            walk = circuit.walk_period(regs.channels[c], regs, self.bus_voltage, self.x[c], piece)
+            self.x[c] = walk.x
         self.pwm.end_period()
         return regs
 
@@ -562,8 +1023,9 @@ class SwitchChain:
         if stride_ticks < 1:
             raise UsageError("stride_ticks must be >= 1")
         times: list[np.ndarray] = []
-        columns: dict[int, list[list[np.ndarray]]] = {c: [[], [], [], [], []]
-                                                       for c in range(N_CHANNELS)}
+        columns: dict[int, list[list[np.ndarray]]] = {
+            c: [[], [], [], [], []] for c in range(N_CHANNELS)
+        }
         edges: list[tuple[int, int, int, bool]] = []
         last_gates: dict[int, tuple[bool, ...]] = {}
         ron = self.params.power.bridge.on_resistance_ohm
@@ -571,29 +1033,38 @@ class SwitchChain:
         for _ in range(n_periods):
             period_tick = self.pwm.period_start
 
-            def visit(c: int, seg: Segment, topo: BridgeTopology, x: np.ndarray,
-                      period_tick: int = period_tick) -> None:
-                start_tick = period_tick + seg.start
+            def visit(
+                c: int,
+                seg: Segment,
+                topo: Topology,
+                t0: float,
+                t1: float,
+                x: np.ndarray,
+                period_tick: int = period_tick,
+            ) -> None:
                 gates = _gate_tuple(seg)
                 before = last_gates.get(c)
                 for g in range(4):
                     if before is None or before[g] != gates[g]:
-                        edges.append((start_tick, c, g, gates[g]))
+                        edges.append((period_tick + seg.start, c, g, gates[g]))
                 last_gates[c] = gates
-                first = (-start_tick) % stride_ticks
-                offsets = np.arange(first, seg.length, stride_ticks)
-                if offsets.size == 0:
+                start = period_tick + t0
+                first = math.ceil(start / stride_ticks) * stride_ticks
+                ticks = np.arange(first, period_tick + t1, stride_ticks)
+                if ticks.size == 0:
                     return
-                powers = self.circuits[c].tick_powers(topo, seg.length)
-                states = powers[offsets] @ x  # (s, 9)
+                states = self.circuits[c].samples(topo, x, ticks - start)  # (s, 9)
                 cols = columns[c]
                 if c == 0:
-                    times.append((start_tick + offsets) * self.tick_s)
+                    times.append(ticks * self.tick_s)
                 cols[0].append(states[:, VC])
-                cols[1].append(topo.source_v - ron * topo.switches_on * states[:, IL])
+                if isinstance(topo, FloatingBridge):
+                    cols[1].append(states[:, VC] / self.circuits[c].turns)  # node follows
+                else:
+                    cols[1].append(topo.source_v - ron * topo.switches_on * states[:, IL])
                 cols[2].append(states[:, IL])
                 cols[3].append(topo.bus_sign * states[:, IL])
-                cols[4].append(np.repeat([gates], offsets.size, axis=0))
+                cols[4].append(np.repeat([gates], ticks.size, axis=0))
 
             self._walk(visit)
 
@@ -602,27 +1073,35 @@ class SwitchChain:
 
         # channels share the tick grid but not segment cuts: each column is complete per
         # channel, so concatenation yields equal lengths.
-        return Waveforms(np.concatenate(times), stack(0), stack(1), stack(2), stack(3),
-                         np.stack([np.concatenate(columns[c][4]) for c in range(N_CHANNELS)],
-                                  axis=1), edges)
+        return Waveforms(
+            np.concatenate(times),
+            stack(0),
+            stack(1),
+            stack(2),
+            stack(3),
+            np.stack([np.concatenate(columns[c][4]) for c in range(N_CHANNELS)], axis=1),
+            edges,
+        )
 
     def energy_balance(self, n_periods: int) -> EnergyBalance:
         """Simulate ``n_periods`` periods accounting every energy exactly per channel.
 
-        Quadratic integrals over each segment use ``integral expm(M^T s) Q expm(M s) ds``
+        Quadratic integrals over each piece use ``integral expm(M^T s) Q expm(M s) ds``
         (Van Loan); the linear ones come from the accumulator states.
         """
         net = self.circuits[0].network.network
         ron = self.params.power.bridge.on_resistance_ohm
         out = {k: np.zeros(N_CHANNELS) for k in ("piezo", "switch", "winding", "motional")}
         x_begin = self.x.copy()
-        stored_begin = np.array([c.network.stored_energy(self.x[k])
-                                 for k, c in enumerate(self.circuits)])
+        stored_begin = np.array(
+            [c.network.stored_energy(self.x[k]) for k, c in enumerate(self.circuits)]
+        )
 
         grams: dict[tuple, np.ndarray] = {}
 
-        def quad(c: int, topo: BridgeTopology, length: int, name: str, q: np.ndarray,
-                 x: np.ndarray) -> float:
+        def quad(
+            c: int, topo: Topology, length: float, name: str, q: np.ndarray, x: np.ndarray
+        ) -> float:
             key = (c, topo, length, name)
             w = grams.get(key)
             if w is None:
@@ -636,7 +1115,7 @@ class SwitchChain:
                 grams[key] = w
             return float(x @ w @ x)
 
-        def forms(c: int, topo: BridgeTopology) -> dict[str, np.ndarray]:
+        def forms(c: int, topo: Topology) -> dict[str, np.ndarray]:
             n_t = net.turns_ratio
             r1 = self.circuits[c].network.bvd[1]
             e_il = np.zeros(N_AUG)
@@ -646,20 +1125,37 @@ class SwitchChain:
             piezo[VC, IM] = piezo[IM, VC] = -0.5 / n_t
             mot = np.zeros((N_AUG, N_AUG))
             mot[I1, I1] = r1
-            return {"piezo": piezo, "switch": ron * topo.switches_on * np.outer(e_il, e_il),
-                    "winding": net.winding_resistance_ohm * np.outer(e_il, e_il),
-                    "motional": mot}
+            return {
+                "piezo": piezo,
+                "switch": ron * topo.switches_on * np.outer(e_il, e_il),
+                "winding": net.winding_resistance_ohm * np.outer(e_il, e_il),
+                "motional": mot,
+            }
 
-        def visit(c: int, seg: Segment, topo: BridgeTopology, x: np.ndarray) -> None:
+        def visit(
+            c: int, seg: Segment, topo: Topology, t0: float, t1: float, x: np.ndarray
+        ) -> None:
             for name, q in forms(c, topo).items():
-                out[name][c] += quad(c, topo, seg.length, name, q, x)
+                out[name][c] += quad(c, topo, t1 - t0, name, q, x)
 
         for _ in range(n_periods):
             self._walk(visit)
-        stored_end = np.array([c.network.stored_energy(self.x[k])
-                               for k, c in enumerate(self.circuits)])
+        stored_end = np.array(
+            [c.network.stored_energy(self.x[k]) for k, c in enumerate(self.circuits)]
+        )
         dq = self.x[:, QBUS] - x_begin[:, QBUS]
         dd = self.x[:, QDIODE] - x_begin[:, QDIODE]
-        return EnergyBalance(self.bus_voltage * dq, out["piezo"], out["switch"], out["winding"],
-                             self.params.power.bridge.diode_drop_v * dd,
-                             stored_end - stored_begin, out["motional"])
+        return EnergyBalance(
+            self.bus_voltage * dq,
+            out["piezo"],
+            out["switch"],
+            out["winding"],
+            self.params.power.bridge.diode_drop_v * dd,
+            stored_end - stored_begin,
+            out["motional"],
+        )
+
+
+def _maps_hold(check: np.ndarray, curve: np.ndarray) -> np.ndarray:
+    """Per leading index, whether a period map's diodes hold (rows on the last axis)."""
+    return check.min(axis=-1) > CURVATURE_MARGIN * np.abs(curve).max(axis=-1)

@@ -1,0 +1,145 @@
+"""The switch-exact chain against an independent ODE integration of the same channel.
+
+``tools/exact_reference.py`` writes the netlist out again and integrates it with
+``solve_ivp`` and events on the diodes' commutations (and on the band where neither
+conducts), from the parameter set's elements and the same gate edges. Bounds: 0.02 % of
+the peak piezo voltage, pointwise (RMS) and in each period's fundamental. Before the
+chain commutated inside the clock tick it was 0.70 % off in the fundamental (A' at 20 %
+of full amplitude from rest) and 0.25 % RMS.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from usmdrive.modes import Direction, Mode
+from usmdrive.power.envelope import EnvelopeChain, channel_loads
+from usmdrive.power.pwm import PwmRegisters, channel_settings, period_counts_for
+from usmdrive.power.switch_exact import SwitchChain
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
+import exact_reference
+
+BOUND = 2e-4  # of the peak piezo voltage
+#: (mode, phase, a channel it drives)
+MODES = ((Mode.STAT, 0.0, 0), (Mode.ROT, 0.0, 3), (Mode.DUAL, 30.0, 2), (Mode.DIFF, -60.0, 3))
+
+
+def _registers(params, mode: Mode, phase: float, fraction: float) -> PwmRegisters:
+    """The full-amplitude (300 Vpp) feed-forward's widths scaled to ``fraction`` of its
+    fundamental, trims kept (as bench.fidelity_amplitude_sweep)."""
+    n = period_counts_for(47500.0, params.power.pwm.clock_hz)
+    ff = EnvelopeChain.from_params(params).linear_feed_forward(
+        mode, Direction.FWD, 150.0, phase, n, params.power.bridge.bus_voltage_v
+    )
+    widths = [
+        round(n / np.pi * np.arcsin(fraction * np.sin(np.pi * w / n))) for w in ff.width_counts
+    ]
+    return channel_settings(
+        mode,
+        Direction.FWD,
+        widths,
+        phase,
+        n,
+        dead_counts=ff.registers.dead_counts,
+        trim_counts=ff.trim_counts,
+    )
+
+
+def _compare(
+    params, channel: int, schedule, chain: SwitchChain | None = None, record_periods: int = 4
+) -> dict[str, float]:
+    """Run the chain and the reference through ``schedule`` and compare channel
+    ``channel``: the chain's per-period fundamentals (its cached maps and walks), then
+    ``record_periods`` more periods on the last registers sampled at every tick."""
+    chain = SwitchChain(params, registers=schedule[0][0]) if chain is None else chain
+    start = chain.x[channel, :5].copy()
+    fundamentals = []
+    for k, (regs, periods) in enumerate(schedule):
+        if k or chain.pwm.period_index:
+            chain.write(regs)
+        fundamentals.append(chain.advance(periods).v_piezo[:, channel])
+    waves = chain.record(record_periods)
+    last = schedule[-1][0]
+    trace, _ = exact_reference.run(
+        params, channel_loads(params)[channel], channel, [*schedule, (last, record_periods)], start
+    )
+    n = last.period_counts
+    ref = exact_reference.fundamental(trace, n)
+    got = np.concatenate(fundamentals)
+    peak = float(np.abs(trace.v_piezo).max())
+    tail = trace.v_piezo[-record_periods * n - 1 : -1]
+    diff = waves.v_piezo[:, channel] - tail
+    return {
+        "peak_v": peak,
+        "fundamental_pct": float(100 * np.abs(got - ref[: len(got)]).max() / peak),
+        "rms_pct": float(100 * np.sqrt(np.mean(diff**2)) / peak),
+        "max_pct": float(100 * np.abs(diff).max() / peak),
+    }
+
+
+def test_from_rest_at_a_fifth_of_full_amplitude(published) -> None:
+    # A' in DUAL at 20 %: its current crosses zero inside dead times, and stays at zero
+    # where the primary voltage lies between the two diode levels (0.70 % off before)
+    regs = _registers(published, Mode.DUAL, 30.0, 0.2)
+    out = _compare(published, 2, [(regs, 96)])
+    print(out)
+    assert out["fundamental_pct"] <= 100 * BOUND
+    assert out["rms_pct"] <= 100 * BOUND
+
+
+def test_through_a_soft_start(published) -> None:
+    # registers rewritten every 2 periods, the widths rising to 40 % of full amplitude
+    # over 2 ms: every width passes through the chain's maps and walks
+    steps = 48
+    schedule = [
+        (_registers(published, Mode.DUAL, 30.0, 0.4 * (k + 1) / steps), 2) for k in range(steps)
+    ]
+    out = _compare(published, 2, schedule)
+    print(out)
+    assert out["fundamental_pct"] <= 100 * BOUND
+    assert out["rms_pct"] <= 100 * BOUND
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fraction", [0.05, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0])
+@pytest.mark.parametrize(("mode", "phase", "channel"), MODES)
+def test_every_mode_and_amplitude_from_rest_and_settled(
+    published, mode, phase, channel, fraction
+) -> None:
+    regs = _registers(published, mode, phase, fraction)
+    out = _compare(published, channel, [(regs, 48)])
+    chain = SwitchChain(published, registers=regs)
+    chain.advance(950)  # 20 ms: the network settled
+    settled = _compare(published, channel, [(regs, 8)], chain)
+    print(out, settled)
+    for row in (out, settled):
+        assert row["fundamental_pct"] <= 100 * BOUND
+        assert row["rms_pct"] <= 100 * BOUND
+
+
+@pytest.mark.slow
+def test_the_scope_reproduction(published) -> None:
+    # usmdrive scope --mode DUAL --freq 47500 --phase 30 --volt 60 --settle 0.02
+    # --window 0.002 --linear-load: A' (the chain gave 29.963 V, exactly 29.666 V)
+    from usmdrive.power.scope import ScopeSettings, run_scope
+
+    settings = ScopeSettings(Mode.DUAL, Direction.FWD, 47500.0, 30.0, 60.0, 0.02, 0.002)
+    result = run_scope(published, settings)
+    regs = result.feed_forward.registers
+    n = regs.period_counts
+    periods = round(0.02 * published.power.pwm.clock_hz / n)  # as run_scope settles
+    window = len(result.waveforms.t) // n
+    trace, _ = exact_reference.run(
+        published, channel_loads(published)[2], 2, [(regs, periods + window)]
+    )
+    want = np.abs(exact_reference.fundamental(trace, n)[-window:]).mean()
+    v = result.waveforms.v_piezo[: window * n, 2].reshape(window, n)
+    got = np.abs(2.0 / n * v @ np.exp(-2j * np.pi * np.arange(n) / n)).mean()
+    print(got, want)
+    assert want == pytest.approx(29.666, abs=5e-4)
+    assert got == pytest.approx(want, rel=BOUND)
