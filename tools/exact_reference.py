@@ -22,8 +22,17 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from usmdrive.modes import Direction, Mode
 from usmdrive.params import Params
-from usmdrive.power.pwm import LegState, PwmRegisters, bridge_segments
+from usmdrive.power.envelope import EnvelopeChain, channel_loads
+from usmdrive.power.pwm import (
+    LegState,
+    PwmRegisters,
+    bridge_segments,
+    channel_settings,
+    period_counts_for,
+)
+from usmdrive.power.switch_exact import SwitchChain
 
 #: relative and absolute tolerances of the solver (A, A, V, A, V)
 RTOL = 1e-11
@@ -271,3 +280,69 @@ def fundamental(trace: Trace, period_counts: int) -> np.ndarray:
     wave = v * np.exp(-2j * np.pi * np.arange(len(v)) / n)
     ends = 0.5 * (wave[:-1] + wave[1:])
     return 2.0 / n * ends.reshape(whole, n).sum(axis=1)
+
+
+def scaled_registers(params: Params, mode: Mode, phase_deg: float, fraction: float) -> PwmRegisters:
+    """The full-amplitude (300 Vpp, 47.5 kHz) feed-forward's widths scaled to
+    ``fraction`` of its fundamental, trims kept (as ``bench.fidelity_amplitude_sweep``)."""
+    n = period_counts_for(47500.0, params.power.pwm.clock_hz)
+    ff = EnvelopeChain.from_params(params).linear_feed_forward(
+        mode, Direction.FWD, 150.0, phase_deg, n, params.power.bridge.bus_voltage_v
+    )
+    widths = [
+        round(n / np.pi * np.arcsin(fraction * np.sin(np.pi * w / n))) for w in ff.width_counts
+    ]
+    return channel_settings(
+        mode,
+        Direction.FWD,
+        widths,
+        phase_deg,
+        n,
+        dead_counts=ff.registers.dead_counts,
+        trim_counts=ff.trim_counts,
+    )
+
+
+def compare(
+    params: Params,
+    channel: int,
+    schedule: Sequence[tuple[PwmRegisters, int]],
+    chain: SwitchChain | None = None,
+    record_periods: int = 4,
+) -> dict[str, float]:
+    """The switch-exact chain against this reference on one channel.
+
+    The chain runs ``schedule`` (from rest, or on from ``chain``'s state) with its cached
+    maps and walks, then ``record_periods`` more periods on the last registers sampled
+    at every tick; the reference integrates the same from the same state.
+
+    Returns
+    -------
+    dict
+        ``peak_v`` (largest ``|v|`` of the reference), ``fundamental_pct`` (largest
+        difference of a period's fundamental), ``rms_pct`` and ``max_pct`` (of the
+        sampled waveform), all in % of ``peak_v``.
+    """
+    chain = SwitchChain(params, registers=schedule[0][0]) if chain is None else chain
+    start = chain.x[channel, :5].copy()
+    fundamentals = []
+    for k, (regs, periods) in enumerate(schedule):
+        if k or chain.pwm.period_index:
+            chain.write(regs)
+        fundamentals.append(chain.advance(periods).v_piezo[:, channel])
+    waves = chain.record(record_periods)
+    last = schedule[-1][0]
+    trace, _ = run(
+        params, channel_loads(params)[channel], channel, [*schedule, (last, record_periods)], start
+    )
+    n = last.period_counts
+    ref = fundamental(trace, n)
+    got = np.concatenate(fundamentals)
+    peak = float(np.abs(trace.v_piezo).max())
+    diff = waves.v_piezo[:, channel] - trace.v_piezo[-record_periods * n - 1 : -1]
+    return {
+        "peak_v": peak,
+        "fundamental_pct": float(100 * np.abs(got - ref[: len(got)]).max() / peak),
+        "rms_pct": float(100 * np.sqrt(np.mean(diff**2)) / peak),
+        "max_pct": float(100 * np.abs(diff).max() / peak),
+    }

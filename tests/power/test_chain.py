@@ -18,12 +18,12 @@ from usmdrive.power.vcd_export import write_gates_vcd
 SETTLE_PERIODS = 1500  # ~32 ms: seven L-C0 ring-down time constants
 
 
-def _driven(published, mode=Mode.DUAL, direction=Direction.FWD, freq=47500.0, phi=30.0,
-            vpp=300.0):
+def _driven(published, mode=Mode.DUAL, direction=Direction.FWD, freq=47500.0, phi=30.0, vpp=300.0):
     env = EnvelopeChain.from_params(published)
     n = period_counts_for(freq, published.power.pwm.clock_hz)
-    ff = env.linear_feed_forward(mode, direction, vpp / 2, phi, n,
-                                 published.power.bridge.bus_voltage_v)
+    ff = env.linear_feed_forward(
+        mode, direction, vpp / 2, phi, n, published.power.bridge.bus_voltage_v
+    )
     return SwitchChain(published, registers=ff.registers), env, ff
 
 
@@ -103,8 +103,9 @@ def test_segment_maps_are_the_exact_solution(published) -> None:
     for _ in s[1:]:
         states.append(step @ states[-1])
     traj = np.array(states) * np.exp(-1j * omega * s)[:, None]
-    np.testing.assert_allclose(f @ x0, simpson(traj, x=s, axis=0), rtol=1e-6,
-                               atol=1e-9 * np.abs(f @ x0).max())
+    np.testing.assert_allclose(
+        f @ x0, simpson(traj, x=s, axis=0), rtol=1e-6, atol=1e-9 * np.abs(f @ x0).max()
+    )
 
 
 def test_fidelities_agree_in_steady_state(published) -> None:
@@ -121,18 +122,24 @@ def test_fidelities_agree_in_steady_state(published) -> None:
 def test_fidelities_agree_through_a_soft_start(published, mode, ramp_s) -> None:
     # From rest, registers rewritten every 2 periods on a linear ramp; per period the
     # switch-exact chain's fundamental over the period against the envelope's over the
-    # same period (bench.fidelity_soft_start). What remains is the switch-exact chain's
-    # own tick-by-tick diode chatter where a small current meets zero: a tick's
-    # difference rings the network by about 0.15 V for milliseconds. Measured with the
-    # refitted plant (its network has half the series inductance: twice the ripple and
-    # the step per tick); step() decides its diodes by the walk, solve() is not used.
-    out = bench.fidelity_soft_start(published, mode, ramp_s,
-                                    phase_deg=30.0 if mode is Mode.DUAL else 0.0,
-                                    phase_floor=0.05, relative_floor=0.15)
+    # same period (bench.fidelity_soft_start). step() walks its diodes tick by tick with
+    # the chain's rule (commutation inside the tick, zero current in the band between
+    # the diode levels); solve() is not used. With both on a tick-by-tick sign rule the
+    # chain's chatter around a small current's zero rang the network and left 0.20 % of
+    # full scale, 0.38 deg and 0.80 % relative; measured now 0.088 % (4 ms) and 0.071 %
+    # (40 ms), 0.36 deg, 0.32 % relative.
+    out = bench.fidelity_soft_start(
+        published,
+        mode,
+        ramp_s,
+        phase_deg=30.0 if mode is Mode.DUAL else 0.0,
+        phase_floor=0.05,
+        relative_floor=0.15,
+    )
     print(out)
-    assert out["worst_pct_of_full_scale"] <= 0.25  # measured 0.19 (40 ms), 0.20 (4 ms)
-    assert out["worst_phase_deg"] <= 0.5  # above 5 % of full scale; measured <= 0.38
-    assert out["worst_relative_pct"] <= 1.0  # above 15 % of full scale; measured <= 0.80
+    assert out["worst_pct_of_full_scale"] <= 0.15
+    assert out["worst_phase_deg"] <= 0.5  # above 5 % of full scale
+    assert out["worst_relative_pct"] <= 0.5  # above 15 % of full scale
     assert out["end_pct_of_full_scale"] <= 0.05  # measured 0.03
     assert out["bus_end_pct"] <= 0.5  # measured 0.22
     assert out["end_amplitude_v"] == pytest.approx(150.0, rel=0.03)
@@ -147,8 +154,10 @@ def test_power_balance(published) -> None:
     # in the periodic steady state the piezo input is what R1 dissipates
     np.testing.assert_allclose(e.piezo, e.motional_loss, rtol=0.01)
     t = 20 * chain.pwm.registers.period_counts * chain.tick_s
-    print(f"bus power {e.bus / t} W, piezo {e.piezo / t} W, conduction losses "
-          f"{losses / t} W, stored change {e.stored_change} J")
+    print(
+        f"bus power {e.bus / t} W, piezo {e.piezo / t} W, conduction losses "
+        f"{losses / t} W, stored change {e.stored_change} J"
+    )
     assert np.all(losses > 0) and np.all(e.piezo > 0)
 
 
@@ -201,24 +210,28 @@ def test_single_period_calls_match_block_stepping(published) -> None:
     block, _, _ = _driven(published)
     singles = [one.advance(1) for _ in range(300)]
     together = block.advance(300)
-    np.testing.assert_allclose(np.concatenate([r.v_piezo for r in singles]), together.v_piezo,
-                               rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(np.concatenate([r.bus_current for r in singles]),
-                               together.bus_current, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(
+        np.concatenate([r.v_piezo for r in singles]), together.v_piezo, rtol=1e-9, atol=1e-9
+    )
+    np.testing.assert_allclose(
+        np.concatenate([r.bus_current for r in singles]),
+        together.bus_current,
+        rtol=1e-9,
+        atol=1e-12,
+    )
     np.testing.assert_allclose(one.x, block.x, rtol=1e-9, atol=1e-12)
     assert one.time_s == block.time_s
 
 
 def test_fidelities_agree_at_small_pulse_widths(published) -> None:
-    # At small widths the bridge current crosses zero inside or next to a dead time, and
-    # the switch-exact chain's diodes there alternate from period to period (0.2-0.375,
-    # 0.05) or chatter (0.05); solve() decides each dead tick from the exact periodic
-    # current as the cycle's mean share. Both sides are means over 50 periods. Measured:
-    # at most 0.038 % of full scale over 0.05-0.4 (at 0.35); the harmonic and integrated
-    # rules it replaced were 0.4-1.0 % off at 0.175-0.375 after the plant refit (0.98 %
-    # at 0.275) and 0.34 % at 0.05.
-    out = bench.fidelity_amplitude_sweep(published, fractions=(0.05, 0.175, 0.2, 0.275, 0.35))
+    # At small widths the bridge current crosses zero inside dead times, and stays at zero
+    # where the primary voltage lies between the two diode levels; solve() decides each
+    # dead tick's share from the exact periodic current and primary voltage. Both sides
+    # are means over 50 periods. Measured: at most 0.012 % of full scale over 0.05-0.35;
+    # with the chain on a tick-by-tick sign rule its diodes alternated from period to
+    # period (a cycle of 0.03-0.06 % of full scale), which the exact commutation does not.
+    out = bench.fidelity_amplitude_sweep(published, fractions=(0.05, 0.2, 0.35), settle_s=0.04)
     for row in out["rows"]:
         print(row)
-    assert out["worst_pct_of_full_scale"] <= 0.1
-    assert max(row["cycle_pct_of_150v"] for row in out["rows"]) > 0.01  # a cycle is there
+    assert out["worst_pct_of_full_scale"] <= 0.05
+    assert max(row["cycle_pct_of_150v"] for row in out["rows"]) <= 0.002  # no cycle

@@ -17,8 +17,7 @@ import numpy as np
 import pytest
 
 from usmdrive.modes import Direction, Mode
-from usmdrive.power.envelope import EnvelopeChain, channel_loads
-from usmdrive.power.pwm import PwmRegisters, channel_settings, period_counts_for
+from usmdrive.power.envelope import channel_loads
 from usmdrive.power.switch_exact import SwitchChain
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
@@ -29,64 +28,11 @@ BOUND = 2e-4  # of the peak piezo voltage
 MODES = ((Mode.STAT, 0.0, 0), (Mode.ROT, 0.0, 3), (Mode.DUAL, 30.0, 2), (Mode.DIFF, -60.0, 3))
 
 
-def _registers(params, mode: Mode, phase: float, fraction: float) -> PwmRegisters:
-    """The full-amplitude (300 Vpp) feed-forward's widths scaled to ``fraction`` of its
-    fundamental, trims kept (as bench.fidelity_amplitude_sweep)."""
-    n = period_counts_for(47500.0, params.power.pwm.clock_hz)
-    ff = EnvelopeChain.from_params(params).linear_feed_forward(
-        mode, Direction.FWD, 150.0, phase, n, params.power.bridge.bus_voltage_v
-    )
-    widths = [
-        round(n / np.pi * np.arcsin(fraction * np.sin(np.pi * w / n))) for w in ff.width_counts
-    ]
-    return channel_settings(
-        mode,
-        Direction.FWD,
-        widths,
-        phase,
-        n,
-        dead_counts=ff.registers.dead_counts,
-        trim_counts=ff.trim_counts,
-    )
-
-
-def _compare(
-    params, channel: int, schedule, chain: SwitchChain | None = None, record_periods: int = 4
-) -> dict[str, float]:
-    """Run the chain and the reference through ``schedule`` and compare channel
-    ``channel``: the chain's per-period fundamentals (its cached maps and walks), then
-    ``record_periods`` more periods on the last registers sampled at every tick."""
-    chain = SwitchChain(params, registers=schedule[0][0]) if chain is None else chain
-    start = chain.x[channel, :5].copy()
-    fundamentals = []
-    for k, (regs, periods) in enumerate(schedule):
-        if k or chain.pwm.period_index:
-            chain.write(regs)
-        fundamentals.append(chain.advance(periods).v_piezo[:, channel])
-    waves = chain.record(record_periods)
-    last = schedule[-1][0]
-    trace, _ = exact_reference.run(
-        params, channel_loads(params)[channel], channel, [*schedule, (last, record_periods)], start
-    )
-    n = last.period_counts
-    ref = exact_reference.fundamental(trace, n)
-    got = np.concatenate(fundamentals)
-    peak = float(np.abs(trace.v_piezo).max())
-    tail = trace.v_piezo[-record_periods * n - 1 : -1]
-    diff = waves.v_piezo[:, channel] - tail
-    return {
-        "peak_v": peak,
-        "fundamental_pct": float(100 * np.abs(got - ref[: len(got)]).max() / peak),
-        "rms_pct": float(100 * np.sqrt(np.mean(diff**2)) / peak),
-        "max_pct": float(100 * np.abs(diff).max() / peak),
-    }
-
-
 def test_from_rest_at_a_fifth_of_full_amplitude(published) -> None:
     # A' in DUAL at 20 %: its current crosses zero inside dead times, and stays at zero
     # where the primary voltage lies between the two diode levels (0.70 % off before)
-    regs = _registers(published, Mode.DUAL, 30.0, 0.2)
-    out = _compare(published, 2, [(regs, 96)])
+    regs = exact_reference.scaled_registers(published, Mode.DUAL, 30.0, 0.2)
+    out = exact_reference.compare(published, 2, [(regs, 96)])
     print(out)
     assert out["fundamental_pct"] <= 100 * BOUND
     assert out["rms_pct"] <= 100 * BOUND
@@ -97,9 +43,10 @@ def test_through_a_soft_start(published) -> None:
     # over 2 ms: every width passes through the chain's maps and walks
     steps = 48
     schedule = [
-        (_registers(published, Mode.DUAL, 30.0, 0.4 * (k + 1) / steps), 2) for k in range(steps)
+        (exact_reference.scaled_registers(published, Mode.DUAL, 30.0, 0.4 * (k + 1) / steps), 2)
+        for k in range(steps)
     ]
-    out = _compare(published, 2, schedule)
+    out = exact_reference.compare(published, 2, schedule)
     print(out)
     assert out["fundamental_pct"] <= 100 * BOUND
     assert out["rms_pct"] <= 100 * BOUND
@@ -111,11 +58,11 @@ def test_through_a_soft_start(published) -> None:
 def test_every_mode_and_amplitude_from_rest_and_settled(
     published, mode, phase, channel, fraction
 ) -> None:
-    regs = _registers(published, mode, phase, fraction)
-    out = _compare(published, channel, [(regs, 48)])
+    regs = exact_reference.scaled_registers(published, mode, phase, fraction)
+    out = exact_reference.compare(published, channel, [(regs, 48)])
     chain = SwitchChain(published, registers=regs)
     chain.advance(950)  # 20 ms: the network settled
-    settled = _compare(published, channel, [(regs, 8)], chain)
+    settled = exact_reference.compare(published, channel, [(regs, 8)], chain)
     print(out, settled)
     for row in (out, settled):
         assert row["fundamental_pct"] <= 100 * BOUND

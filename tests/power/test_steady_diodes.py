@@ -19,18 +19,22 @@ def _setup(published, width: int):
     n = period_counts_for(47500.0, published.power.pwm.clock_hz)
     regs = channel_settings(Mode.DUAL, Direction.FWD, width, 30.0, n, dead_counts=10)
     layout = BridgeLayout.build(regs.channels[0], regs, published.power.bridge, 12.0, ORDERS)
-    modal = ModalNetwork.build(env.networks[0], env.loop_resistance,
-                               1.0 / published.power.pwm.clock_hz)
+    modal = ModalNetwork.build(
+        env.networks[0], env.loop_resistance, 1.0 / published.power.pwm.clock_hz
+    )
     return env, n, layout, modal
 
 
-def _periodic_currents_by_expm(modal: ModalNetwork, layout: BridgeLayout, levels: np.ndarray,
-                               motional: complex, omega: float) -> np.ndarray:
-    """Primary current at each dead tick's start of the periodic solution, by expm.
+def _periodic_currents_by_expm(
+    modal: ModalNetwork, layout: BridgeLayout, levels: np.ndarray, motional: complex, omega: float
+) -> np.ndarray:
+    """Primary current and voltage at each dead tick's start of the periodic solution,
+    by expm.
 
     The state is augmented with ``(cos, sin)`` of the drive phase (a rotation) and a
     constant, so each piece is one exact map with the motional current as a sinusoid.
     """
+
     def flow(ticks: float, level: float) -> np.ndarray:
         big = np.zeros((6, 6))
         big[:3, :3] = modal.a
@@ -51,9 +55,9 @@ def _periodic_currents_by_expm(modal: ModalNetwork, layout: BridgeLayout, levels
     out = []
     for p, (length, level) in enumerate(zip(layout.length, levels, strict=True)):
         if p in dead:
-            out.append(x[0])
+            out.append((x[0], x[2] / modal.turns_ratio))
         x = flow(length, level) @ x
-    return np.array(out)
+    return np.array(out).T
 
 
 @pytest.mark.parametrize("width", [30, 140, 400])
@@ -68,22 +72,28 @@ def test_currents_are_the_periodic_solution(published, width) -> None:
     motional = 0.02 + 0.05j
     got = steady.currents(layout, levels, motional, omega)
     want = _periodic_currents_by_expm(modal, layout, levels, motional, omega)
-    np.testing.assert_allclose(got, want, rtol=1e-7, atol=1e-9 * np.abs(want).max())
+    for row in range(2):  # the primary current and voltage
+        np.testing.assert_allclose(
+            got[row], want[row], rtol=1e-7, atol=1e-9 * np.abs(want[row]).max()
+        )
 
 
-@pytest.mark.parametrize(("fraction", "free"), [(0.05, True), (0.2, True), (0.3, True),
-                                                (0.6, False), (1.0, False)])
+@pytest.mark.parametrize(
+    ("fraction", "free"), [(0.05, True), (0.2, True), (0.3, True), (0.6, False), (1.0, False)]
+)
 def test_shares_are_a_fixed_point_of_the_rule(published, fraction, free) -> None:
     # A' in DUAL at a fraction of the full-amplitude widths, its linear motional branch
-    # drawing on it; at 5 % a current the diodes drive to zero chatters through most of
-    # the dead time, at 20 and 30 % one tick per half-period sits on the crossing
+    # drawing on it; at 5-30 % the current reaches zero inside dead ticks (and stays
+    # there where the primary lies between the diode levels): those shares are free
     env = EnvelopeChain.from_params(published)
     n = period_counts_for(47500.0, published.power.pwm.clock_hz)
     ff = env.linear_feed_forward(Mode.DUAL, Direction.FWD, 150.0, 30.0, n, 12.0)
-    widths = [round(n / np.pi * np.arcsin(fraction * np.sin(np.pi * w / n)))
-              for w in ff.width_counts]
-    regs = channel_settings(Mode.DUAL, Direction.FWD, widths, 30.0, n, dead_counts=10,
-                            trim_counts=ff.trim_counts)
+    widths = [
+        round(n / np.pi * np.arcsin(fraction * np.sin(np.pi * w / n))) for w in ff.width_counts
+    ]
+    regs = channel_settings(
+        Mode.DUAL, Direction.FWD, widths, 30.0, n, dead_counts=10, trim_counts=ff.trim_counts
+    )
     k = 2
     layout = BridgeLayout.build(regs.channels[k], regs, published.power.bridge, 12.0, ORDERS)
     omega = env.omega(n)
@@ -94,17 +104,29 @@ def test_shares_are_a_fixed_point_of_the_rule(published, fraction, free) -> None
     levels, bus = steady.decide(layout, 0j, omega, per_volt=per_volt)
     f = shares_of(layout, levels)
     motional = per_volt * complex(levels @ layout.weight[:, 0])
-    current = steady.currents(layout, levels, motional, omega)
+    current, primary = steady.currents(layout, levels, motional, omega)
     dead = layout.dead_pieces
-    delta = steady.kappa * np.abs(layout.source_neg[dead] - layout.source_pos[dead])
-    np.testing.assert_allclose(f, np.clip(0.5 - current / delta, 0.0, 1.0), atol=1e-7)
-    # whole ticks wherever the current at the tick's start is more than half a step off 0
-    clear = np.abs(current) > 0.5 * delta + 1e-9
+    low, high = layout.source_pos[dead], layout.source_neg[dead]
+    kappa = steady.kappa
+    # the share of a tick that commutates where its current crosses zero: through the
+    # other diode outside the band between the two diode levels, at zero inside it
+    band = (primary - low - current / kappa) / (high - low)
+    rule = np.where(
+        primary < low,
+        -current / (kappa * (high - primary)),
+        np.where(primary > high, 1.0 - current / (kappa * (primary - low)), band),
+    )
+    np.testing.assert_allclose(f, np.clip(rule, 0.0, 1.0), atol=1e-7)
+    # whole ticks wherever the current clears a whole tick's change on its diode
+    clear = np.where(
+        current > 0, current > kappa * (primary - low), -current > kappa * (high - primary)
+    )
     np.testing.assert_array_equal(f[clear], (current[clear] < 0.0).astype(float))
     assert bool(np.any((f > 0.0) & (f < 1.0))) is free
     # the bus connection follows the same shares
-    np.testing.assert_allclose(bus[dead], layout.bus_pos[dead]
-                               + f * (layout.bus_neg[dead] - layout.bus_pos[dead]))
+    np.testing.assert_allclose(
+        bus[dead], layout.bus_pos[dead] + f * (layout.bus_neg[dead] - layout.bus_pos[dead])
+    )
 
 
 @pytest.mark.parametrize("width", [300, 588])
@@ -117,18 +139,20 @@ def test_wide_pulses_keep_the_harmonic_rule(published, width) -> None:
     h, z_out = env.networks[0].thevenin(omega, env.loop_resistance)
     motional = 0.05 - 0.06j
     regs = channel_settings(Mode.DUAL, Direction.FWD, width, 30.0, n, dead_counts=10)
-    spec, current = env._harmonic_diodes(0, regs, 12.0, omega,
-                                         lambda v: h * v - z_out * motional)
+    spec, current = env._harmonic_diodes(0, regs, 12.0, omega, lambda v: h * v - z_out * motional)
     guess = shares_of(layout, spec.levels)
     assert set(np.unique(guess)) <= {0.0, 1.0}
     np.testing.assert_array_equal(steady.shares(layout, motional, omega, guess), guess)
-    exact = steady.currents(layout, spec.levels, motional, omega)
-    assert env._clear_of_zero(0, spec, current, omega)
+    exact = steady.currents(layout, spec.levels, motional, omega)[0]
+    primary = abs(h * spec.fundamental - z_out * motional) / env.networks[0].network.turns_ratio
+    assert env._clear_of_zero(0, spec, current, omega, 1.25 * primary)
     # the bound it clears holds: the harmonic current is that close to the exact one
     variation = np.abs(np.diff(spec.levels, append=spec.levels[:1])).sum()
     mean = abs(spec.levels @ layout.length) / layout.length.sum()
-    tail = variation * TAIL_SUM / (np.pi * omega * env.networks[0].inductance_h) + \
-        mean / env.loop_resistance
+    tail = (
+        variation * TAIL_SUM / (np.pi * omega * env.networks[0].inductance_h)
+        + mean / env.loop_resistance
+    )
     assert np.abs(current - exact).max() < tail
 
 
@@ -140,13 +164,16 @@ def test_solve_load_is_solve_with_its_own_motional_current(published) -> None:
     ff = env.linear_feed_forward(Mode.DUAL, Direction.FWD, 150.0, 30.0, n, 12.0)
     omega = env.omega(n)
     for fraction in (0.05, 0.2, 0.3, 1.0):
-        widths = [round(n / np.pi * np.arcsin(fraction * np.sin(np.pi * w / n)))
-                  for w in ff.width_counts]
-        regs = channel_settings(Mode.DUAL, Direction.FWD, widths, 30.0, n, dead_counts=10,
-                                trim_counts=ff.trim_counts)
+        widths = [
+            round(n / np.pi * np.arcsin(fraction * np.sin(np.pi * w / n))) for w in ff.width_counts
+        ]
+        regs = channel_settings(
+            Mode.DUAL, Direction.FWD, widths, 30.0, n, dead_counts=10, trim_counts=ff.trim_counts
+        )
         state = env.solve_linear(regs, 12.0)
-        motional = [state.v_piezo[k] / net.motional_impedance(omega)
-                    for k, net in enumerate(env.networks)]
+        motional = [
+            state.v_piezo[k] / net.motional_impedance(omega) for k, net in enumerate(env.networks)
+        ]
         again = env.solve(regs, 12.0, motional)
         np.testing.assert_allclose(again.v_piezo, state.v_piezo, rtol=1e-9)
         np.testing.assert_allclose(again.bus_current, state.bus_current, rtol=1e-9)
@@ -160,10 +187,12 @@ def test_solve_does_not_depend_on_what_was_solved_before(published) -> None:
     ff = warm.linear_feed_forward(Mode.DUAL, Direction.FWD, 150.0, 30.0, n, 12.0)
     base = target_phasors(Mode.DUAL, Direction.FWD, 150.0, 30.0) / 3000.0
     for fraction in (0.05, 0.3, 1.0):
-        widths = [round(n / np.pi * np.arcsin(fraction * np.sin(np.pi * w / n)))
-                  for w in ff.width_counts]
-        regs = channel_settings(Mode.DUAL, Direction.FWD, widths, 30.0, n, dead_counts=10,
-                                trim_counts=ff.trim_counts)
+        widths = [
+            round(n / np.pi * np.arcsin(fraction * np.sin(np.pi * w / n))) for w in ff.width_counts
+        ]
+        regs = channel_settings(
+            Mode.DUAL, Direction.FWD, widths, 30.0, n, dead_counts=10, trim_counts=ff.trim_counts
+        )
         for turn in (1.0, 1.3 * np.exp(0.4j), 0.7 * np.exp(-0.3j)):
             motional = base * fraction * turn
             again = warm.solve(regs, 12.0, motional)

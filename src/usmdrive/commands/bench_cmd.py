@@ -29,6 +29,7 @@ def _latency(p: params.Params, params_file: str | None) -> dict[str, float]:
 
 
 def _switch(p: params.Params, _: str | None) -> dict[str, float]:
+    from usmdrive.benchmarks import switch
     from usmdrive.power import bench
     from usmdrive.sim.fidelity import engine_soft_start
 
@@ -42,6 +43,7 @@ def _switch(p: params.Params, _: str | None) -> dict[str, float]:
         "fidelity_bus_err_pct": float(fid["bus_err_pct"]),
         "fidelity_soft_start_pct_fs": max(s["ramp_pct_of_full_scale"] for s in starts),
         "fidelity_after_start_pct_fs": max(s["after_pct_of_full_scale"] for s in starts),
+        **switch.run(p),
     }
 
 

@@ -116,13 +116,12 @@ def fidelity_amplitude_sweep(params: Params | None = None, frequency_hz: float =
                              average_periods: int = 50) -> dict[str, Any]:
     """Steady-state fidelity disagreement across drive amplitudes (DUAL, phi = 30 deg).
 
-    At small pulse widths the bridge current can cross zero inside or next to a dead
-    time; the switch-exact chain then resolves the diodes tick by tick, and where the
-    crossing falls close to a tick's start it has no single periodic pattern: the
-    diodes of that tick alternate from period to period (a cycle of a few periods, about
-    0.1 V from period to period on the piezo). The envelope's :meth:`EnvelopeChain.solve`
-    gives the mean over that cycle, so both sides are the mean over the last
-    ``average_periods`` periods (the switch-exact chain's piezo voltage and, as the
+    At small pulse widths the bridge current crosses zero inside dead times, and stays
+    at zero where the primary voltage lies between the two diode levels. The switch-exact
+    chain commutates at the crossing itself; on a tick-by-tick sign rule it had no single
+    periodic pattern there (a tick's diodes alternated from period to period, about
+    0.1 V on the piezo), which ``cycle_pct_of_150v`` would show. Both sides are the mean
+    over the last ``average_periods`` periods (the switch-exact chain's piezo voltage and, as the
     plant would supply it, its motional current).
 
     Returns

@@ -9,9 +9,10 @@ real state at the step's start,
 :mod:`usmdrive.power.residual`). :class:`DiodeWalk` carries that state through the
 period in closed form between the dead segments (modal coordinates, the motional current
 a sinusoid), and through each dead segment tick by tick with the switch-exact chain's
-rule: the conducting diode follows the current's sign at the tick's start. A current
-that a diode drives through zero then alternates between the diodes tick by tick, as it
-does in the switch-exact chain.
+rule: the diodes commutate where the current crosses zero within the tick, and where the
+primary voltage lies between the two diode levels the current stays at zero and the
+node follows the primary (:func:`~usmdrive.power.steady_diodes.tick_shares` gives a
+tick's share of each diode's level).
 
 So a transient (a soft start, a step of the width) sets the diodes by the current the
 circuit has then, not by the periodic current a steady state would have; a period
@@ -74,8 +75,9 @@ class DiodeWalk:
         # keyed by the layout's id, which stays unique while the entry holds the layout
         self._walks: dict[tuple[int, float, int], tuple[BridgeLayout, list[_Stretch]]] = {}
 
-    def decide(self, layout: BridgeLayout, state: np.ndarray, motional: complex,
-               omega: float, theta: float) -> tuple[np.ndarray, np.ndarray]:
+    def decide(
+        self, layout: BridgeLayout, state: np.ndarray, motional: complex, omega: float, theta: float
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Levels and bus signs of every piece for a period entered in ``state``.
 
         Parameters
@@ -117,21 +119,25 @@ class DiodeWalk:
                 back = float(x[ROW_VC]) / m.turns_ratio  # the primary's voltage
                 i_1 = (motional * stretch.turn).real
                 slope = float(slope_vc @ x + slope_i1 * i_1)
-                pos = layout.source_pos[pieces].tolist()
-                neg = layout.source_neg[pieces].tolist()
-                held = []
-                signs = []
+                pos = layout.source_pos[pieces]
+                neg = layout.source_neg[pieces]
+                held = np.empty(len(pieces))
+                shares = np.empty(len(pieces))
                 for t in range(len(pieces)):
-                    positive = current >= 0.0
-                    level = pos[t] if positive else neg[t]
-                    held.append(level)
-                    signs.append(positive)
-                    # the back voltage at the tick's middle
-                    current += kappa * (level - back - slope * (t + 0.5)) - damping * current
-                run = np.array(held)
+                    primary = back + slope * (t + 0.5)  # the back voltage at the tick's middle
+                    low, high = float(pos[t]), float(neg[t])
+                    f = _tick_share(current, primary, low, high, kappa)
+                    level = low + f * (high - low)
+                    held[t], shares[t] = level, f
+                    if low < primary < high and 0.0 < f < 1.0:
+                        current = 0.0  # it reached zero inside the band and stays there
+                    else:
+                        current += kappa * (level - primary) - damping * current
+                run = held
                 levels[pieces] = run
-                negative = pieces[~np.array(signs)]
-                bus[negative] = layout.bus_neg[negative]
+                bus[pieces] = layout.bus_pos[pieces] + shares * (
+                    layout.bus_neg[pieces] - layout.bus_pos[pieces]
+                )
                 xi = stretch.decay * xi + run @ stretch.drive
             else:
                 xi = stretch.decay * xi + stretch.drive
@@ -169,16 +175,23 @@ class DiodeWalk:
             j = k
             while j < len(atoms) and dead[atoms[j][2]] == dead[atoms[k][2]]:
                 j += 1
-            stretches.append(self._stretch(layout, atoms[k:j], bool(dead[atoms[k][2]]),
-                                           omega, ticks))
+            stretches.append(
+                self._stretch(layout, atoms[k:j], bool(dead[atoms[k][2]]), omega, ticks)
+            )
             k = j
         if len(self._walks) >= WALK_CACHE:
             self._walks.clear()
         self._walks[key] = (layout, stretches)
         return stretches
 
-    def _stretch(self, layout: BridgeLayout, atoms: list[tuple[int, int, int]], dead: bool,
-                 omega: float, ticks: int) -> _Stretch:
+    def _stretch(
+        self,
+        layout: BridgeLayout,
+        atoms: list[tuple[int, int, int]],
+        dead: bool,
+        omega: float,
+        ticks: int,
+    ) -> _Stretch:
         """One stretch's maps: atoms ``(start tick, length, piece)`` in time order."""
         m = self.modal
         lam = m.lam
@@ -189,15 +202,34 @@ class DiodeWalk:
         total = float(offsets[-1] + lengths[-1])
         ends = offsets + lengths
         # modal state at the stretch's end per volt held over each atom
-        per_volt = (np.exp(np.outer(total - ends, lam)) * np.expm1(np.outer(lengths, lam))
-                    / lam) * m.beta_u
+        per_volt = (
+            np.exp(np.outer(total - ends, lam)) * np.expm1(np.outer(lengths, lam)) / lam
+        ) * m.beta_u
         pieces = np.array([p for _, _, p in atoms], int)
         drive = per_volt if dead else layout.source_pos[pieces] @ per_volt
         w_tick = omega * m.tick_s
-        turn = complex(math.cos(2.0 * math.pi * begin / ticks),
-                       math.sin(2.0 * math.pi * begin / ticks))
+        turn = complex(
+            math.cos(2.0 * math.pi * begin / ticks), math.sin(2.0 * math.pi * begin / ticks)
+        )
         decay = np.exp(lam * total)
         up = 0.5 * m.beta_1 * turn * (np.exp(1j * w_tick * total) - decay) / (1j * w_tick - lam)
-        down = 0.5 * m.beta_1 * turn.conjugate() * (np.exp(-1j * w_tick * total) - decay) / \
-            (-1j * w_tick - lam)
+        down = (
+            0.5
+            * m.beta_1
+            * turn.conjugate()
+            * (np.exp(-1j * w_tick * total) - decay)
+            / (-1j * w_tick - lam)
+        )
         return _Stretch(decay, drive, up, down, pieces if dead else np.zeros(0, int), turn)
+
+
+def _tick_share(current: float, primary: float, low: float, high: float, kappa: float) -> float:
+    """:func:`~usmdrive.power.steady_diodes.tick_shares` of one tick, clipped to 0..1
+    (scalar: the walk goes tick by tick)."""
+    if primary < low:
+        share = -current / (kappa * (high - primary))
+    elif primary > high:
+        share = 1.0 - current / (kappa * (primary - low))
+    else:
+        share = (primary - low - current / kappa) / (high - low)
+    return min(1.0, max(0.0, share))

@@ -275,7 +275,9 @@ class EnvelopeChain:
             lambda v_br, h=h, z=z_out, i=i_mot, y=gain: h * v_br - z * (i + y * v_br))
         assert spec.levels is not None
         guess = shares_of(layout, spec.levels)
-        if self._clear_of_zero(k, spec, current, w):
+        primary = abs(h * spec.fundamental - z_out * (i_mot + gain * spec.fundamental)) / \
+            self.networks[k].network.turns_ratio
+        if self._clear_of_zero(k, spec, current, w, TAIL_MARGIN * primary):
             steady.remember(layout, guess)
             return spec
         return layout.spectrum_of(*steady.decide(layout, i_mot, w, guess, gain))
@@ -321,7 +323,7 @@ class EnvelopeChain:
         return np.einsum("tk,k->t", hit[1], np.concatenate(([current], ripple))).real
 
     def _clear_of_zero(self, k: int, spec: BridgeSpectrum, current: np.ndarray,
-                       omega: float) -> bool:
+                       omega: float, primary_v: float) -> bool:
         """The harmonic rule's current is too far from 0 at every dead tick to be wrong.
 
         The periodic current differs from its harmonics up to order K by the rest,
@@ -331,8 +333,10 @@ class EnvelopeChain:
         total variation TV per period, and above the network's resonance
         ``|Z_in(k w)|`` is nearly ``k w L``. Where the harmonic
         current at each dead tick clears that bound (with a margin) by more than a
-        tick's step, the exact current has the same sign and is more than half a step
-        from 0: the harmonic rule's diodes are then the periodic decision itself.
+        tick's change on its diode (at most ``kappa (|level| + primary_v)``, with
+        ``primary_v`` a bound on the primary voltage, V), the exact current has the same
+        sign and does not reach 0 within the tick: the harmonic rule's diodes are then
+        the periodic decision itself.
         """
         layout = spec.layout
         assert layout is not None and spec.levels is not None
@@ -345,8 +349,9 @@ class EnvelopeChain:
         tail = TAIL_MARGIN * variation * TAIL_SUM / (math.pi * omega * inductance) + \
             mean / self.loop_resistance
         dead = layout.dead_pieces
-        step = self._steady[k].kappa * float(np.abs(layout.source_neg[dead]
-                                                    - layout.source_pos[dead]).max())
+        level = max(float(np.abs(layout.source_neg[dead]).max()),
+                    float(np.abs(layout.source_pos[dead]).max()))
+        step = self._steady[k].kappa * (level + primary_v)
         return float(np.abs(current).min()) > tail + step
 
     def _spectrum(self, k: int, registers: PwmRegisters, bus_voltage: float,

@@ -1,37 +1,37 @@
 """Dead-time diodes of the periodic steady state, from the network's exact periodic current.
 
-While a leg is dead its body diodes follow the sign of the primary current at each
-clock tick (the switch-exact chain's rule). :meth:`EnvelopeChain.solve` wants the
-periodic steady state, so the current that decides a dead tick is the periodic solution
-of the channel's envelope network driven by the bridge levels themselves (and the
-motional current, a held phasor). The network is linear, so that current at the start
-of every dead tick is affine in the dead ticks' levels::
+While a leg is dead its body diodes follow the primary current.
+:meth:`EnvelopeChain.solve` wants the periodic steady state, so the current that decides
+a dead tick is the periodic solution of the channel's envelope network driven by the
+bridge levels themselves (and the motional current, a held phasor). The network is
+linear, so that current and the primary voltage at the start of every dead tick are
+affine in the dead ticks' levels::
 
-    i = a + G f
+    (i, b) = a + G f
 
-where ``f_t`` is the part of dead tick ``t`` spent on the diodes of a negative current
-(0 or 1 in a single period), ``a`` the current with every dead tick on the positive
-diodes and ``G`` the periodic response to moving one tick to the other diode. ``G``
+where ``f_t`` is the share of dead tick ``t``'s level on the negative-current diodes'
+side (``level = low + f (high - low)``), ``a`` the values with every dead tick on the
+positive-current diodes and ``G`` the periodic response to moving one tick across. ``G``
 depends only on the lag between two ticks (the periodic Green's function of the
 network, :meth:`SteadyDiodes.kernel`), so it is a gather from one table per period.
 
-Where the current meets zero close to a tick's start, the switch-exact chain has no
-single periodic pattern: a tick's diode moves the network, the network moves the tick's
-current a period later, and the tick alternates from period to period (a limit cycle of
-a few periods), or a current the diode drives to zero chatters about it tick by tick.
-What the plant sees is the mean over that cycle, and by linearity that is the periodic
-response to the mean levels. So ``f`` is taken as the share of periods (or of a
-chattering stretch) on the negative diodes: with the current at a tick's start spread
-evenly over one tick's step ``delta = kappa |v_neg - v_pos|`` about its mean,
+Within a tick the diodes commutate where the current crosses zero (the switch-exact
+chain's rule): over 10 ns the loop is an inductance between the bridge level and the
+primary voltage ``b = v_c / n``, so with the current ``i`` at the tick's start and
+``kappa`` a tick over the loop inductance, the share of the tick's mean level on the
+negative-current diodes' side (level ``high``, the positive-current ones' ``low``) is
 
-    f_t = clip(1/2 - i_t / delta_t, 0, 1)
+    below the band (b < low):   f = clip(-i / (kappa (high - b)), 0, 1)
+    in the band:                f = clip((b - low - i / kappa) / (high - low), 0, 1)
+    above the band (b > high):  f = clip(1 - i / (kappa (b - low)), 0, 1)
 
-which is the tick rule wherever ``|i_t| >= delta_t / 2``. Measured against the
-switch-exact chain's own cycle-mean pattern (DUAL at 47.5 kHz, 20-37.5 % amplitude) the
-shares it gives agree to within 0.06, and a chattering stretch holds the bridge at the
-back voltage, as the chain does on average. The fixed point is found by semismooth
-Newton steps on the ticks whose share is free (a piecewise-linear system); see
-docs/power.md for the figures.
+(:func:`tick_shares`). Outside the band a current that reaches zero goes on through the
+other diode; inside it neither diode can carry it, the current stays at zero and the
+node follows the primary, whose level is ``b``: the share is then the primary's place
+in the band. Whole ticks keep the sign rule's diode only where the current clears a
+whole tick's change on its diode. The fixed point ``f = F(a + G f, b(f))`` (the primary
+voltage is affine in ``f`` too) is found by semismooth Newton steps on the ticks whose
+share is free; see docs/power.md for the figures.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ import math
 import numpy as np
 
 from usmdrive.power.bridge import BridgeLayout
-from usmdrive.power.modal import ROW_IL, ModalNetwork
+from usmdrive.power.modal import ROW_IL, ROW_VC, ModalNetwork
 
 #: Newton steps of the share fixed point (measured: 0-3 from the harmonic rule's diodes,
 #: up to 11 where that rule leaves a tick of imbalance between the half-periods)
@@ -68,15 +68,17 @@ class SteadyDiodes:
     def __init__(self, modal: ModalNetwork) -> None:
         self.modal = modal
         self.kappa = modal.amps_per_volt_tick
+        #: the rows the kernels give, scaled to the rule's (current A, primary voltage V)
+        self._rows = np.array([1.0, 1.0 / modal.turns_ratio])
         self._kernels: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        self._motional: dict[float, complex] = {}
+        self._motional: dict[float, np.ndarray] = {}
         # keyed by the layout's id, which stays unique while the entry holds the layout
-        self._layouts: dict[int, tuple[BridgeLayout, np.ndarray, np.ndarray, np.ndarray,
-                                       np.ndarray]] = {}
+        self._layouts: dict[int, tuple[BridgeLayout, np.ndarray, np.ndarray, np.ndarray]] = {}
         self._last: dict[int, tuple[BridgeLayout, np.ndarray]] = {}
 
     def kernel(self, ticks: int) -> tuple[np.ndarray, np.ndarray]:
-        """Periodic primary current after one tick of 1 V, and its running sum.
+        """Periodic primary current and piezo voltage after one tick of 1 V, and their
+        running sums.
 
         Parameters
         ----------
@@ -86,9 +88,9 @@ class SteadyDiodes:
         Returns
         -------
         (rho, cumulative)
-            ``rho[d]`` (A): the periodic current ``d`` ticks after the end of a 1 V tick
-            repeated every period, ``d = 0 .. ticks - 1``; ``cumulative[k]`` is
-            ``rho[:k].sum()`` (``ticks + 1`` entries).
+            ``rho[:, d]``: the periodic current (A) and piezo voltage (V) ``d`` ticks
+            after the end of a 1 V tick repeated every period, ``d = 0 .. ticks - 1``;
+            ``cumulative[:, k]`` is ``rho[:, :k].sum(axis=1)`` (``ticks + 1`` entries).
         """
         hit = self._kernels.get(ticks)
         if hit is not None:
@@ -96,65 +98,72 @@ class SteadyDiodes:
         m = self.modal
         lam = m.lam
         # a tick's modal kick, carried d ticks on and summed over all earlier periods
-        kick = m.vec[ROW_IL] * m.beta_u * np.expm1(lam) / lam / -np.expm1(lam * ticks)
+        kick = m.vec[[ROW_IL, ROW_VC]] * (m.beta_u * np.expm1(lam) / lam / -np.expm1(lam * ticks))
         lags = np.arange(ticks, dtype=float)
         # einsum, not a BLAS product: OpenBLAS would wake its threads for this, and their
         # spinning slowed the whole engine by a third on a shared two-core machine
-        rho = np.einsum("dm,m->d", np.exp(np.outer(lags, lam)), kick).real
-        out = (rho, np.concatenate(([0.0], np.cumsum(rho))))
+        rho = np.einsum("dm,rm->rd", np.exp(np.outer(lags, lam)), kick).real
+        out = (rho, np.concatenate((np.zeros((2, 1)), np.cumsum(rho, axis=1)), axis=1))
         if len(self._kernels) >= KERNEL_CACHE:
             self._kernels.clear()
         self._kernels[ticks] = out
         return out
 
-    def _prepared(self, layout: BridgeLayout) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                       np.ndarray]:
-        """``(a_pos, G, delta, turn)`` of a layout (cached).
+    def _prepared(self, layout: BridgeLayout) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(a_pos, G, turn)`` of a layout (cached).
 
-        ``a_pos`` (A) is the periodic current at each dead tick's start with every dead
-        tick on its positive-current level, ``G`` (A per share) the change of those
-        currents per dead tick moved to its negative-current level, ``delta`` (A) one
-        tick's step between the two levels through the loop inductance, ``turn`` the
-        phasor ``e^{jθ}`` at each dead tick's start.
+        ``a_pos[0]`` (A) is the periodic current at each dead tick's start with every dead
+        tick on its positive-current level, ``a_pos[1]`` (V) the primary voltage there;
+        ``G[r]`` their change per dead tick moved to its negative-current level (per
+        share); ``turn`` the phasor ``e^{jθ}`` at each dead tick's start.
         """
         hit = self._layouts.get(id(layout))
         if hit is not None:
-            return hit[1], hit[2], hit[3], hit[4]
+            return hit[1], hit[2], hit[3]
         ticks = round(float(layout.length.sum()))
         rho, cum = self.kernel(ticks)
+        rho = rho * self._rows[:, None]
+        cum = cum * self._rows[:, None]
         dead = layout.dead_pieces
         tau = layout.start[dead].astype(int)  # dead tick starts
         fixed = np.ones(len(layout.start), bool)
         fixed[dead] = False
         start = layout.start[fixed].astype(int)
         length = layout.length[fixed].astype(int)
-        # current at tau from each fixed piece [s, s + l): lags (tau - u - 1) mod N for u
+        # response at tau to each fixed piece [s, s + l): lags (tau - u - 1) mod N for u
         # in the piece, consecutive lags (they would wrap past 0 only for a tau inside it)
         hi = (tau[:, None] - start[None, :] - 1) % ticks
-        per_volt = cum[hi + 1] - cum[hi + 1 - length[None, :]]
-        # and from each dead tick (one lag each)
-        tick = rho[(tau[:, None] - tau[None, :] - 1) % ticks]
-        a_pos = np.einsum("tp,p->t", per_volt, layout.source_pos[fixed]) + \
-            np.einsum("ts,s->t", tick, layout.source_pos[dead])
+        per_volt = cum[:, hi + 1] - cum[:, hi + 1 - length[None, :]]
+        # and to each dead tick (one lag each)
+        tick = rho[:, (tau[:, None] - tau[None, :] - 1) % ticks]
+        a_pos = np.einsum("rtp,p->rt", per_volt, layout.source_pos[fixed]) + np.einsum(
+            "rts,s->rt", tick, layout.source_pos[dead]
+        )
         step = layout.source_neg[dead] - layout.source_pos[dead]
-        g = tick * step[None, :]
-        delta = self.kappa * np.abs(step)
+        g = tick * step[None, None, :]
         turn = np.exp((2j * math.pi / ticks) * tau)
         if len(self._layouts) >= LAYOUT_CACHE:
             self._layouts.clear()
-        self._layouts[id(layout)] = (layout, a_pos, g, delta, turn)
-        return a_pos, g, delta, turn
+        self._layouts[id(layout)] = (layout, a_pos, g, turn)
+        return a_pos, g, turn
 
-    def _motional_current(self, omega: float) -> complex:
-        """Primary current phasor per ampere of motional current, periodic, 1 (cached)."""
+    def _motional_current(self, omega: float) -> np.ndarray:
+        """Primary current (A) and primary voltage (V) phasors per ampere of motional
+        current, periodic (cached)."""
         hit = self._motional.get(omega)
         if hit is None:
-            hit = complex(self.modal.motional_response(omega)[ROW_IL])
+            hit = self.modal.motional_response(omega)[[ROW_IL, ROW_VC]] * self._rows
             self._motional[omega] = hit
         return hit
 
-    def shares(self, layout: BridgeLayout, motional: complex, omega: float,
-               guess: np.ndarray | None = None, per_volt: complex = 0j) -> np.ndarray:
+    def shares(
+        self,
+        layout: BridgeLayout,
+        motional: complex,
+        omega: float,
+        guess: np.ndarray | None = None,
+        per_volt: complex = 0j,
+    ) -> np.ndarray:
         """Share of each dead tick on the negative-current diodes in the steady state.
 
         Parameters
@@ -179,15 +188,16 @@ class SteadyDiodes:
         dead = layout.dead_pieces
         if not len(dead):
             return np.zeros(0)
-        a_pos, g, delta, turn = self._prepared(layout)
+        a_pos, g, turn = self._prepared(layout)
         primary = self._motional_current(omega)
         if per_volt != 0j:
             # the fundamental is linear in the shares, and so is the current it draws
             fundamental = layout.weight[:, 0]
             step = (layout.source_neg[dead] - layout.source_pos[dead]) * fundamental[dead]
             motional = motional + per_volt * complex(layout.source_pos @ fundamental)
-            g = g + np.outer(primary * per_volt * turn, step).real
-        a = a_pos + (primary * motional * turn).real
+            g = g + np.einsum("rt,s->rts", primary[:, None] * per_volt * turn, step).real
+        a = a_pos + (primary[:, None] * motional * turn).real
+        low, high = layout.source_pos[dead], layout.source_neg[dead]
         # the last fixed point of these registers starts closer than any rule: the engine
         # solves them again as the motor's current moves
         if self.has_shares(layout):
@@ -195,12 +205,12 @@ class SteadyDiodes:
         elif guess is not None:
             f = np.clip(guess, 0.0, 1.0)
         else:
-            f = (a < 0.0).astype(float)
-        f, settled = _fixed_point(a, g, delta, f)
+            f = (a[0] < 0.0).astype(float)
+        f, settled = _fixed_point(a, g, low, high, self.kappa, f)
         if not settled:
             # the fixed point is unique as far as measured (random starts agree to 1e-13),
             # so another start only changes how it is reached
-            f, settled = _fixed_point(a, g, delta, np.full(len(f), 0.5))
+            f, settled = _fixed_point(a, g, low, high, self.kappa, np.full(len(f), 0.5))
         if settled:  # an unconverged answer must not start the next solves
             self.remember(layout, f)
         return f
@@ -216,9 +226,14 @@ class SteadyDiodes:
             self._last.clear()
         self._last[id(layout)] = (layout, f)
 
-    def decide(self, layout: BridgeLayout, motional: complex, omega: float,
-               guess: np.ndarray | None = None,
-               per_volt: complex = 0j) -> tuple[np.ndarray, np.ndarray]:
+    def decide(
+        self,
+        layout: BridgeLayout,
+        motional: complex,
+        omega: float,
+        guess: np.ndarray | None = None,
+        per_volt: complex = 0j,
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Levels (V) and bus connection of every piece of ``layout`` in the steady state.
 
         A dead tick's level and bus connection are those of its two diodes weighted by
@@ -234,9 +249,11 @@ class SteadyDiodes:
             bus[dead] += f * (layout.bus_neg[dead] - layout.bus_pos[dead])
         return levels, bus
 
-    def currents(self, layout: BridgeLayout, levels: np.ndarray, motional: complex,
-                 omega: float) -> np.ndarray:
-        """Periodic primary current at each dead tick's start for given levels, A.
+    def currents(
+        self, layout: BridgeLayout, levels: np.ndarray, motional: complex, omega: float
+    ) -> np.ndarray:
+        """Periodic primary current (A) and primary voltage (V) at each dead tick's start
+        for given levels, shape (2, dead ticks).
 
         Parameters
         ----------
@@ -249,38 +266,85 @@ class SteadyDiodes:
         omega : float
             Angular frequency of the period, rad/s.
         """
-        a_pos, g, _, turn = self._prepared(layout)
-        drive = self._motional_current(omega) * motional
-        return a_pos + (drive * turn).real + \
-            np.einsum("ts,s->t", g, shares_of(layout, levels))
+        a_pos, g, turn = self._prepared(layout)
+        drive = self._motional_current(omega)[:, None] * motional
+        return a_pos + (drive * turn).real + np.einsum("rts,s->rt", g, shares_of(layout, levels))
 
 
 def shares_of(layout: BridgeLayout, levels: np.ndarray) -> np.ndarray:
     """Share of each dead tick of ``levels`` (V per piece) on the negative-current diodes."""
     dead = layout.dead_pieces
     step = layout.source_neg[dead] - layout.source_pos[dead]
-    return np.divide(levels[dead] - layout.source_pos[dead], step,
-                     out=np.zeros(len(dead)), where=step != 0.0)
+    return np.divide(
+        levels[dead] - layout.source_pos[dead], step, out=np.zeros(len(dead)), where=step != 0.0
+    )
 
-def _fixed_point(a: np.ndarray, g: np.ndarray, delta: np.ndarray,
-                 f: np.ndarray) -> tuple[np.ndarray, bool]:
-    """Solve ``f = clip(1/2 - (a + G f) / delta, 0, 1)`` from ``f`` (semismooth Newton).
 
-    The free ticks (share strictly inside 0..1) take the Newton step of their linear
-    equations, the others jump to their bound; a step that does not shrink the residual
-    is halved. The halving matters: one tick more on one diode in one half-period than
-    in the other puts a mean on the bridge, which drives the magnetising inductance
-    (through the loop resistance only) and moves every tick's current by about 70 mA,
-    some 18 times a tick's step; undamped, whole patterns flip back and forth.
+def tick_shares(
+    current: np.ndarray, primary: np.ndarray, low: np.ndarray, high: np.ndarray, kappa: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Share of a dead tick on the negative-current diodes, commutating within the tick.
 
     Parameters
     ----------
-    a : ndarray of float
-        Current at each dead tick's start with every share 0, A.
-    g : ndarray of float, shape (ticks, ticks)
-        Change of those currents per unit share of each tick, A.
-    delta : ndarray of float
-        One tick's current step between the two diode levels, A.
+    current : ndarray
+        Primary current at the tick's start, A.
+    primary : ndarray
+        Primary voltage ``v_c / n`` over the tick, V.
+    low, high : ndarray
+        The tick's bridge level with the diodes of a positive / negative current, V.
+    kappa : float
+        A tick over the loop inductance, A/V.
+
+    Returns
+    -------
+    (share, d_current, d_primary)
+        The unclipped share (clip it to 0..1) and its derivatives, 1/A and 1/V.
+    """
+    span = high - low
+    below = primary < low
+    above = primary > high
+    # in the band neither diode holds a current at zero: the node follows the primary
+    share = (primary - low - current / kappa) / span
+    d_i = -1.0 / (kappa * span)
+    d_b = 1.0 / span
+    share, d_i, d_b = (np.broadcast_to(v, current.shape).copy() for v in (share, d_i, d_b))
+    if below.any():
+        rise = kappa * (high[below] - primary[below])  # the negative current's change per tick
+        share[below] = -current[below] / rise
+        d_i[below] = -1.0 / rise
+        d_b[below] = share[below] / (high[below] - primary[below])
+    if above.any():
+        fall = kappa * (primary[above] - low[above])
+        share[above] = 1.0 - current[above] / fall
+        d_i[above] = -1.0 / fall
+        d_b[above] = current[above] / (fall * (primary[above] - low[above]))
+    return share, d_i, d_b
+
+
+def _fixed_point(
+    a: np.ndarray, g: np.ndarray, low: np.ndarray, high: np.ndarray, kappa: float, f: np.ndarray
+) -> tuple[np.ndarray, bool]:
+    """Solve ``f = clip(F(i, b), 0, 1)``, ``(i, b) = a + G f``, from ``f`` (semismooth
+    Newton; ``F`` is :func:`tick_shares`).
+
+    The free ticks (share strictly inside 0..1) take the Newton step of their equations,
+    the others jump to their bound; a step that does not shrink the residual is halved.
+    The halving matters: one tick more on one diode in one half-period than in the other
+    puts a mean on the bridge, which drives the magnetising inductance (through the loop
+    resistance only) and moves every tick's current by about 70 mA, some 18 times a
+    tick's step; undamped, whole patterns flip back and forth.
+
+    Parameters
+    ----------
+    a : ndarray of float, shape (2, ticks)
+        Current (A) and primary voltage (V) at each dead tick's start with every share 0.
+    g : ndarray of float, shape (2, ticks, ticks)
+        Their change per unit share of each tick.
+    low, high : ndarray of float
+        Each dead tick's levels with a positive / negative current, V.
+    kappa : float
+        A tick over the loop inductance, A/V.
     f : ndarray of float
         Shares to start from, 0..1.
 
@@ -289,11 +353,13 @@ def _fixed_point(a: np.ndarray, g: np.ndarray, delta: np.ndarray,
     (f, settled)
         The shares, and whether they are the fixed point (else the last iterate).
     """
-    def residual(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        want = 0.5 - (a + np.einsum("ts,s->t", g, f)) / delta
-        return f - np.clip(want, 0.0, 1.0), want
 
-    r, want = residual(f)
+    def residual(f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        state = a + np.einsum("rts,s->rt", g, f)
+        want, d_i, d_b = tick_shares(state[0], state[1], low, high, kappa)
+        return f - np.clip(want, 0.0, 1.0), want, d_i, d_b
+
+    r, want, d_i, d_b = residual(f)
     norm = float(r @ r)
     for _ in range(NEWTON_STEPS):
         if np.max(np.abs(r)) <= SHARE_TOL:
@@ -302,17 +368,17 @@ def _fixed_point(a: np.ndarray, g: np.ndarray, delta: np.ndarray,
         step = -r
         if free.any():
             fixed = ~free
-            rhs = -r[free] - np.einsum("ts,s->t", g[np.ix_(free, fixed)], step[fixed]) / delta[free]
-            jac = np.eye(int(free.sum())) + g[np.ix_(free, free)] / delta[free, None]
+            slope = d_i[free, None] * g[0][free] + d_b[free, None] * g[1][free]
+            rhs = -r[free] + slope[:, fixed] @ step[fixed]
+            jac = np.eye(int(free.sum())) - slope[:, free]
             step[free] = np.linalg.solve(jac, rhs)
         length = 1.0
         while True:
             trial = np.clip(f + length * step, 0.0, 1.0)
-            r_trial, want_trial = residual(trial)
+            r_trial, want_t, d_i_t, d_b_t = residual(trial)
             n_trial = float(r_trial @ r_trial)
             if n_trial < norm or length < MIN_STEP:
                 break
             length *= 0.5
-        f, r, want, norm = trial, r_trial, want_trial, n_trial
+        f, r, want, d_i, d_b, norm = trial, r_trial, want_t, d_i_t, d_b_t, n_trial
     return f, bool(np.max(np.abs(r)) <= SHARE_TOL)
-

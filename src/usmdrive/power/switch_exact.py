@@ -79,6 +79,8 @@ ROOT_STEPS = 60
 ROOT_TOL = 1e-13
 #: events followed within one dead segment before its rest is taken as it runs
 MAX_EVENTS = 64
+#: a mode turning faster than this per tick (rad) makes a topology stiff (see stiff())
+STIFF_LIMIT = 0.05
 #: the dip of a function between two tick boundaries is at most max|g''| dt^2 / 8; the
 #: margin asked of the boundary values is twice that
 CURVATURE_MARGIN = 0.25
@@ -168,6 +170,34 @@ class PeriodWalk:
     signs: tuple[bool, ...] | None
 
 
+@dataclass(frozen=True)
+class _FixedStretch:
+    """Consecutive segments without a dead leg: the state map and the demodulation rows
+    (v_c, i_L, i_1, per unit of the period's normalisation) from the stretch's start."""
+
+    phi: np.ndarray
+    rows: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Held:
+    """A dead segment with one diode throughout: its map, demodulation rows, and the
+    signed current and its curvature at every tick boundary (rows on the entry state)."""
+
+    phi: np.ndarray
+    rows: np.ndarray
+    check: np.ndarray
+    curve: np.ndarray
+
+
+@dataclass(frozen=True)
+class _DeadSegment:
+    """A dead segment's maps for either diode held throughout."""
+
+    pos: _Held
+    neg: _Held
+
+
 class ChannelCircuit:
     """Exact segment maps of one channel (cached per topology and length).
 
@@ -191,6 +221,8 @@ class ChannelCircuit:
         self._taylor: dict[Topology, np.ndarray] = {}
         self._events: dict[Topology, tuple[np.ndarray, np.ndarray]] = {}
         self._legs: dict[tuple, tuple[BridgeTopology, BridgeTopology | None]] = {}
+        self._plans: dict[tuple, list] = {}
+        self._stiff: dict[Topology, bool] = {}
 
     def generator(self, topo: Topology) -> np.ndarray:
         """Augmented 9x9 state matrix of a topology, 1/s."""
@@ -308,8 +340,31 @@ class ChannelCircuit:
         if whole:
             x = self.tick_powers(topo, whole + 1)[whole] @ x
         if frac > 0.0:
+            if self.stiff(topo):
+                return expm(self.generator(topo) * (frac * self.tick_s)) @ x
             x = _polyval(frac, self.taylor(topo) @ x)
         return x
+
+    def stiff(self, topo: Topology) -> bool:
+        """True where a mode turns by more than ``STIFF_LIMIT`` per tick (e.g. a motional
+        branch of huge resistance): Taylor steps within a tick do not hold there, and
+        sub-tick maps are matrix exponentials instead (slow, exact)."""
+        hit = self._stiff.get(topo)
+        if hit is None:
+            rate = np.abs(np.linalg.eigvals(self.generator(topo) * self.tick_s)).max()
+            hit = bool(rate > STIFF_LIMIT)
+            self._stiff[topo] = hit
+        return hit
+
+    def _fraction(self, topo: Topology, ticks: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`segment_map` for a length of ``ticks`` (any real), by one ``expm``."""
+        omega = 2.0 * math.pi / (n * self.tick_s)
+        tau = ticks * self.tick_s
+        big = np.zeros((2 * N_AUG, 2 * N_AUG), complex)
+        big[:N_AUG, :N_AUG] = self.generator(topo) - 1j * omega * np.eye(N_AUG)
+        big[:N_AUG, N_AUG:] = np.eye(N_AUG)
+        block = expm(big * tau)
+        return (block[:N_AUG, :N_AUG] * cmath.exp(1j * omega * tau)).real, block[:N_AUG, N_AUG:]
 
     def samples(self, topo: Topology, x: np.ndarray, offsets: np.ndarray) -> np.ndarray:
         """States at ``offsets`` ticks after ``x`` (ascending, one fractional part)."""
@@ -365,7 +420,27 @@ class ChannelCircuit:
         signs: list[bool] = []
         clean = True
         g_min, curve_max = math.inf, 0.0
-        for seg in bridge_segments(channel, regs):
+        plan = self._plan(channel, regs, bus_v) if visit is None else None
+        steps = (
+            plan if plan is not None else [(seg, None) for seg in bridge_segments(channel, regs)]
+        )
+        for seg, step in steps:
+            if isinstance(step, _FixedStretch):
+                acc += step.rows @ x
+                x = step.phi @ x
+                continue
+            if isinstance(step, _DeadSegment):
+                held = step.pos if x[IL] > 0.0 else step.neg if x[IL] < 0.0 else None
+                if held is not None:
+                    g = held.check @ x
+                    c = float(np.abs(held.curve @ x).max())
+                    if g.min() > CURVATURE_MARGIN * c:
+                        # one diode throughout, with a margin no dip inside a tick closes
+                        acc += held.rows @ x
+                        x = held.phi @ x
+                        signs.append(bool(held is step.pos))
+                        g_min, curve_max = min(g_min, float(g.min())), max(curve_max, c)
+                        continue
             pos, neg = self.topologies(seg, bus_v)
             if neg is None:
                 if visit is not None:
@@ -385,6 +460,45 @@ class ChannelCircuit:
         if clean and signs and not g_min > CURVATURE_MARGIN * curve_max:
             clean = False
         return PeriodWalk(x, acc, tuple(signs) if clean else None)
+
+    def _plan(
+        self, channel: ChannelRegisters, regs: PwmRegisters, bus_v: float
+    ) -> list[tuple[Segment, _FixedStretch | _DeadSegment]]:
+        """A period's segments with their maps prepared (cached): consecutive segments
+        without a dead leg composed into one stretch, each dead segment's maps for either
+        diode held throughout."""
+        key = (channel, regs.period_counts, regs.dead_counts, bus_v)
+        hit = self._plans.get(key)
+        if hit is not None:
+            return hit
+        n = regs.period_counts
+        out: list[tuple[Segment, _FixedStretch | _DeadSegment]] = []
+        phi, rows, first = np.eye(N_AUG), np.zeros((3, N_AUG), complex), None
+        for seg in bridge_segments(channel, regs):
+            pos, neg = self.topologies(seg, bus_v)
+            turn = cmath.exp(-2j * math.pi * seg.start / n)
+            if neg is None:
+                e, f = self.segment_map(pos, seg.length, n)
+                rows = rows + turn * (f[_PICK] @ phi)
+                phi = e @ phi
+                first = first or seg
+                continue
+            if first is not None:
+                out.append((first, _FixedStretch(phi, rows)))
+                phi, rows, first = np.eye(N_AUG), np.zeros((3, N_AUG), complex), None
+            held = []
+            for topo in (pos, neg):
+                e, f = self.segment_map(topo, seg.length, n)
+                w, c = self.event_rows(topo)
+                inside = self.tick_powers(topo, seg.length + 1)
+                held.append(_Held(e, turn * f[_PICK], w[0] @ inside, c[0] @ inside))
+            out.append((seg, _DeadSegment(held[0], held[1])))
+        if first is not None:
+            out.append((first, _FixedStretch(phi, rows)))
+        if len(self._plans) >= MAX_CACHED_PATTERNS:
+            self._plans.clear()
+        self._plans[key] = out
+        return out
 
     def _entry(self, x: np.ndarray, pos: BridgeTopology, neg: BridgeTopology) -> Topology:
         """The topology a dead segment takes in state ``x``."""
@@ -494,6 +608,8 @@ class ChannelCircuit:
         self, topo: Topology, w: np.ndarray, x: np.ndarray, h: float
     ) -> tuple[float, int] | None:
         """Earliest zero of an event row within ``(0, h]`` ticks from ``x``, and its row."""
+        if self.stiff(topo):
+            return self._stiff_root(topo, w, x, h)
         coef = (self.taylor(topo) @ x) @ w.T  # (order + 1, rows): g(s) = sum_j s^j coef_j
         # a row that starts at exactly zero (the current from a commutation) is searched
         # as g(s) / s, which has the sign g takes just after the start
@@ -519,6 +635,34 @@ class ChannelCircuit:
                 best = (root, row)
         return best
 
+    def _stiff_root(
+        self, topo: Topology, w: np.ndarray, x: np.ndarray, h: float
+    ) -> tuple[float, int] | None:
+        """:meth:`_root` by bisection on exact maps (for a stiff topology)."""
+        m = self.generator(topo) * self.tick_s
+
+        def g(s: float) -> np.ndarray:
+            return w @ (expm(m * s) @ x)
+
+        s = h * _SAMPLES
+        values = np.array([w @ x, *(g(v) for v in s[1:])])
+        best: tuple[float, int] | None = None
+        for row in range(w.shape[0]):
+            col = values[:, row]
+            below = np.flatnonzero(col[1:] <= 0.0)
+            if not below.size or not col[0] >= 0.0:
+                continue
+            lo, hi = float(s[below[0]]), float(s[below[0] + 1])
+            while hi - lo > ROOT_TOL * 1e4:
+                mid = 0.5 * (lo + hi)
+                if g(mid)[row] > 0.0:
+                    lo = mid
+                else:
+                    hi = mid
+            if best is None or hi < best[0]:
+                best = (hi, row)
+        return best
+
     def _piece(
         self, topo: Topology, x: np.ndarray, t0: float, ticks: float, n: int, acc: np.ndarray
     ) -> np.ndarray:
@@ -539,6 +683,10 @@ class ChannelCircuit:
             t0 += whole
             turn = cmath.exp(-2j * math.pi * t0 / n)
         frac = ticks - whole
+        if self.stiff(topo):
+            e, f = self._fraction(topo, frac, n)
+            acc += turn * (f[_PICK] @ x)
+            return e @ x
         coef = self.taylor(topo) @ x  # (order + 1, 9)
         acc += turn * self.tick_s * (_demod_weights(frac, 2.0 * math.pi / n) @ coef[:, _PICK])
         return _polyval(frac, coef)
