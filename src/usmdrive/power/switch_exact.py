@@ -127,10 +127,11 @@ class PeriodMap:
     phasor_rows : ndarray of complex (3, 9)
         Fundamental phasors of v_c, i_L and i_1 over the period from the start state.
     check_rows : ndarray (n_rows, 9)
-        The current, signed by the diode assumed, at every tick boundary of every dead
-        segment, from the start state (A).
+        The current, signed by the diode assumed, at both ends of every dead segment,
+        from the start state (A).
     curve_rows : ndarray (n_rows, 9)
-        Its second difference per tick squared there (A).
+        Its second derivative there times the segment's length squared (A; see
+        :meth:`ChannelCircuit.held_rows`).
     signs : tuple of bool
         Current sign (>= 0) assumed in each dead segment.
     """
@@ -393,6 +394,18 @@ class ChannelCircuit:
             self._events[topo] = hit
         return hit
 
+    def held_rows(self, topo: BridgeTopology, length: int) -> tuple[np.ndarray, np.ndarray]:
+        """Rows on a dead segment's entry state that show its diode holds throughout.
+
+        The signed current at the segment's two ends, and its second derivative there
+        times ``length^2`` (per tick squared): the current dips below the line between
+        its ends by at most ``length^2 / 8`` of its largest curvature, so ends above
+        ``CURVATURE_MARGIN`` times the curvature rows keep the sign over the segment.
+        """
+        w, c = self.event_rows(topo)
+        ends = self.tick_powers(topo, length + 1)[[0, length]]  # (2, 9, 9)
+        return w[0] @ ends, float(length) ** 2 * (c[0] @ ends)
+
     def walk_period(
         self,
         channel: ChannelRegisters,
@@ -435,7 +448,7 @@ class ChannelCircuit:
                     g = held.check @ x
                     c = float(np.abs(held.curve @ x).max())
                     if g.min() > CURVATURE_MARGIN * c:
-                        # one diode throughout, with a margin no dip inside a tick closes
+                        # one diode throughout, with a margin no dip inside it closes
                         acc += held.rows @ x
                         x = held.phi @ x
                         signs.append(bool(held is step.pos))
@@ -449,13 +462,8 @@ class ChannelCircuit:
                 acc += cmath.exp(-2j * math.pi * seg.start / n) * (f[_PICK] @ x)
                 x = e @ x
                 continue
-            x, runs, stats = self._dead_segment(seg, pos, neg, x, n, acc, visit)
-            if runs == 1 and stats is not None:
-                signs.append(stats[0])
-                g_min = min(g_min, stats[1])
-                curve_max = max(curve_max, stats[2])
-            else:
-                clean = False
+            x = self._dead_segment(seg, pos, neg, x, n, acc, visit)
+            clean = False  # near zero (or walked for its pieces): no map from this period
         acc *= 2.0 / (n * self.tick_s)
         if clean and signs and not g_min > CURVATURE_MARGIN * curve_max:
             clean = False
@@ -489,9 +497,7 @@ class ChannelCircuit:
             held = []
             for topo in (pos, neg):
                 e, f = self.segment_map(topo, seg.length, n)
-                w, c = self.event_rows(topo)
-                inside = self.tick_powers(topo, seg.length + 1)
-                held.append(_Held(e, turn * f[_PICK], w[0] @ inside, c[0] @ inside))
+                held.append(_Held(e, turn * f[_PICK], *self.held_rows(topo, seg.length)))
             out.append((seg, _DeadSegment(held[0], held[1])))
         if first is not None:
             out.append((first, _FixedStretch(phi, rows)))
@@ -522,25 +528,19 @@ class ChannelCircuit:
         n: int,
         acc: np.ndarray,
         visit: PieceVisit | None,
-    ) -> tuple[np.ndarray, int, tuple[bool, float, float] | None]:
-        """Walk a dead segment from ``x``, adding its phasor integrals to ``acc``.
-
-        Returns the state at its end, the number of runs of constant topology, and for a
-        single run of one diode entered with a non-zero current ``(sign, min g, max|g''|)``
-        (its event function at the tick boundaries).
-        """
+    ) -> np.ndarray:
+        """Walk a dead segment from ``x`` event by event, adding its phasor integrals to
+        ``acc``; the state at its end."""
         t, end = float(seg.start), float(seg.start + seg.length)
         topo = self._entry(x, pos, neg)
-        stats = None if isinstance(topo, FloatingBridge) or x[IL] == 0.0 else (bool(x[IL] > 0.0),)
         runs = 0
         while True:
             runs += 1
-            t1, x1, hit, g_min, curve_max = self._run(topo, x, t, end, n, acc, runs < MAX_EVENTS)
+            t1, x1, hit = self._run(topo, x, t, end, n, acc, runs < MAX_EVENTS)
             if visit is not None:
                 visit(seg, topo, t, t1, x)
             if hit is None:
-                x = x1
-                break
+                return x1
             x, t = x1, t1
             if isinstance(topo, FloatingBridge):
                 # the primary left the band through one diode's level: that diode takes
@@ -549,9 +549,6 @@ class ChannelCircuit:
             else:
                 x[IL] = 0.0
                 topo = self._entry(x, pos, neg)
-        if runs == 1 and stats is not None:
-            return x, runs, (stats[0], g_min, curve_max)
-        return x, runs, None
 
     def _run(
         self,
@@ -562,15 +559,13 @@ class ChannelCircuit:
         n: int,
         acc: np.ndarray,
         search: bool,
-    ) -> tuple[float, np.ndarray, int | None, float, float]:
+    ) -> tuple[float, np.ndarray, int | None]:
         """Run ``topo`` from tick ``t0`` (state ``x``) to its first event or to ``end``.
 
-        Returns the tick reached, the state there, which event row hit zero (None at
-        ``end``), and the event function's least value and largest second difference
-        at the whole-tick boundaries passed (A).
+        Returns the tick reached, the state there, and which event row hit zero (None at
+        ``end``).
         """
         w, curve = self.event_rows(topo)
-        g_min, curve_max = math.inf, 0.0
         head = math.ceil(t0) - t0
         if head > 0.0:
             h = min(head, end - t0)
@@ -578,18 +573,17 @@ class ChannelCircuit:
                 root = self._root(topo, w, x, h)
                 if root is not None:
                     s, row = root
-                    return t0 + s, self._piece(topo, x, t0, s, n, acc), row, g_min, curve_max
+                    return t0 + s, self._piece(topo, x, t0, s, n, acc), row
             x = self._piece(topo, x, t0, h, n, acc)
             t0 += h
         k0 = round(t0)
         m = round(end) - k0
         if m <= 0:
-            return end, x, None, g_min, curve_max
+            return end, x, None
         states = self.tick_powers(topo, m + 1) @ x  # (m + 1, 9) at the tick boundaries
         g = states @ w.T
         c = np.abs(states @ curve.T)
         margin = CURVATURE_MARGIN * float(c.max())
-        g_min, curve_max = float(g.min()), float(c.max())
         if search:
             low = np.minimum(g[:-1], g[1:]).min(axis=1) <= margin
             for j in np.flatnonzero(low):
@@ -600,9 +594,9 @@ class ChannelCircuit:
                 if j:
                     self._piece(topo, x, float(k0), float(j), n, acc)
                 x1 = self._piece(topo, states[j], float(k0 + j), s, n, acc)
-                return k0 + j + s, x1, row, g_min, curve_max
+                return k0 + j + s, x1, row
         self._piece(topo, x, float(k0), float(m), n, acc)
-        return end, states[m], None, g_min, curve_max
+        return end, states[m], None
 
     def _root(
         self, topo: Topology, w: np.ndarray, x: np.ndarray, h: float
@@ -713,10 +707,9 @@ class ChannelCircuit:
             if neg is not None:
                 topo = pos if signs[k_dead] else neg
                 k_dead += 1
-                w, c = self.event_rows(topo)
-                inside = self.tick_powers(topo, seg.length + 1) @ prefix  # (L + 1, 9, 9)
-                check.append(w[0] @ inside)
-                curve.append(c[0] @ inside)
+                held_check, held_curve = self.held_rows(topo, seg.length)
+                check.append(held_check @ prefix)
+                curve.append(held_curve @ prefix)
             e, f = self.segment_map(topo, seg.length, n)
             rows += cmath.exp(-2j * math.pi * seg.start / n) * (f[_PICK] @ prefix)
             prefix = e @ prefix
