@@ -224,6 +224,7 @@ class ChannelCircuit:
         self._legs: dict[tuple, tuple[BridgeTopology, BridgeTopology | None]] = {}
         self._plans: dict[tuple, list] = {}
         self._stiff: dict[Topology, bool] = {}
+        self._tick_steps: dict[Topology, np.ndarray] = {}
 
     def generator(self, topo: Topology) -> np.ndarray:
         """Augmented 9x9 state matrix of a topology, 1/s."""
@@ -295,6 +296,11 @@ class ChannelCircuit:
             big[:N_AUG, :N_AUG] = self.generator(topo) - 1j * omega * np.eye(N_AUG)
             big[:N_AUG, N_AUG:] = np.eye(N_AUG)
             powers = [expm(big * self.tick_s)]
+            # its top-left block is a tick's map shifted by e^{-j w dt}: the tick's own
+            # map, for tick_powers (an expm fewer per topology)
+            self._tick_steps.setdefault(
+                topo, (powers[0][:N_AUG, :N_AUG] * cmath.exp(1j * omega * self.tick_s)).real
+            )
             for _ in range(MAX_SEGMENT_BITS - 1):
                 powers.append(powers[-1] @ powers[-1])
             self._binary_powers[key] = powers
@@ -313,7 +319,10 @@ class ChannelCircuit:
         """``expm(M k dt)`` for k = 0..count-1, stacked (for dense waveform samples)."""
         have = self._tick_powers.get(topo)
         if have is None or len(have) < count:
-            step = expm(self.generator(topo).astype(complex) * self.tick_s).real
+            step = self._tick_steps.get(topo)
+            if step is None:
+                step = expm(self.generator(topo) * self.tick_s)
+                self._tick_steps[topo] = step
             out = np.empty((max(count, 2), N_AUG, N_AUG))
             out[0] = np.eye(N_AUG)
             for k in range(1, len(out)):
