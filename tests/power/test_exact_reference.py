@@ -18,7 +18,8 @@ import pytest
 
 from usmdrive.modes import Direction, Mode
 from usmdrive.power.envelope import channel_loads
-from usmdrive.power.switch_exact import SwitchChain
+from usmdrive.power.pwm import channel_settings
+from usmdrive.power.switch_exact import FloatingBridge, SwitchChain
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
 import exact_reference
@@ -90,3 +91,21 @@ def test_the_scope_reproduction(published) -> None:
     print(got, want)
     assert want == pytest.approx(29.666, abs=5e-4)
     assert got == pytest.approx(want, rel=BOUND)
+
+
+def test_a_stiff_motional_branch_takes_exact_sub_tick_steps(published) -> None:
+    # A motional resistance of 1e12 ohm turns its mode by 2e4 rad per tick: Taylor steps
+    # within a tick do not hold there (the walk's state blew up to 1e21 A), so the chain
+    # steps such topologies by matrix exponentials. Either way of taking the branch out
+    # (R1 huge, or L1 a million times larger) leaves the same circuit to 1e-6 of peak.
+    c0, r1, l1, c1 = published.plant.stator.bvd()
+    regs = channel_settings(Mode.DUAL, Direction.FWD, 12, 30.0, 2105, dead_counts=10)
+    runs, stiff = [], []
+    for load in ((c0, 1e12, l1, c1), (c0, r1, 1e6 * l1, c1)):
+        chain = SwitchChain(published, loads=[load] * 4, registers=regs)
+        runs.append(chain.advance(8).v_piezo[:, 0])
+        stiff.append(chain.circuits[0].stiff(FloatingBridge(-0.8, 12.8)))
+    peak = np.abs(runs[1]).max()
+    assert peak > 1.0
+    np.testing.assert_allclose(runs[0], runs[1], atol=1e-6 * peak)
+    assert stiff == [True, False]
