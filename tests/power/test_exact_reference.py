@@ -30,13 +30,35 @@ MODES = ((Mode.STAT, 0.0, 0), (Mode.ROT, 0.0, 3), (Mode.DUAL, 30.0, 2), (Mode.DI
 
 
 def test_from_rest_at_a_fifth_of_full_amplitude(published) -> None:
-    # A' in DUAL at 20 %: its current crosses zero inside dead times, and stays at zero
-    # where the primary voltage lies between the two diode levels (0.70 % off before)
+    # A' in DUAL at 20 %: its current crosses zero inside dead times and goes on through
+    # the other diode (0.70 % off in the fundamental with the tick rule)
     regs = exact_reference.scaled_registers(published, Mode.DUAL, 30.0, 0.2)
     out = exact_reference.compare(published, 2, [(regs, 96)])
     print(out)
     assert out["fundamental_pct"] <= 100 * BOUND
     assert out["rms_pct"] <= 100 * BOUND
+
+
+def test_discontinuous_conduction_at_five_percent(published) -> None:
+    # A' in DUAL at 5 %: the current reaches zero where the primary lies between the two
+    # diode levels, and stays there for about 11 ticks a period
+    regs = exact_reference.scaled_registers(published, Mode.DUAL, 30.0, 0.05)
+    chain = SwitchChain(published, registers=regs)
+    out = exact_reference.compare(published, 2, [(regs, 48)], chain)
+    print(out)
+    assert out["fundamental_pct"] <= 100 * BOUND
+    assert out["rms_pct"] <= 100 * BOUND
+    floating = []
+    chain.circuits[2].walk_period(
+        regs.channels[2],
+        regs,
+        12.0,
+        chain.x[2],
+        lambda seg, topo, t0, t1, x: floating.append(
+            (t1 - t0) if isinstance(topo, FloatingBridge) else 0.0
+        ),
+    )
+    assert sum(floating) > 5.0  # ticks a period with no diode conducting
 
 
 def test_through_a_soft_start(published) -> None:
