@@ -18,7 +18,7 @@ import pytest
 
 from usmdrive.modes import Direction, Mode
 from usmdrive.power.envelope import channel_loads
-from usmdrive.power.pwm import channel_settings
+from usmdrive.power.pwm import ChannelRegisters, PwmRegisters, channel_settings
 from usmdrive.power.switch_exact import FloatingBridge, SwitchChain
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
@@ -95,7 +95,7 @@ def test_every_mode_and_amplitude_from_rest_and_settled(
 @pytest.mark.slow
 def test_the_scope_reproduction(published) -> None:
     # usmdrive scope --mode DUAL --freq 47500 --phase 30 --volt 60 --settle 0.02
-    # --window 0.002 --linear-load: A' (the chain gave 29.963 V, exactly 29.666 V)
+    # --window 0.002 --linear-load: A' against the reference on the scope's registers
     from usmdrive.power.scope import ScopeSettings, run_scope
 
     settings = ScopeSettings(Mode.DUAL, Direction.FWD, 47500.0, 30.0, 60.0, 0.02, 0.002)
@@ -110,6 +110,28 @@ def test_the_scope_reproduction(published) -> None:
     want = np.abs(exact_reference.fundamental(trace, n)[-window:]).mean()
     v = result.waveforms.v_piezo[: window * n, 2].reshape(window, n)
     got = np.abs(2.0 / n * v @ np.exp(-2j * np.pi * np.arange(n) / n)).mean()
+    print(got, want)
+    assert got == pytest.approx(want, rel=BOUND)
+
+
+@pytest.mark.slow
+def test_the_issue_registers(published) -> None:
+    # The registers that scope command wrote before the envelope's diode rule followed
+    # the exact commutation (A' and B' one count narrower): exactly 29.666 V on A', where
+    # the chain on the tick rule gave 29.963 V
+    n = 2105
+    channels = [
+        ChannelRegisters(True, a, b)
+        for a, b in ((1925, 2040), (1399, 1514), (1464, 1527), (938, 1001))
+    ]
+    regs = PwmRegisters(n, 10, tuple(channels))
+    periods, window = 950, 96
+    chain = SwitchChain(published, registers=regs)
+    got = np.abs(chain.advance(periods + window).v_piezo[-window:, 2]).mean()
+    trace, _ = exact_reference.run(
+        published, channel_loads(published)[2], 2, [(regs, periods + window)]
+    )
+    want = np.abs(exact_reference.fundamental(trace, n)[-window:]).mean()
     print(got, want)
     assert want == pytest.approx(29.666, abs=5e-4)
     assert got == pytest.approx(want, rel=BOUND)

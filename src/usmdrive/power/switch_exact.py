@@ -146,9 +146,7 @@ class PeriodMap:
         """True when the diodes assumed hold over the period entered in ``x``."""
         if not len(self.signs):
             return True
-        return bool(
-            (self.check_rows @ x).min() > CURVATURE_MARGIN * np.abs(self.curve_rows @ x).max()
-        )
+        return bool(_maps_hold(self.check_rows @ x, self.curve_rows @ x))
 
 
 @dataclass(frozen=True)
