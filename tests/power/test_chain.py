@@ -117,8 +117,16 @@ def test_fidelities_agree_in_steady_state(published) -> None:
     assert out["bus_err_pct"] <= 3.0
 
 
-@pytest.mark.parametrize("ramp_s", [0.004, 0.04])
-@pytest.mark.parametrize("mode", [Mode.DUAL, Mode.STAT])
+@pytest.mark.parametrize(
+    ("mode", "ramp_s"),
+    [
+        (Mode.DUAL, 0.004),
+        (Mode.DUAL, 0.04),
+        (Mode.STAT, 0.004),
+        # the stator groups are the worst in DUAL too (the same registers): measured the same
+        pytest.param(Mode.STAT, 0.04, marks=pytest.mark.slow),
+    ],
+)
 def test_fidelities_agree_through_a_soft_start(published, mode, ramp_s) -> None:
     # From rest, registers rewritten every 2 periods on a linear ramp; per period the
     # switch-exact chain's fundamental over the period against the envelope's over the
