@@ -11,7 +11,7 @@ from usmdrive.modes import Direction, Mode
 from usmdrive.power import bench
 from usmdrive.power.bridge import BridgeTopology
 from usmdrive.power.envelope import EnvelopeChain
-from usmdrive.power.pwm import period_counts_for
+from usmdrive.power.pwm import channel_settings, period_counts_for
 from usmdrive.power.switch_exact import N_AUG, SwitchChain
 from usmdrive.power.vcd_export import write_gates_vcd
 
@@ -243,3 +243,24 @@ def test_fidelities_agree_at_small_pulse_widths(published) -> None:
         print(row)
     assert out["worst_pct_of_full_scale"] <= 0.05
     assert max(row["cycle_pct_of_150v"] for row in out["rows"]) <= 0.002  # no cycle
+
+
+def test_power_balance_through_commutations(published) -> None:
+    # At 5 % of full amplitude the rotor groups' currents reach zero inside dead times and
+    # stay there (no diode conducting) for about 11 ticks a period: the walk's pieces,
+    # fractional ticks included, still account for every joule
+    env = EnvelopeChain.from_params(published)
+    n = period_counts_for(47500.0, published.power.pwm.clock_hz)
+    ff = env.linear_feed_forward(Mode.DUAL, Direction.FWD, 150.0, 30.0, n, 12.0)
+    widths = [round(n / np.pi * np.arcsin(0.05 * np.sin(np.pi * w / n))) for w in ff.width_counts]
+    regs = channel_settings(
+        Mode.DUAL, Direction.FWD, widths, 30.0, n, dead_counts=10, trim_counts=ff.trim_counts
+    )
+    chain = SwitchChain(published, registers=regs)
+    chain.advance(40)
+    e = chain.energy_balance(5)
+    losses = e.switch_loss + e.winding_loss + e.diode_loss
+    # stored_change is the network's and the piezo groups' together, so in a transient
+    # the bus pays the losses, R1's and the change of everything stored
+    np.testing.assert_allclose(e.bus, losses + e.motional_loss + e.stored_change, rtol=1e-6)
+    assert np.all(e.diode_loss[2:] > 0)
