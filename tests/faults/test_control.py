@@ -101,7 +101,11 @@ def test_list_count_clear(port) -> None:
 def test_identity_time_and_replies_in_order(port) -> None:
     engine, control, _ = port
     engine.step(0.25)
-    assert _q(control, "*IDN?;SYST:TIME?") == f"{IDENTITY}\n0.25\n"
+    # one response message per line, units in the order of the queries
+    assert _q(control, "*IDN?;SYST:TIME?") == f"{IDENTITY};0.25\n"
+    assert _q(control, "FAULT:COUN?;FOO?;*OPC?") == "0;1\n"  # the error adds no unit
+    assert _q(control, "SYST:ERR?") == '-113,"Undefined header"\n'
+    assert _q(control, "*CLS") == ""
     assert _q(control, "SYSTEM:ERROR:NEXT?") == '0,"No error"\n'
 
 

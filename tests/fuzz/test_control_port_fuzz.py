@@ -316,6 +316,5 @@ def test_a_live_control_port_answers_after_any_stream(live_control, stream: byte
         if line == b'"RES:JUMP,1234.5678,ROT"\n':
             break
     control.write(b"FAULT:COUN?;SYST:ERR?\n")
-    assert control.readline() == b"0\n"
-    assert control.readline() == b'0,"No error"\n'
+    assert control.readline() == b'0;0,"No error"\n'  # one response message
     serve.assert_alive()

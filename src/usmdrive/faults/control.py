@@ -275,7 +275,7 @@ class ControlInterpreter:
         if frame.kind is FrameKind.INVALID:
             self._queue.push(int(ErrorCode.INVALID_CHARACTER))
             return []
-        replies = []
+        replies: list[str] = []
         units = frame.text.split(";")
         if units and not units[-1].strip():
             units.pop()  # a trailing ";" (or an empty line) ends nothing
@@ -286,8 +286,9 @@ class ControlInterpreter:
                 self._queue.push(exc.code, exc.text)
                 continue
             if reply is not None:
-                replies.append(reply.encode("ascii") + b"\n")
-        return replies
+                replies.append(reply)
+        # One response message per line, as on the host port (IEEE 488.2 8.4).
+        return [";".join(replies).encode("ascii") + b"\n"] if replies else []
 
     def _run_unit(self, unit: str) -> str | None:
         m = _HEADER.fullmatch(unit)

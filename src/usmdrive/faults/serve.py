@@ -11,6 +11,7 @@ import numpy as np
 from usmdrive.faults.control import ControlInterpreter
 from usmdrive.faults.line import FaultyLine
 from usmdrive.faults.ports import RunningEngine
+from usmdrive.ranges import range_point
 from usmdrive.transport import PtyPort, PtyServer
 from usmdrive.transport.pty_server import Handler
 
@@ -55,7 +56,11 @@ class ControlPort:
 
         rng = np.random.default_rng([seed, LINE_STREAM])
         self.handler = FaultyLine(host_handler, engine.faults, engine.time, rng)
-        control = ControlInterpreter(engine.faults, engine.time, on_change=log or note)
+        def whole_periods() -> float:
+            # the time is a whole number of periods: report it without float noise
+            return range_point(0.0, engine.dt, round(engine.time() / engine.dt))
+
+        control = ControlInterpreter(engine.faults, whole_periods, on_change=log or note)
         port = PtyPort(link=path, mode=0o600)
         try:
             self.server = PtyServer(port, control)
