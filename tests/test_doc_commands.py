@@ -325,6 +325,13 @@ def _run_one(command: DocCommand, tmp: Path, rest: list[DocCommand] = ()) -> Non
         run.wait_for(lambda r: f"] {first}:" in r.stderr)
         assert run.stop(signal.SIGINT) == 130, run.stderr
         assert run.stdout == ""
+    elif name == "scope":
+        run = CliProcess(argv, tmp)
+        assert run.finish() == 0, run.stderr
+        out = tmp / _option(argv, "--out")
+        header = (out / "waveforms.csv").read_text().split("\n", 1)[0]
+        assert header.startswith("t_s,"), header
+        assert (out / "gates.vcd").read_text().startswith("$comment")
     else:
         pytest.fail(f"{command.where}: no check for 'usmdrive {name}' yet: add one")
 
