@@ -246,3 +246,31 @@ def test_start_afresh_forgets_the_anchor() -> None:
     mod.start_afresh()
     regs = mod.registers(request, BUS_V, at_target, CLOSED, t)
     assert calls == [1] and regs is not first and mod.change is RegisterChange.NEW
+
+
+@pytest.mark.parametrize("mode", [Mode.STAT, Mode.DIFF])
+def test_ramp_steps_keep_the_phase_the_anchor_aimed_at(mode: Mode) -> None:
+    # From 250 to 300 Vpp the pulse edges pass the current's zero crossing: the
+    # dead-time diodes turn the fundamental by about 1° there. Steps that kept the
+    # anchor's trims turned the groups by up to 1.12° (the engines re-anchored on it in
+    # different periods); re-trimmed at each step's check, 0.13° (under a count, 0.17°).
+    chain = EnvelopeChain.from_params(P)
+    n = period_counts_for(47500.0, P.power.pwm.clock_hz)
+    omega = chain.omega(n)
+    targets = target_phasors(mode, Direction.FWD, 125.0, 0.0)
+    admittance = np.array([1.0 / net.motional_impedance(omega) for net in chain.networks])
+    anchor = chain.feed_forward(mode, Direction.FWD, targets, targets * admittance, 0.0, n, BUS_V)
+    offsets = anchor.offset_counts
+    worst = 0.0
+    for vpp in np.arange(252.0, 301.0, 3.0):
+        ratio = vpp / 250.0
+        step = chain.scale_feed_forward(
+            anchor, ratio, mode, Direction.FWD, 0.0, BUS_V, admittance, offsets
+        )
+        offsets = step.offset_counts
+        volts = chain.solve_admittance(step.registers, BUS_V, admittance).v_piezo
+        for v, target in zip(volts, targets, strict=True):
+            if target != 0:
+                assert abs(v) == pytest.approx(ratio * abs(target), rel=6e-3)
+                worst = max(worst, abs(math.degrees(cmath.phase(v / target))))
+    assert worst < 0.2

@@ -167,6 +167,10 @@ class FeedForward:
         the fundamental these registers give, less the width they have, counts: what
         dead time and on-resistance add (negative: take away). It stays close to
         constant as the width is scaled, so a ramp scales ``w + offset``.
+    aim_rad : tuple of float
+        Phase of the bridge fundamental each channel was chosen for, rad. The dead-time
+        diodes move the fundamental's phase with the width as they move its amplitude,
+        so a ramp re-trims its scaled widths to keep it.
     """
 
     registers: PwmRegisters
@@ -174,6 +178,7 @@ class FeedForward:
     trim_counts: tuple[float, ...]
     clamped: tuple[bool, ...]
     offset_counts: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+    aim_rad: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
 
 
 class EnvelopeChain:
@@ -629,11 +634,13 @@ class EnvelopeChain:
         trims = [0.0] * N_CHANNELS
         clamped = [False] * N_CHANNELS
         got_amp = [0.0] * N_CHANNELS  # |fundamental| of the registers chosen, V
+        aims = [0.0] * N_CHANNELS
         for k, net in enumerate(self.networks):
             if not nominal.channels[k].enabled or targets[k] == 0:
                 continue
             h, z_out = net.thevenin(w, self.loop_resistance)
             wanted = (targets[k] + z_out * motional[k]) / h
+            aims[k] = cmath.phase(wanted)
             per_volt = self._per_volt(k, w, complex(motional[k]) / complex(targets[k]))
             if abs(wanted) < full * math.sin(math.pi * NARROW_FRACTION):  # a narrow width
                 # A narrow pulse: the proportional correction below overshoots there.
@@ -712,7 +719,7 @@ class EnvelopeChain:
             law_width(a, full, n) - wk if a > 0.0 else 0.0
             for a, wk in zip(got_amp, widths, strict=True)
         )
-        return FeedForward(regs, tuple(widths), tuple(trims), tuple(clamped), offsets)
+        return FeedForward(regs, tuple(widths), tuple(trims), tuple(clamped), offsets, tuple(aims))
 
     def scale_feed_forward(
         self,
@@ -734,7 +741,9 @@ class EnvelopeChain:
         ``sin(π (w + offset) / N)``, with ``offset`` what the dead time and on-resistance
         add. That offset moves with the width where the pulse edges pass the current's
         zero crossings, so the width from the last offset is checked once: the offset
-        found there gives the width kept. The trims are the anchor's.
+        found there gives the width kept. The diodes move the fundamental's phase there
+        too: the same check re-trims the pulse to the phase the anchor aimed at
+        (``aim_rad``), from the centre its counts really gave.
 
         Parameters
         ----------
@@ -755,7 +764,7 @@ class EnvelopeChain:
         Returns
         -------
         FeedForward
-            The scaled registers and widths; ``offset_counts`` as found at them.
+            The scaled registers, widths and trims; ``offset_counts`` as found at them.
         """
         regs0 = anchor.registers
         n = regs0.period_counts
@@ -770,6 +779,8 @@ class EnvelopeChain:
 
         wanted = [0.0] * N_CHANNELS
         widths = list(anchor.width_counts)
+        trims = list(anchor.trim_counts)
+        centres = channel_centres(mode, direction, phase_deg, n)
         for k, (w0, off0) in enumerate(zip(anchor.width_counts, anchor.offset_counts, strict=True)):
             if w0 > 0:
                 wanted[k] = full * math.sin(math.pi * min(n / 2.0, max(w0 + off0, 0.0)) / n)
@@ -784,24 +795,31 @@ class EnvelopeChain:
                 phase_deg,
                 n,
                 dead_counts=regs0.dead_counts,
-                trim_counts=anchor.trim_counts,
+                trim_counts=trims,
             )
 
         regs = registers(widths)
+        checked = regs
         for k in range(N_CHANNELS):
             if widths[k] <= 0 or widths[k] >= n // 2:
                 continue
-            got = abs(
-                self._channel_spectrum(
-                    k, regs, bus_voltage, w, 0j, self._per_volt(k, w, complex(admittance[k]))
-                ).fundamental
-            )
-            if got > 0.0:
-                out_offsets[k] = law_width(got, full, n) - widths[k]
+            got = self._channel_spectrum(
+                k, checked, bus_voltage, w, 0j, self._per_volt(k, w, complex(admittance[k]))
+            ).fundamental
+            if got != 0:
+                out_offsets[k] = law_width(abs(got), full, n) - widths[k]
+                # a later centre lags the fundamental by 2π/N a count; the rounding of the
+                # edges is counted in, so the trim is what puts the centre where wanted
+                rise = checked.channels[k].rise_a
+                placed = (rise + widths[k] / 2.0 - centres[k] - trims[k] + n / 2.0) % n - n / 2.0
+                lead = math.remainder(cmath.phase(got) - anchor.aim_rad[k], 2.0 * math.pi)
+                trims[k] += placed + lead * n / (2.0 * math.pi)
                 widths[k] = width_for(wanted[k], out_offsets[k])
         regs = registers(widths)
         clamped = tuple(wk >= n // 2 and wk > 0 for wk in widths)
-        return FeedForward(regs, tuple(widths), anchor.trim_counts, clamped, tuple(out_offsets))
+        return FeedForward(
+            regs, tuple(widths), tuple(trims), clamped, tuple(out_offsets), anchor.aim_rad
+        )
 
     def _invert_channel(
         self,
