@@ -18,8 +18,10 @@ def test_engines_agree_through_a_soft_start(mode: str, torque_nm: float) -> None
     # Each engine decides its own registers from its own readings, period by period.
     # Before: 5.9 % (STAT) and 8.5 % (DUAL) of full scale apart during the ramp (narrow
     # pulses: the feed-forward's diodes followed the current at the target, not at the
-    # voltage the pulse gives; ramp steps scaled the bare width). Measured: DUAL 0.82 %,
-    # STAT 0.56 %, ROT 0.58 %, DIFF 0.74 % during the ramp, at most 0.55 % after it.
+    # voltage the pulse gives; ramp steps scaled the bare width). DIFF at 0.1 N·m was
+    # 1.06 % while ramp steps kept the anchor's trims (the diodes turn the fundamental as
+    # the width moves). Measured: DUAL 0.60 %, STAT 0.62 %, ROT 0.56 %, DIFF 0.69 %
+    # during the ramp, at most 0.62 % after it.
     out = engine_soft_start(params.load(), mode, torque_nm)
     assert out["ramp_pct_of_full_scale"] < 1.0, out
     assert out["after_pct_of_full_scale"] < 1.0, out
