@@ -96,10 +96,13 @@ def test_the_default_stride_fits_a_long_window(scope_cli, tmp_path, monkeypatch)
     assert scope_cli(["scope", "--mode", "STAT", "--settle", "0.001", "--window", "1e-4",
                       "--linear-load", "--out", str(out)]) == 0
     meta = json.loads((out / "waveforms.json").read_text())
-    assert meta["stride_ticks"] == 4
+    stride = meta["stride_ticks"]
     rows = len((out / "waveforms.csv").read_text().splitlines()) - 1
     span = meta["window_end_tick"] - meta["window_start_tick"]
-    assert abs(rows - span / 4) <= 1 and span >= 10_000
+    # the window is whole periods (5 of 2105 ticks): the fewest ticks that fit 2500 rows
+    assert span == 5 * 2105 and stride == 5
+    assert rows <= 2500 < span / (stride - 1)
+    assert abs(rows - span / stride) <= 1
 
 
 @pytest.mark.slow
@@ -107,5 +110,6 @@ def test_the_documented_longest_window_records(scope_cli, tmp_path) -> None:
     out = tmp_path / "max"
     assert scope_cli(["scope", "--window", "0.02", "--out", str(out)]) == 0
     meta = json.loads((out / "waveforms.json").read_text())
-    assert meta["stride_ticks"] == 4
+    assert meta["stride_ticks"] == 5  # 951 whole periods of 2105 ticks in 500 000 rows
     assert meta["window_end_s"] - meta["window_start_s"] >= 0.02
+    assert len((out / "waveforms.csv").read_text().splitlines()) - 1 <= 500_000

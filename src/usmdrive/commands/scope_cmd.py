@@ -22,7 +22,13 @@ from usmdrive.commands.out_dir import output_directory
 from usmdrive.errors import UsageError
 from usmdrive.modes import Direction, Mode
 from usmdrive.power.pwm import CHANNELS
-from usmdrive.power.scope import MAX_SAMPLES, ScopeResult, ScopeSettings, check_recording
+from usmdrive.power.scope import (
+    MAX_SAMPLES,
+    ScopeResult,
+    ScopeSettings,
+    check_recording,
+    recorded_ticks,
+)
 from usmdrive.power.vcd_export import GATES, write_gates_vcd
 
 HELP = (
@@ -112,9 +118,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def auto_stride(window_s: float, clock_hz: float) -> int:
-    """The smallest stride, ticks, that records ``window_s`` in at most MAX_SAMPLES samples."""
-    return max(1, math.ceil(window_s * clock_hz / MAX_SAMPLES))
+def auto_stride(window_s: float, frequency_hz: float, clock_hz: float) -> int:
+    """The smallest stride, ticks, that records ``window_s`` (rounded up to whole PWM
+    periods at ``frequency_hz``) in at most MAX_SAMPLES samples."""
+    return max(1, math.ceil(recorded_ticks(window_s, frequency_hz, clock_hz) / MAX_SAMPLES))
 
 
 def _settings(args: argparse.Namespace, clock_hz: float) -> ScopeSettings:
@@ -131,7 +138,7 @@ def _settings(args: argparse.Namespace, clock_hz: float) -> ScopeSettings:
         raise UsageError(f"--torque must be in 0..2 N*m, got {args.torque:g}")
     stride = args.stride
     if stride is None:
-        stride = auto_stride(args.window, clock_hz) if args.window > 0 else 1
+        stride = auto_stride(args.window, args.freq, clock_hz) if args.window > 0 else 1
     settings = ScopeSettings(
         mode, direction, args.freq, args.phase, args.volt, args.settle, args.window, stride
     )

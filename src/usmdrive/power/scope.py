@@ -72,10 +72,17 @@ class ScopeResult:
     produced_hz: float
 
 
+def recorded_ticks(window_s: float, frequency_hz: float, clock_hz: float) -> int:
+    """Clock ticks a window of ``window_s`` s records: whole PWM periods, rounded up."""
+    n = period_counts_for(frequency_hz, clock_hz)
+    return max(1, math.ceil(window_s / (n / clock_hz))) * n
+
+
 def check_recording(settings: ScopeSettings, clock_hz: float) -> None:
     """Validate the settings and the recording's size (raise UsageError)."""
     settings.check()
-    samples = settings.window_s * clock_hz / settings.stride_ticks
+    ticks = recorded_ticks(settings.window_s, settings.frequency_hz, clock_hz)
+    samples = math.ceil(ticks / settings.stride_ticks)
     if samples > MAX_SAMPLES:
         raise UsageError(f"--window {settings.window_s:g} s at --stride {settings.stride_ticks} "
                          f"is {samples:.0f} samples (at most {MAX_SAMPLES}); raise --stride")
@@ -110,6 +117,6 @@ def run_scope(params: Params, settings: ScopeSettings,
         rec = chain.advance(step)
         chain.set_contact_emf(load.contact_emf(chain.time_s, rec.i_motional[-1]))
         settle -= step
-    window = max(1, math.ceil(settings.window_s / period_s))
+    window = recorded_ticks(settings.window_s, settings.frequency_hz, pwm.clock_hz) // n
     waves = chain.record(window, settings.stride_ticks)
     return ScopeResult(waves, ff, produced_frequency(n, pwm.clock_hz))
