@@ -3,8 +3,10 @@
 
 The fit uses the load curves of Dong & Xu 2023: the stator alone at 47.5 kHz, the
 rotor alone at 48.0 kHz and the dual drive (same direction, 47.5 kHz, its best phase),
-speed at 0–0.4 N·m and the stall torques 0.65, 0.5 and 0.83 N·m; and one qualitative
-figure, that the differential drive runs slower than either single mode. The free
+speed at 0–0.4 N·m and the stall torques 0.65, 0.5 and 0.83 N·m; and the differential
+drive (opposite directions, 47.5 kHz): its no-load speed near the difference of the
+single modes', slower than either single mode at every load of the table and still
+turning at 0.4 N·m. The free
 parameters are the fields whose source says ``fit:`` in ``usmdrive.params.plant``;
 everything else keeps its stated value. The model evaluated is the steady state of the
 same equations the time-domain plant integrates (:mod:`usmdrive.plant.steady`); the
@@ -16,6 +18,7 @@ Usage::
 
     python tools/calibrate.py            # fit, print the table, write the parameter file
     python tools/calibrate.py --dry-run  # fit and print only
+    python tools/calibrate.py --params src/usmdrive/data/point_contact_motor.toml
 """
 
 from __future__ import annotations
@@ -39,7 +42,8 @@ FREE = [
     ("plant.stator.force_factor_n_per_v", 0.02, 5.0),
     ("plant.stator.quality_factor", 30.0, 1000.0),
     ("plant.rotor.force_factor_n_per_v", 0.02, 5.0),
-    ("plant.rotor.quality_factor", 30.0, 1000.0),
+    ("plant.rotor.quality_factor", 10.0, 1000.0),
+    ("plant.rotor.modal_mass_kg", 0.02, 0.5),
     ("plant.contact.friction_coefficient", 0.02, 0.6),
     ("plant.contact.normal_stiffness_n_per_m3", 1e11, 1e15),
     ("plant.contact.tangential_stiffness_n_per_m3", 1e9, 1e15),
@@ -72,8 +76,13 @@ def curves(p: params.Params, points: int = 80) -> dict[str, object]:
 
 
 SPEED_BAND = 0.05  #: accepted relative misfit of a single-mode speed
-STALL_BAND = 0.10  #: accepted relative misfit of a stall torque
-DUAL_BAND = 0.08  #: accepted relative misfit of a dual-mode speed
+STALL_BAND = 0.10  #: accepted relative misfit of a single-mode stall torque
+DUAL_BAND = 0.06  #: accepted relative misfit of a loaded dual-mode speed
+DUAL_NO_LOAD_BAND = 0.03  #: accepted relative misfit of the dual no-load speed
+DUAL_STALL_BAND = 0.05  #: accepted relative misfit of the dual stall torque
+#: accepted relative misfit of the differential no-load speed against the difference of
+#: the single modes' no-load speeds
+DIFF_NO_LOAD_BAND = 0.15
 #: power of the band-scaled misfit fed to the least squares: the sum of its
 #: 2·SHARPNESS-th powers is minimised, close to minimising the worst point (2 left the
 #: dual curve's end or the stator's no-load speed just outside its band, 3 does not)
@@ -82,19 +91,49 @@ SHARPNESS = 3.0
 #: which dual-driven figures enter the fit: none, the no-load speed only, or all
 DUAL_CHOICES = ("none", "no-load", "all")
 
+#: the differential drive's speed, at most this fraction of the slower single mode's
+DIFF_RATIO = 0.9
+#: band of that one-sided residual (its ratio to the slower single mode)
+DIFF_BAND = 0.1
+#: the differential drive must still turn at the table's largest load at this speed, rpm
+DIFF_TURNING_RPM = 2.0
 
-def residuals(p: params.Params, dual: str = "none", differential: bool = False) -> np.ndarray:
-    """Relative misfit of speeds (each table point) and stall torques of the single
-    modes; with ``dual`` = ``"no-load"`` also the dual no-load speed (the one figure that
-    says how the rotor responds at 47.5 kHz), with ``"all"`` the whole dual curve; with
-    ``differential`` the differential drive's excess over the rotor alone."""
+
+def differential_table(p: params.Params) -> np.ndarray:
+    """Mean speeds (rpm) of the differential drive at the table's loads, 47.5 kHz, its
+    best phase: the time-domain sweep the report runs (the steady solver has no DIFF,
+    whose speed ripples with the rotor angle)."""
+    from usmdrive.sweep import Settings, Sweep, default_phase
+
+    phase = default_phase(p.plant, Mode.DIFF, 47500.0)
+    points = Sweep(p.plant).run([Settings(Mode.DIFF, 47500.0, 300.0, phase, t)
+                                 for t in TORQUES])
+    return np.array([pt.speed_rpm for pt in points])
+
+
+def targets(p: params.Params, dual: str = "all", differential: bool = True
+            ) -> list[tuple[str, float, float]]:
+    """Every target of the fit as (name, misfit, band); a target holds when
+    ``|misfit| <= band``.
+
+    Single modes (stator at 47.5 kHz, rotor at 48.0 kHz): relative misfit of each table
+    speed and of the stall torque. Dual (``dual`` = ``"no-load"``: its no-load speed
+    only; ``"all"``: also the loaded speeds and the stall torque). Differential
+    (``differential``): its no-load speed against the difference of the single modes',
+    a one-sided ``max(0, DIFF/slower single − DIFF_RATIO)`` at each load, and a
+    one-sided shortfall below ``DIFF_TURNING_RPM`` at the largest load.
+    """
     c = curves(p)
-    res = []
+    out: list[tuple[str, float, float]] = []
+    singles = {}
     for key, table in (("stator", STATOR), ("rotor", ROTOR)):
         curve = c[key]
-        for t, rpm in zip(TORQUES, table, strict=True):
-            res.append((curve.speed_at(t) * RPM_PER_RAD_S - rpm) / rpm)  # type: ignore[attr-defined]
-        res.append((curve.stall_torque - STALL_TORQUE[key]) / STALL_TORQUE[key])  # type: ignore[attr-defined]
+        model = [curve.speed_at(t) * RPM_PER_RAD_S for t in TORQUES]  # type: ignore[attr-defined]
+        singles[key] = model
+        for t, rpm, m in zip(TORQUES, table, model, strict=True):
+            out.append((f"{key} {t:.1f} N*m", (m - rpm) / rpm, SPEED_BAND))
+        out.append((f"{key} stall", (curve.stall_torque - STALL_TORQUE[key])  # type: ignore[attr-defined]
+                    / STALL_TORQUE[key], STALL_BAND))
     if dual != "none":
         from usmdrive.plant.phasing import best_phase_deg
         from usmdrive.plant.steady import load_curve
@@ -104,76 +143,76 @@ def residuals(p: params.Params, dual: str = "none", differential: bool = False) 
         curve = load_curve(motor, ideal_drive(Mode.DUAL, 47500.0, 300.0, phi), 50)
         table = DUAL if dual == "all" else DUAL[:1]
         for t, rpm in zip(TORQUES, table, strict=False):
-            res.append((curve.speed_at(t) * RPM_PER_RAD_S - rpm) / rpm)
+            band = DUAL_NO_LOAD_BAND if t == 0.0 else DUAL_BAND
+            out.append((f"dual {t:.1f} N*m", (curve.speed_at(t) * RPM_PER_RAD_S - rpm) / rpm,
+                        band))
         if dual == "all":
-            res.append((curve.stall_torque - STALL_TORQUE["dual"]) / STALL_TORQUE["dual"])
+            out.append(("dual stall", (curve.stall_torque - STALL_TORQUE["dual"])
+                        / STALL_TORQUE["dual"], DUAL_STALL_BAND))
     if differential:
-        res.append(differential_excess(p))
-    return np.array(res)
+        diff = differential_table(p)
+        gap = singles["stator"][0] - singles["rotor"][0]
+        out.append(("differential no load", (diff[0] - gap) / gap, DIFF_NO_LOAD_BAND))
+        for t, d, s, r in zip(TORQUES, diff, singles["stator"], singles["rotor"], strict=True):
+            ratio = abs(d) / max(min(s, r), 1e-6)
+            out.append((f"differential slower {t:.1f} N*m", max(0.0, ratio - DIFF_RATIO),
+                        DIFF_BAND))
+        out.append(("differential turning 0.4 N*m",
+                    max(0.0, 1.0 - diff[-1] / DIFF_TURNING_RPM), 0.5))
+    return out
 
 
-#: the differential drive's mean speed, at most this fraction of the rotor alone's
-DIFF_RATIO = 0.9
-#: band of the differential residual (its ratio to the rotor alone)
-DIFF_BAND = 0.1
+def residuals(p: params.Params, dual: str = "all", differential: bool = True) -> np.ndarray:
+    """The misfits of :func:`targets`."""
+    return np.array([m for _, m, _ in targets(p, dual, differential)])
 
 
-def differential_excess(p: params.Params, torque: float = 0.1) -> float:
-    """How far the differential drive runs above ``DIFF_RATIO`` of the rotor alone, both
-    at 47.5 kHz and ``torque`` N·m (0 when it is slower: a one-sided target).
+def bands(p: params.Params, dual: str = "all", differential: bool = True) -> np.ndarray:
+    """The bands of :func:`targets` (evaluates them; use :func:`targets` for both)."""
+    return np.array([b for _, _, b in targets(p, dual, differential)])
 
-    Dong & Xu: the opposite-direction mode is slower than either single mode. The
-    steady solver has no DIFF (its speed ripples with the rotor angle), so this is the
-    time-domain run the tests check (:func:`usmdrive.sweep.differential_speeds`).
+
+def fit(p0: params.Params, starts: int = 1, seed: int = 1, dual: str = "all",
+        differential: bool = True) -> params.Params:
+    """Least squares of ``(r / band)^SHARPNESS`` (r the misfit): the power pulls the fit
+    toward the worst point, close to a minimax fit against the acceptance bands.
+
+    A fit that lowers the cost of the start by less than ``KEEP`` (relative) returns the
+    start unchanged: a fit from its own result lands on it exactly.
     """
-    from usmdrive.sweep import Settings, Sweep, differential_speeds
-
-    (rotor,) = Sweep(p.plant).run([Settings(Mode.ROT, 47500.0, 300.0, 0.0, torque)])
-    # magnitudes: a differential drive the rotor's wave turns backwards is no slower
-    ratio = abs(float(differential_speeds(p.plant, torque).mean())) / max(rotor.speed_rpm, 1e-6)
-    return max(0.0, ratio - DIFF_RATIO)
-
-
-def bands(dual: str, differential: bool = False) -> np.ndarray:
-    """Acceptance band of each residual: 5 % on single-mode speeds, 10 % on stall
-    torques, 8 % on dual speeds, ``DIFF_BAND`` on the differential ratio."""
-    single = [SPEED_BAND] * len(TORQUES) + [STALL_BAND]
-    extra = {"none": [], "no-load": [DUAL_BAND],
-             "all": [DUAL_BAND] * len(TORQUES) + [STALL_BAND]}[dual]
-    return np.array(single + single + extra + ([DIFF_BAND] if differential else []))
-
-
-def fit(p0: params.Params, starts: int = 1, seed: int = 1, dual: str = "none",
-        differential: bool = False) -> params.Params:
-    """Least squares of ``(r / band)^SHARPNESS`` (r the relative misfit): the power pulls
-    the fit toward the worst point, close to a minimax fit against the acceptance
-    bands."""
     names = [n for n, _, _ in FREE]
     lo = np.log([lo for _, lo, _ in FREE])
     hi = np.log([hi for _, _, hi in FREE])
     described = {r["name"]: r["value"] for r in params.describe(p0)}
     x0 = np.clip(np.log([described[n] for n in names]), lo + 1e-9, hi - 1e-9)
-
-    band = bands(dual, differential)
+    size = len(targets(p0, dual, differential))
 
     def fun(x: np.ndarray) -> np.ndarray:
         try:
-            scaled = residuals(_with(p0, dict(zip(names, np.exp(x), strict=True))), dual,
-                               differential) / band
+            found = targets(_with(p0, dict(zip(names, np.exp(x), strict=True))), dual,
+                            differential)
         except Exception:  # a trial point outside the model's domain: penalise it
-            return np.full(band.size, 100.0)
+            return np.full(size, 100.0)
+        scaled = np.array([m / b for _, m, b in found])
         return np.sign(scaled) * np.abs(scaled) ** SHARPNESS
 
+    start_cost = 0.5 * float(np.sum(fun(x0) ** 2))
     rng = np.random.default_rng(seed)
     best = None
     for k in range(starts):
         xs = x0 if k == 0 else lo + (hi - lo) * rng.uniform(0.2, 0.8, size=x0.size)
         sol = least_squares(fun, xs, bounds=(lo, hi), diff_step=1e-3, max_nfev=300)
-        print(f"start {k}: cost {sol.cost:.5f}", file=sys.stderr)
+        print(f"start {k}: cost {sol.cost:.6g} (from {start_cost:.6g})", file=sys.stderr)
         if best is None or sol.cost < best.cost:
             best = sol
     assert best is not None
+    if best.cost >= start_cost * (1.0 - KEEP):
+        return p0
     return _with(p0, dict(zip(names, np.exp(best.x), strict=True)))
+
+
+#: smallest relative lowering of the cost for which a fit replaces its start
+KEEP = 1e-3
 
 
 def write(p: params.Params, path: Path) -> None:
@@ -183,47 +222,48 @@ def write(p: params.Params, path: Path) -> None:
                    for name, _, _ in FREE}, "calibrate")
 
 
-def report(p: params.Params) -> None:
-    from usmdrive.plant.steady import load_curve
-
-    c = curves(p)
-    motor = Motor(p.plant)
+def report(p: params.Params, dual: str = "all", differential: bool = True) -> bool:
+    """Print every target with its misfit and band; True when all hold."""
     from usmdrive.plant.phasing import best_phase_deg
 
-    phi = best_phase_deg(motor, 47500.0)
-    dual = load_curve(motor, ideal_drive(Mode.DUAL, 47500.0, 300.0, phi), 80)
-    print(f"best phase for DUAL at 47.5 kHz: {phi:.1f} deg")
-    print("T (N*m) | stator model/paper | rotor model/paper | dual model/paper")
-    for i, t in enumerate(TORQUES):
-        s = c["stator"].speed_at(t) * RPM_PER_RAD_S  # type: ignore[attr-defined]
-        r = c["rotor"].speed_at(t) * RPM_PER_RAD_S  # type: ignore[attr-defined]
-        d = dual.speed_at(t) * RPM_PER_RAD_S
-        print(f"{t:.1f} | {s:6.2f} / {STATOR[i]:5.1f} | {r:6.2f} / {ROTOR[i]:5.1f}"
-              f" | {d:6.2f} / {DUAL[i]:5.1f}")
-    stall = (c["stator"].stall_torque, c["rotor"].stall_torque, dual.stall_torque)  # type: ignore[attr-defined]
-    print(f"stall (N*m): stator {stall[0]:.3f} / 0.65, rotor {stall[1]:.3f} / 0.5,"
-          f" dual {stall[2]:.3f} / 0.83")
+    print(f"best phase for DUAL at 47.5 kHz: {best_phase_deg(Motor(p.plant), 47500.0):.1f} deg")
+    ok = True
+    for name, misfit, band in targets(p, dual, differential):
+        held = abs(misfit) <= band
+        ok &= held
+        print(f"{name:34s} {misfit:+9.4f}  band {band:.3f}  {'ok' if held else 'MISSED'}")
+    if differential:
+        diff = differential_table(p)
+        print("differential (rpm): " + " ".join(f"{v:.2f}" for v in diff))
+    return ok
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dry-run", action="store_true", help="do not write the parameter file")
+    ap.add_argument("--params", type=Path, default=None, metavar="FILE",
+                    help="fit the set in FILE (overlaid on the published motor) and write it"
+                         " back there (default: the published motor's own file)")
     ap.add_argument("--starts", type=int, default=1, help="random restarts of the fit")
     ap.add_argument("--seed", type=int, default=1, help="seed of the restarts")
     ap.add_argument("--dual", choices=DUAL_CHOICES, default="all",
                     help="dual-driven figures that enter the fit (default: the whole dual"
                          " curve and its stall torque; no-load: its no-load speed only)")
     ap.add_argument("--no-differential", action="store_true",
-                    help="leave out the target that the differential drive runs slower than"
-                         " the rotor alone")
+                    help="leave out the differential drive's targets")
     args = ap.parse_args(argv)
-    p0 = params.load()
-    p = fit(p0, args.starts, args.seed, args.dual, not args.no_differential)
+    path = published_path() if args.params is None else args.params
+    if not path.is_file():
+        print(f"calibrate: {path}: no such file", file=sys.stderr)
+        return 2
+    p0 = params.load(path)
+    differential = not args.no_differential
+    p = fit(p0, args.starts, args.seed, args.dual, differential)
+    described = {r["name"]: r["value"] for r in params.describe(p)}
     for name, _, _ in FREE:
-        print(f"{name} = {dict((r['name'], r['value']) for r in params.describe(p))[name]:.6g}")
-    report(p)
+        print(f"{name} = {described[name]:.6g}")
+    report(p, args.dual, differential)
     if not args.dry_run:
-        path = published_path()
         write(p, path)
         print(f"wrote {path.name}", file=sys.stderr)
         # The matching network is sized for the piezo loads: re-derive it for the new plant.

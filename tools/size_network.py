@@ -19,8 +19,9 @@ FIELDS = ("series_inductance_h", "turns_ratio", "source")
 
 
 def write(path: Path) -> None:
-    """Size the network for the set in ``path``'s package and rewrite its lines."""
-    sized = size_network(params.load())
+    """Size the network for the set in ``path`` (overlaid on the published motor) and
+    rewrite its lines."""
+    sized = size_network(params.load(path))
     rewrite(path, {f"power.network.{name}": getattr(sized, name) for name in FIELDS},
             "size_network")
     print(f"series_inductance_h = {sized.series_inductance_h!r}")

@@ -51,8 +51,9 @@ def size(p: params.Params) -> float:
 
 
 def write(path: Path) -> None:
-    """Size the conductance for the set in ``path``'s package and rewrite its line."""
-    g = round(size(params.load()), 3)
+    """Size the conductance for the set in ``path`` (overlaid on the published motor) and
+    rewrite its line."""
+    g = round(size(params.load(path)), 3)
     rewrite(path, {"thermal.stator_to_ambient_w_per_k": g}, "size_thermal")
     print(f"stator_to_ambient_w_per_k = {g!r}")
 

@@ -32,6 +32,11 @@ WINDOW_S = 0.05
 STEADY_TOL = 1e-4
 #: the longest a point may take to settle, s
 MAX_SETTLE_S = 5.0
+#: speed samples per ripple period in the ripple measurement
+RIPPLE_SAMPLES = 40
+#: longest ripple measurement, s (a rotor turning less than one ripple period in it is
+#: measured over this span instead)
+RIPPLE_MAX_S = 5.0
 #: admissible range and unit of each drive setting a sweep can take
 SETTING_LIMITS = {
     "torque": (0.0, 2.0, "N*m"),
@@ -86,6 +91,10 @@ class Point:
         Mean electrical input power, W: the 12 V supply of the bridges when the drive
         goes through the power chain, the real power into the piezo groups with an
         ideal drive (NaN when not measured).
+    ripple_pct : float
+        Peak-to-peak speed over the mean speed at steady state, %, over whole ripple
+        periods (:func:`ripple_period_s`) spanning at least the settling window; 0 when
+        the rotor stands still (NaN when not measured).
     """
 
     settings: Settings
@@ -94,6 +103,7 @@ class Point:
     power_w: float
     settle_s: float
     input_power_w: float = math.nan
+    ripple_pct: float = math.nan
 
     @property
     def efficiency(self) -> float:
@@ -140,6 +150,34 @@ def _settle_windows(advance: Advance, window: float) -> tuple[float, float, floa
     return (*prev, elapsed)
 
 
+def ripple_period_s(speed_rad_s: float, wave_number: int) -> float:
+    """Period of the speed ripple at rotor speed ``speed_rad_s`` (rad/s), s.
+
+    Counter-running waves meet at a place fixed to the rotor: the summed wave at the
+    contact swells once every π/n of rotor angle (``n`` the wave number), so that is the
+    ripple's period in angle whatever the mode (a mode without a counter-running wave
+    shows none).
+    """
+    return math.pi / (wave_number * abs(speed_rad_s))
+
+
+def _ripple_pct(advance: Advance, speed_rad_s: float, wave_number: int, window: float
+                ) -> float:
+    """Peak-to-peak over mean of the speed (%) sampled over whole ripple periods spanning
+    at least ``window`` s, from steady running at mean ``speed_rad_s`` (rad/s)."""
+    if speed_rad_s == 0.0:
+        return 0.0
+    period = ripple_period_s(speed_rad_s, wave_number)
+    periods = max(1, math.ceil(window / period - 1e-9))
+    span = min(periods * period, RIPPLE_MAX_S)
+    n = RIPPLE_SAMPLES * periods
+    speeds = np.array([advance(span / n)[0] for _ in range(n)])
+    mean = float(speeds.mean())
+    if mean == 0.0:
+        return 0.0
+    return float(100.0 * (speeds.max() - speeds.min()) / abs(mean))
+
+
 def piezo_power_w(drive: Drive, group_currents: Sequence[complex]) -> float:
     """Real power into the four piezo groups, W (peak phasors: ½ Re V I*)."""
     volts = (drive.va, drive.vb, drive.vap, drive.vbp)
@@ -155,15 +193,19 @@ def settle(
     return speed, torque, power, elapsed
 
 
-def _settle_plant(
-    motor: Motor, drive: Drive, window: float
-) -> tuple[float, float, float, float, float]:
+def _plant_advance(motor: Motor, drive: Drive) -> Advance:
     def advance(dt: float) -> tuple[float, float, float]:
         motor.advance(dt, drive)
         out = motor.outputs(drive)
         return out.speed_rad_s, out.shaft_torque_nm, piezo_power_w(drive, out.group_currents)
 
-    return _settle_windows(advance, window)
+    return advance
+
+
+def _settle_plant(
+    motor: Motor, drive: Drive, window: float
+) -> tuple[float, float, float, float, float]:
+    return _settle_windows(_plant_advance(motor, drive), window)
 
 
 class Sweep:
@@ -184,8 +226,10 @@ class Sweep:
                 self._started = True
             # A differential drive ripples with the rotor angle: average over longer windows.
             window = 0.5 if s.mode is Mode.DIFF else WINDOW_S
-            speed, torque, power, p_in, t = _settle_plant(self.motor, drive, window)
-            points.append(Point(s, speed * RPM_PER_RAD_S, torque, power, t, p_in))
+            advance = _plant_advance(self.motor, drive)
+            speed, torque, power, p_in, t = _settle_windows(advance, window)
+            ripple = _ripple_pct(advance, speed, self.motor.wave_number, window)
+            points.append(Point(s, speed * RPM_PER_RAD_S, torque, power, t, p_in, ripple))
         return points
 
 
@@ -298,7 +342,9 @@ class ChainSweep:
                 self._started = True
             window = 0.5 if s.mode is Mode.DIFF else WINDOW_S
             speed, torque, power, p_in, elapsed = _settle_windows(self._advance, window)
-            points.append(Point(s, speed * RPM_PER_RAD_S, torque, power, elapsed, p_in))
+            ripple = _ripple_pct(self._advance, speed, self.engine.motor.wave_number, window)
+            points.append(Point(s, speed * RPM_PER_RAD_S, torque, power, elapsed, p_in,
+                                ripple))
         return points
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from usmdrive import params
@@ -14,21 +13,29 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
 import calibrate
 
 
-def test_the_shipped_set_meets_every_target_of_the_fit_on_the_steady_curves() -> None:
-    p = params.load()
-    scaled = calibrate.residuals(p, "all", differential=True) / calibrate.bands("all", True)
-    # 5 single speeds + stall, twice; 5 dual speeds + stall; the differential target
-    assert scaled.size == 19
-    assert np.all(np.abs(scaled) <= 1.0), np.round(scaled, 2)
+def test_the_shipped_set_meets_every_target_of_the_fit() -> None:
+    found = calibrate.targets(params.load())
+    # 5 single speeds + stall, twice; 5 dual speeds + stall; the differential drive's
+    # no-load speed, its five "slower than either single mode" and "turning at 0.4 N*m"
+    assert len(found) == 25
+    missed = [(name, round(m, 4), b) for name, m, b in found if abs(m) > b]
+    assert not missed
 
 
-def test_the_differential_target_is_one_sided() -> None:
+def test_the_differential_targets_bite() -> None:
     p = params.load()
-    # the shipped set: slower than the rotor alone (ratio < 1)
-    assert calibrate.differential_excess(p) < 1.0 - calibrate.DIFF_RATIO
-    # a stator driven much harder outruns the rotor's counter-wave: the target bites
-    strong = calibrate._with(p, {"plant.stator.force_factor_n_per_v": 2.0})
-    assert calibrate.differential_excess(strong) > 0.5
+    by_name = {name: m for name, m, _ in calibrate.targets(p)}
+    # the shipped set: slower than either single mode, so the one-sided misfits are 0
+    assert all(by_name[f"differential slower {t:.1f} N*m"] == 0.0 for t in calibrate.TORQUES)
+    # a rotor with a fifth of its drive hardly brakes the stator's wave: the differential
+    # drive runs nearly as fast as the stator alone, well above the rotor alone
+    weak = calibrate._with(p, {"plant.rotor.force_factor_n_per_v":
+                               0.2 * p.plant.rotor.force_factor_n_per_v})
+    weak_by_name = {name: (m, b) for name, m, b in calibrate.targets(weak)}
+    misfit, band = weak_by_name["differential slower 0.0 N*m"]
+    assert misfit > band
+    misfit, band = weak_by_name["differential no load"]
+    assert misfit > band
 
 
 def test_write_rewrites_only_the_fitted_values(tmp_path: Path) -> None:
@@ -46,7 +53,6 @@ def test_write_rewrites_only_the_fitted_values(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-def test_a_fit_from_the_shipped_set_stays_within_every_band() -> None:
-    p = calibrate.fit(params.load(), dual="all", differential=True)
-    scaled = calibrate.residuals(p, "all", differential=True) / calibrate.bands("all", True)
-    assert np.all(np.abs(scaled) <= 1.0), np.round(scaled, 2)
+def test_a_fit_from_the_shipped_set_lands_on_the_shipped_set() -> None:
+    p = params.load()
+    assert calibrate.fit(p) is p

@@ -115,63 +115,10 @@ def test_rate_strengthening_sets_the_ceiling_at_standstill() -> None:
     assert contact.evaluate(2 * speed, xi, 0.0, omega).force_n > st.force_n
 
 
-@pytest.mark.parametrize("slip", [0.002, 0.01, 0.03, 0.06])
-def test_dither_averages_coulomb_friction_over_the_cycle(slip: float) -> None:
-    # Point contact: the Coulomb ceiling and the dissipation of the counter-running
-    # wave's oscillation against a brute-force average over one dither cycle.
-    import dataclasses
-
-    from usmdrive.params.plant import ContactModel
-
-    cp = dataclasses.replace(params.load().plant.contact, model=ContactModel.POINT)
-    contact = Contact(cp)
-    omega = 2 * math.pi * 47500
-    xi = 3e-7
-    _, _, a = contact.pressure(xi)
-    g = cp.tangential_stiffness_n_per_m3 / omega
-    p_zone = cp.preload_n / (2 * cp.radius_m * cp.width_m * a)
-    # a dither beyond both the slips and the layer's elastic reach (mu0 p / g), so that
-    # the layer slides for part of every cycle and the ceiling is averaged
-    dither = max(0.1, 2.0 * cp.friction_coefficient * p_zone / g)
-    speed = 2.0 * dither
-    theta = np.linspace(0.0, 2 * math.pi, 4000001)[:-1]
-    sgn = np.sign(slip + dither * np.cos(theta))
-    mu = cp.friction_coefficient * (1.0 + slip / cp.friction_rate_speed_m_per_s)
-    elastic = 2 / math.pi * math.asin(min(1.0, cp.friction_coefficient * p_zone / (g * dither)))
-    ceiling = mu * np.mean(sgn) * cp.preload_n
-    conductance = g * elastic * 2 * cp.radius_m * cp.width_m * a
-    st = contact.evaluate(speed, xi, speed - slip, omega, dither)
-    assert_allclose(st.force_n, min(conductance * slip, ceiling), rtol=1e-4)
-    extra = mu * cp.preload_n * np.mean(sgn * dither * np.cos(theta)) * (1 - elastic)
-    assert_allclose(st.dither_power_w, extra, rtol=1e-4, atol=1e-9)
-    assert_allclose(st.power_w - st.dither_power_w, st.force_n * speed, rtol=1e-9)
-    # no dither, no change
-    plain = contact.evaluate(speed, xi, speed - slip, omega)
-    assert plain.dither_power_w == 0.0
-    assert st.force_n < plain.force_n
-
-
-def test_dither_softens_the_distributed_contact_and_keeps_its_slope() -> None:
-    contact = Contact(params.load().plant.contact)
-    omega = 2 * math.pi * 47500
-    for v_r in (0.02, 0.05, 0.08):
-        plain = contact.evaluate(0.1, 4e-7, v_r, omega)
-        st = contact.evaluate(0.1, 4e-7, v_r, omega, 0.04)
-        # softer where the zone's slip is below the dither, unchanged where it slides
-        assert abs(st.force_n) <= abs(plain.force_n)
-        if v_r >= 0.05:
-            assert abs(st.force_n) < abs(plain.force_n)
-        assert st.power_w - st.dither_power_w - st.force_n * v_r >= 0.0  # slip loss
-        h = 1e-7
-        fd = (contact.evaluate(0.1, 4e-7, v_r + h, omega, 0.04).force_n
-              - contact.evaluate(0.1, 4e-7, v_r - h, omega, 0.04).force_n) / (2 * h)
-        assert_allclose(st.dforce_dv, fd, rtol=1e-4)
-
-
 def test_balanced_counter_running_waves_at_standstill_exert_no_force() -> None:
-    # DIFF with equal waves: no net crest speed, no slip, the dither takes all friction.
+    # DIFF with equal waves: no net crest speed, no slip, no force.
     contact = Contact(params.load().plant.contact)
-    st = contact.evaluate(0.0, 4e-7, 0.0, 2 * math.pi * 47500, 0.04)
+    st = contact.evaluate(0.0, 4e-7, 0.0, 2 * math.pi * 47500)
     assert st.force_n == 0.0
     assert math.isfinite(st.dforce_dv) and st.dforce_dv <= 0.0
     assert st.power_w >= 0.0

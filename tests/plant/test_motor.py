@@ -140,8 +140,8 @@ def _power_terms(motor: Motor, drive) -> tuple[float, float]:
 
 
 def test_energy_balance_of_the_differential_drive_over_its_ripple(plant) -> None:
-    # Counter-running waves: the stator pays more than the contact power, the rotor's
-    # wave is pumped and the dither dissipates; on average nothing is created or lost.
+    # Counter-running waves: the stator pays more than the contact power and the rotor's
+    # wave is pumped by the difference; on average nothing is created or lost.
     phase = default_phase(plant, Mode.DIFF, 47500.0)
     motor, drive = _running(plant, Mode.DIFF, 47500.0, 0.1, phase)
     terms = []
@@ -159,10 +159,8 @@ def test_stator_pays_more_than_the_contact_power_in_the_differential_drive(plant
     w = motor.waves(motor.modes(motor.x), float(motor.x[9]), drive.omega)
     # shares by projection on the net wave: the counter-running rotor's is negative
     assert w.stator_share > 1.0
-    assert w.dither > 0.0
     same = motor.waves(*_dual_state(plant))
     assert 0.0 <= same.stator_share <= 1.0
-    assert same.dither < 1e-6 * abs(same.speed)
 
 
 def _dual_state(plant):

@@ -41,3 +41,4 @@ class Bench:
             stator_temp_c=float(temps_c[0]),
             rotor_temp_c=float(temps_c[1]),
         )
+

@@ -130,6 +130,7 @@ def _rows(points: list[Point], first: str) -> list[dict[str, float]]:
             "phase_deg": pt.settings.phase_deg,
             "speed_rpm": pt.speed_rpm,
             "power_w": pt.power_w,
+            "ripple_pct": pt.ripple_pct,
         }
         rows.append({first: row.pop(first), **row})
     return rows

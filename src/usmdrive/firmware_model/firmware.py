@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from usmdrive import __version__
+from usmdrive.bench.velocimeter import SpeedRipple
 from usmdrive.firmware_model.errors import TEXT, DeviceError
 from usmdrive.firmware_model.phase_detector import phase_deg
 from usmdrive.firmware_model.readings import IDLE, BenchReadings, ChainReadings
@@ -131,6 +132,8 @@ class Firmware:
         self.tripped = False
         self.chain = IDLE
         self.bench = BenchReadings()
+        #: the velocimeter's readings over the last second, for its ripple
+        self.speed_ripple = SpeedRipple()
         self._errors: list[tuple[int, str]] = []
         self._stalled_s = 0.0
         self._stall_reported = False
@@ -153,6 +156,7 @@ class Firmware:
         """Take the hardware's readings at the end of a tick (what queries report)."""
         self.chain = chain
         self.bench = bench
+        self.speed_ripple.record(self.engine.time(), bench.speed_rpm)
 
     def control(self, dt: float, chain: ChainReadings, bench: BenchReadings) -> BridgeRequest:
         """One control period of ``dt`` seconds with the latest readings."""
@@ -268,6 +272,7 @@ class Firmware:
             watch.reset()
         self.chain = IDLE
         self.bench = BenchReadings()
+        self.speed_ripple.clear()
 
     # ------------------------------------------------------------ commands
     def _set(self, **changes: object) -> None:
@@ -312,6 +317,8 @@ class Firmware:
         which = args[0] if args else None
         if cid is CommandId.MEAS_SPE:
             return self.bench.speed_rpm
+        if cid is CommandId.MEAS_SPE_RIPP:
+            return self.speed_ripple.ripple_pct()
         if cid is CommandId.MEAS_TORQ:
             return self.bench.torque_nm
         if cid is CommandId.MEAS_POW:

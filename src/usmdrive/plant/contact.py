@@ -28,13 +28,10 @@ speed, ``k_t (1 + v_slip / v_g)`` (a viscoelastic polymer layer is stiffer the f
 it is sheared). It bends the load curves: steep at light load, where the zone still
 sticks over much of its length, flatter as it slides.
 
-Dither (counter-running waves, DIFF): in the frame of the stronger wave the weaker one
-adds a tangential oscillation of amplitude ``dither`` (its crest speed) at 2ω to the
-slip. Averaged over the cycle, Coulomb friction under it is ``(2/π) arcsin(u/dither)``
-of its steady value (``u`` the zone-mean slip, below ``dither``), the layer stays
-elastic only for the part of the cycle below its limit at the zone's mean pressure,
-and the oscillating slip dissipates ``μ F_N (2/π) dither sqrt(1 − (u/dither)²)`` on the
-sliding part: returned as ``dither_power_w`` and included in ``power_w``.
+Counter-running waves (DIFF) need nothing of their own here: the motor hands over the
+net crest speed of the two waves, which are locked to each other at the contact (their
+relative phase there moves with the rotor angle, not with the drive cycle), so the
+weaker wave only subtracts its crest speed; see :mod:`usmdrive.plant.motor`.
 
 Pressure (distributed model): the rotor's layer of normal stiffness ``k_n`` is
 indented by the wave of amplitude ``xi``: ``p(s) = k_n xi (cos s - cos a)`` on the
@@ -69,9 +66,6 @@ class ContactState:
         Half the contact zone in electrical angle, rad (π = full contact).
     dpower_dv : float
         Slope of ``power_w`` against the rotor surface speed, W·s/m.
-    dither_power_w : float
-        Part of ``power_w`` dissipated by a counter-running wave's oscillating slip, W
-        (drawn from that wave's vibrator).
     """
 
     force_n: float
@@ -79,7 +73,6 @@ class ContactState:
     dforce_dv: float
     half_angle_rad: float
     dpower_dv: float = 0.0
-    dither_power_w: float = 0.0
 
 
 def contact_half_angle(y: float, guess: float | None = None) -> float:
@@ -202,56 +195,27 @@ class Contact:
             return p1, self._p_mean, math.pi
         return p1, -p1 * math.cos(a), a
 
-    def evaluate(self, speed: float, xi: float, v_rotor: float, omega: float,
-                 dither: float = 0.0) -> ContactState:
+    def evaluate(self, speed: float, xi: float, v_rotor: float, omega: float) -> ContactState:
         """Force, power and slope for crest speed ``speed`` (m/s, signed), amplitude ``xi``
-        (m), rotor surface speed ``v_rotor`` (m/s), drive angular frequency ``omega``
-        (rad/s) and the crest speed of a counter-running wave ``dither`` (m/s, ≥ 0)."""
+        (m), rotor surface speed ``v_rotor`` (m/s) and drive angular frequency ``omega``
+        (rad/s)."""
         if speed < 0.0:
-            st = self.evaluate(-speed, xi, -v_rotor, omega, dither)
+            st = self.evaluate(-speed, xi, -v_rotor, omega)
             return ContactState(
-                -st.force_n, st.power_w, st.dforce_dv, st.half_angle_rad, -st.dpower_dv,
-                st.dither_power_w,
+                -st.force_n, st.power_w, st.dforce_dv, st.half_angle_rad, -st.dpower_dv
             )
         g = self._kt / omega
         p1, p0, a = self.pressure(xi)
-        if dither <= 0.0 or a <= 0.0:
-            if self.model is ContactModel.POINT:
-                return self._point(speed, v_rotor, g, a)
-            return self._distributed(speed, v_rotor, g, p1, p0, a)
-        # The counter-running wave shears the layer by dither/ω each cycle; beyond the
-        # Coulomb limit of the zone's mean pressure it slides for part of the cycle, so
-        # the layer's mean conductance is only the elastic part's.
-        p_zone = self._preload / (self._ring * a)
-        limit = self._mu * p_zone
-        # (a dither too small to reach the limit leaves the layer elastic: ratio 1; the
-        # comparison also keeps a vanishing dither from overflowing the division)
-        ratio = 1.0 if limit >= g * dither else limit / (g * dither)
-        elastic = (2.0 / math.pi) * math.asin(ratio)
         if self.model is ContactModel.POINT:
-            st = self._point(speed, v_rotor, g * elastic, a, dither)
-        else:
-            st = self._distributed(speed, v_rotor, g * elastic, p1, p0, a, dither)
-        # While it slides, the oscillating slip dissipates on average
-        # μ p (2/π) dither sqrt(1 − (u/dither)²) per unit area (Coulomb stress times
-        # the dither velocity, averaged over the cycle): power the vibrators spend
-        # against each other, not on the rotor.
-        slip = _mean_slip(speed, v_rotor, a)[0] if self.model is ContactModel.DISTRIBUTED \
-            else abs(speed - v_rotor)
-        x = min(1.0, slip / dither)
-        mu = self._coefficient(slip)[0]
-        extra = (mu * self._preload * (2.0 / math.pi) * dither * math.sqrt(1.0 - x * x)
-                 * (1.0 - elastic))
-        return ContactState(st.force_n, st.power_w + extra, st.dforce_dv, st.half_angle_rad,
-                            st.dpower_dv, extra)
+            return self._point(speed, v_rotor, g, a)
+        return self._distributed(speed, v_rotor, g, p1, p0, a)
 
-    def _point(self, speed: float, v_rotor: float, g: float, a: float,
-               dither: float = 0.0) -> ContactState:
+    def _point(self, speed: float, v_rotor: float, g: float, a: float) -> ContactState:
         # Mashimo & Terashima: the preload acts at the crests, where the surface moves at
         # the crest speed; the layer's shear conductance is that of the zone it replaces.
         conductance = g * self._ring * a
         slip = speed - v_rotor
-        mu, dmu_dv = self._coefficient(slip, dither)
+        mu, dmu_dv = self._coefficient(slip)
         limit = mu * self._preload
         f = conductance * slip
         slope = -conductance
@@ -261,30 +225,18 @@ class Contact:
             f, slope = -limit, -dmu_dv * self._preload
         return ContactState(f, f * speed, slope, a, slope * speed)
 
-    def _coefficient(self, slip: float, dither: float = 0.0) -> tuple[float, float]:
-        """Friction coefficient at signed sliding speed ``slip`` (m/s) under a tangential
-        dither of amplitude ``dither`` (m/s), and its slope in ``v_r`` (s/m), for
-        ``slip = surface speed − v_r``."""
-        mu0 = self._mu
-        u = abs(slip)
-        mu = mu0 * (1.0 + u / self._v_mu)
-        dmu = mu0 / self._v_mu  # d mu / d|slip|
-        if dither > 0.0 and u < dither:
-            # Coulomb stress under the slip u + dither·cos(2ωt), averaged over the cycle:
-            # (2/π) arcsin(u / dither) of its steady value.
-            x = u / dither
-            soft = (2.0 / math.pi) * math.asin(x)
-            dsoft = (2.0 / math.pi) / (dither * math.sqrt(max(1.0 - x * x, 1e-6)))
-            dmu = dmu * soft + mu * dsoft
-            mu *= soft
+    def _coefficient(self, slip: float) -> tuple[float, float]:
+        """Friction coefficient at signed sliding speed ``slip`` (m/s) and its slope in
+        ``v_r`` (s/m), for ``slip = surface speed − v_r``."""
+        mu = self._mu * (1.0 + abs(slip) / self._v_mu)
+        dmu = self._mu / self._v_mu  # d mu / d|slip|
         return mu, -math.copysign(dmu, slip) if slip != 0.0 else 0.0
 
     def _distributed(
-        self, speed: float, v_rotor: float, g: float, p1: float, p0: float, a: float,
-        dither: float = 0.0,
+        self, speed: float, v_rotor: float, g: float, p1: float, p0: float, a: float
     ) -> ContactState:
         slip, dslip_dv = _mean_slip(speed, v_rotor, a)
-        mu, dmu_dv = self._coefficient(slip, dither)
+        mu, dmu_dv = self._coefficient(slip)
         dmu_dv *= dslip_dv
         # rate-stiffening layer: shear stiffness grows with the zone's mean sliding speed
         stiffening = 1.0 + slip / self._v_g
@@ -339,7 +291,7 @@ class Contact:
                 elastic_force += speed * i1 - v_rotor * i0
                 elastic_power += speed * i2 - v_rotor * i1
             else:
-                # per unit mu; mu itself may be 0 (no slip under a dither)
+                # per unit mu
                 slip_force += sign * (p1 * i1 + p0 * i0)
                 slip_power += sign * (p1 * i2 + p0 * i1)
             prev = cur

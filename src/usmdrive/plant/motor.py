@@ -101,11 +101,6 @@ class Waves:
         against it (DIFF).
     stator_amplitude, rotor_amplitude : float
         Each vibrator's traveling-wave amplitude ``max(|W_f|, |W_b|)``, m.
-    dither : float
-        Crest speed of the weaker of the forward and backward waves, m/s: the
-        tangential oscillation it adds to the slip in the stronger wave's frame.
-    dither_stator_share : float
-        The stator's part of that weaker wave (1): who pays the dither's dissipation.
     """
 
     speed: float
@@ -113,8 +108,6 @@ class Waves:
     stator_share: float
     stator_amplitude: float
     rotor_amplitude: float
-    dither: float = 0.0
-    dither_stator_share: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -233,19 +226,7 @@ class Motor:
             stator_share=self._stator_share(ls * sf, lr * rf, ls * sbk, lr * rbk),
             stator_amplitude=max(abs(sf), abs(sbk)),
             rotor_amplitude=max(abs(rf), abs(rbk)),
-            dither=min(fwd_speed, bwd_speed),
-            dither_stator_share=self._weaker_share(ls * sf, lr * rf, ls * sbk, lr * rbk),
         )
-
-    @staticmethod
-    def _weaker_share(sf: complex, rf: complex, sb: complex, rb: complex) -> float:
-        """The stator's part (1) of the weaker of the forward and backward waves: whose
-        oscillation the dither dissipation damps."""
-        fwd = sf + rf
-        bwd = sb + rb
-        weak, part = (bwd, sb) if abs(fwd) >= abs(bwd) else (fwd, sf)
-        norm = abs(weak) ** 2
-        return (weak.conjugate() * part).real / norm if norm > 0.0 else 0.0
 
     @staticmethod
     def _stator_share(sf: complex, rf: complex, sb: complex, rb: complex) -> float:
@@ -280,24 +261,20 @@ class Motor:
 
     def _contact(self, q, angle: float, omega_rotor: float, omega: float):
         w = self.waves(q, angle, omega)
-        st = self.contact.evaluate(w.speed, w.amplitude, omega_rotor * self.radius, omega,
-                                   w.dither)
-        c_s, c_r = self._damping_of(q, w, st.power_w, omega, st.dither_power_w)
+        st = self.contact.evaluate(w.speed, w.amplitude, omega_rotor * self.radius, omega)
+        c_s, c_r = self._damping_of(q, w, st.power_w, omega)
         return w, st, c_s, c_r
 
-    def _damping_of(self, q, w: Waves, power_w: float, omega: float,
-                    dither_w: float = 0.0) -> tuple[float, float]:
+    def _damping_of(self, q, w: Waves, power_w: float, omega: float) -> tuple[float, float]:
         """Extra modal damping of stator and rotor (N·s/m) that draws the contact power
-        ``power_w`` (W), of which ``dither_w`` (W) is the dither's dissipation, drawn from
-        the weaker wave."""
+        ``power_w`` (W) from each in its share."""
         # Contact damping that draws exactly each vibrator's share of the contact power
         # from its two modes: P_i = ½ c_i ω² (|Q_A|² + |Q_B|²).
         sa, sb, ra, rb = q
         es = abs(sa) ** 2 + abs(sb) ** 2
         er = abs(ra) ** 2 + abs(rb) ** 2
         w2 = omega * omega
-        main = power_w - dither_w
-        p_s = main * w.stator_share + dither_w * w.dither_stator_share
+        p_s = power_w * w.stator_share
         p_r = power_w - p_s
         c_s = 2.0 * p_s / (w2 * es) if es > 0.0 else 0.0
         c_r = 2.0 * p_r / (w2 * er) if er > 0.0 else 0.0
@@ -355,7 +332,7 @@ class Motor:
         x[Ix.ANGLE] = angle
         # contact power at the new rotor speed, to first order
         power = st.power_w + st.dpower_dv * r * (w_new - omega_rotor)
-        c_s, c_r = self._damping_of(q_new, w_end, power, omega, st.dither_power_w)
+        c_s, c_r = self._damping_of(q_new, w_end, power, omega)
         self._damping = (x.tobytes(), omega, c_s, c_r)
 
     def _rotor_update(self, h: float, q: tuple[complex, complex, complex, complex],
@@ -367,7 +344,7 @@ class Motor:
         """
         waves = self.waves(q, angle, omega)
         st = self.contact.evaluate(waves.speed, waves.amplitude, omega_rotor * self.radius,
-                                   omega, waves.dither)
+                                   omega)
         r = self.radius
         torque = r * st.force_n
         slope = r * r * st.dforce_dv
@@ -403,7 +380,7 @@ class Motor:
         x[Ix.ANGLE] = angle
         self._damping = None
         power = st.power_w + st.dpower_dv * self.radius * (w_new - omega_rotor)
-        return self._damping_of(q, waves, power, drive.omega, st.dither_power_w)
+        return self._damping_of(q, waves, power, drive.omega)
 
     def advance(self, duration: float, drive: Drive, drive_end: Drive | None = None) -> int:
         """Advance by ``duration`` seconds with adaptive steps; returns the steps taken.

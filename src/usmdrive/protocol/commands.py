@@ -60,6 +60,7 @@ class CommandId(enum.Enum):
     OUTP_RAMP = "OUTP:RAMP"
     LOAD_TORQ = "LOAD:TORQ"
     MEAS_SPE = "MEAS:SPE"
+    MEAS_SPE_RIPP = "MEAS:SPE:RIPP"
     MEAS_TORQ = "MEAS:TORQ"
     MEAS_POW = "MEAS:POW"
     MEAS_CURR = "MEAS:CURR"
@@ -193,6 +194,8 @@ COMMAND_TABLE: tuple[CommandSpec, ...] = (
           param=NumericParam(NEWTON_METRE, 0.0, 2.0, default=0.0),
           query_form=True, query_param=LIMIT_QUERY),
     _spec(CommandId.MEAS_SPE, "MEASure:SPEed", "rotor speed, rpm, signed", query_form=True),
+    _spec(CommandId.MEAS_SPE_RIPP, "MEASure:SPEed:RIPPle",
+          "peak-to-peak speed over mean speed over the last second, %", query_form=True),
     _spec(CommandId.MEAS_TORQ, "MEASure:TORQue", "shaft torque, N*m", query_form=True),
     _spec(CommandId.MEAS_POW, "MEASure:POWer", "mechanical output power, W", query_form=True),
     _spec(CommandId.MEAS_CURR, "MEASure:CURRent", "bridge current from the I2C sensor, A",

@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 from matplotlib.figure import Figure
 
 from usmdrive.grid.progress import progress_bar
@@ -14,12 +15,24 @@ from usmdrive.params import Params
 from usmdrive.plant import RPM_PER_RAD_S
 from usmdrive.plant.published import (
     BEST_FREQUENCY_HZ,
+    DUAL,
     NO_LOAD_SPEED,
+    SINGLES_SUM,
     STALL_TORQUE,
     TORQUES,
 )
+from usmdrive.report import contact_models
 from usmdrive.report import experiments as ex
-from usmdrive.report.figures import Series, Startup, line_figure, power_figure, save, startup_figure
+from usmdrive.report.figures import (
+    Panel,
+    Series,
+    Startup,
+    line_figure,
+    power_figure,
+    save,
+    stacked_figure,
+    startup_figure,
+)
 from usmdrive.report.page import Comparison, FigureLink, markdown, write_json
 from usmdrive.report.published import (
     LOAD_TABLES,
@@ -31,8 +44,7 @@ from usmdrive.report.published import (
 )
 from usmdrive.sweep import DriveKind
 
-MODE_NAMES = {Mode.STAT: "stator alone", Mode.ROT: "rotor alone", Mode.DUAL: "dual",
-              Mode.DIFF: "differential"}
+MODE_NAMES = ex.MODE_NAMES
 
 
 @dataclass(frozen=True)
@@ -49,24 +61,37 @@ class Report:
         (kind, mode) -> the sweep run.
     startup : Startup
         The start-up transient.
+    point_sweeps : dict
+        (kind, mode) -> the load sweeps under the point-contact model's set.
+    point_startup : Startup
+        The start-up under the point-contact model's set.
     """
 
     rows: tuple[Comparison, ...]
     figures: dict[str, Figure]
     sweeps: dict[tuple[str, Mode], ex.SweepResult]
     startup: Startup
+    point_sweeps: dict[tuple[str, Mode], ex.SweepResult]
+    point_startup: Startup
 
 
 def _conditions(p: Params, mode: Mode) -> Conditions:
     return Conditions(mode, ex.VPP, p.plant.contact.preload_n)
 
 
-def run_experiments(p: Params, plan: ex.Plan, quiet: bool = True
-                    ) -> tuple[dict[tuple[str, Mode], ex.SweepResult], Startup]:
-    """Every sweep of ``plan`` and the start-up, with one progress bar over all points."""
+def run_experiments(p: Params, plan: ex.Plan, quiet: bool = True, point: Params | None = None
+                    ) -> tuple[dict[tuple[str, Mode], ex.SweepResult], Startup,
+                               dict[tuple[str, Mode], ex.SweepResult], Startup | None]:
+    """Every sweep of ``plan`` and the start-up, then (with a ``point`` contact set) its
+    load sweeps and start-up, with one progress bar over all points."""
     sweeps = plan.sweeps()
-    bar = progress_bar(sum(s.count for s in sweeps), "report", quiet)
+    total = sum(s.count for s in sweeps)
+    if point is not None:
+        total += sum(s.count for s in contact_models.load_sweeps(plan))
+    bar = progress_bar(total, "report", quiet)
     results = {}
+    point_results: dict[tuple[str, Mode], ex.SweepResult] = {}
+    point_start = None
     try:
         for sweep in sweeps:
             bar.set_description(f"{sweep.kind} {sweep.mode.value}")
@@ -74,19 +99,75 @@ def run_experiments(p: Params, plan: ex.Plan, quiet: bool = True
                 p, sweep, plan.drive, lambda _pt: bar.update(1))
         bar.set_description("start-up")
         start = ex.startup(p)
+        if point is not None:
+            bar.set_description("point contact")
+            point_results, point_start = contact_models.run(point, plan,
+                                                            lambda _pt: bar.update(1))
     finally:
         bar.close()
-    return results, start
+    return results, start, point_results, point_start
+
+
+CLAIMS = "The paper's claims"
+
+
+def _stall_of(sweeps: dict[tuple[str, Mode], ex.SweepResult], mode: Mode) -> float:
+    res = sweeps[("curve", mode)]
+    return ex.stall(res.x, res.speeds)[0]
+
+
+def claims(sweeps: dict[tuple[str, Mode], ex.SweepResult], published: bool = True
+           ) -> list[Comparison]:
+    """The paper's headline claims, published against emulated: what the second vibrator
+    adds (speed and torque gain), the differential drive slower than either single mode
+    (and near the kinematic difference ``v_s − v_r``), the dual drive near the sum of the
+    single modes."""
+    def pub(value: float) -> float | None:
+        return value if published else None
+
+    speeds = {m: sweeps[("table", m)].speeds for m in Mode}
+    stat, rot, dual, diff = (speeds[m] for m in (Mode.STAT, Mode.ROT, Mode.DUAL, Mode.DIFF))
+    stall_stat, stall_dual = _stall_of(sweeps, Mode.STAT), _stall_of(sweeps, Mode.DUAL)
+    rows = [
+        Comparison(CLAIMS, "dual over stator alone: no-load speed", "%",
+                   pub(100.0 * (NO_LOAD_SPEED["dual"] / NO_LOAD_SPEED["stator"] - 1)),
+                   100.0 * (dual[0] / stat[0] - 1.0), sweeps[("table", Mode.DUAL)].command),
+        Comparison(CLAIMS, "dual over stator alone: max torque", "%",
+                   pub(100.0 * (STALL_TORQUE["dual"] / STALL_TORQUE["stator"] - 1)),
+                   100.0 * (stall_dual / stall_stat - 1.0) if stall_stat > 0 else math.nan,
+                   sweeps[("curve", Mode.DUAL)].command),
+        Comparison(CLAIMS, "differential no-load speed (published: 30.2 − 20.1 rpm, the "
+                   "single modes' difference v_s − v_r)", "rpm",
+                   pub(NO_LOAD_SPEED["stator"] - NO_LOAD_SPEED["rotor"]), diff[0],
+                   sweeps[("table", Mode.DIFF)].command),
+        Comparison(CLAIMS, "differential over the slower single mode, largest of 0–0.4 N·m "
+                   "(the paper: slower than either, below 100 %)", "%", None,
+                   max(100.0 * d / min(s, r) if min(s, r) > 0 else math.inf
+                       for d, s, r in zip(diff, stat, rot, strict=True)),
+                   sweeps[("table", Mode.DIFF)].command),
+        Comparison(CLAIMS, "differential speed at 0.4 N·m (the paper: turning)", "rpm", None,
+                   diff[-1], sweeps[("table", Mode.DIFF)].command),
+        Comparison(CLAIMS, "dual over the sum of the single modes: no load", "%",
+                   pub(100.0 * (DUAL[0] / SINGLES_SUM[0] - 1.0)),
+                   100.0 * (dual[0] / (stat[0] + rot[0]) - 1.0)),
+        Comparison(CLAIMS, "dual over the sum of the single modes: mean of 0–0.4 N·m", "%",
+                   pub(100.0 * float(np.mean([d / t - 1.0 for d, t
+                                              in zip(DUAL, SINGLES_SUM, strict=True)]))),
+                   100.0 * float(np.mean([d / (s + r) - 1.0 for d, s, r
+                                          in zip(dual, stat, rot, strict=True)]))),
+    ]
+    return rows
 
 
 def comparisons(p: Params, sweeps: dict[tuple[str, Mode], ex.SweepResult], start: Startup
                 ) -> list[Comparison]:
     """The report's tables."""
-    rows: list[Comparison] = []
     published = _conditions(p, Mode.STAT).published()
 
     def pub(value: float) -> float | None:
         return value if published else None
+
+    rows: list[Comparison] = claims(sweeps, published)
 
     group = f"Operating point ({ex.VPP:g} Vpp, {p.plant.contact.preload_n:g} N)"
     for mode, key in ((Mode.STAT, "stator"), (Mode.ROT, "rotor")):
@@ -108,14 +189,6 @@ def comparisons(p: Params, sweeps: dict[tuple[str, Mode], ex.SweepResult], start
     rows.append(Comparison(group, "max speed, dual (no load, 47.5 kHz)", "rpm",
                            pub(NO_LOAD_SPEED["dual"]), dual0,
                            sweeps[("table", Mode.DUAL)].command))
-    stat0 = sweeps[("table", Mode.STAT)].speeds[0]
-    rows.append(Comparison(group, "dual over stator alone: no-load speed", "%",
-                           pub(100.0 * (NO_LOAD_SPEED["dual"] / NO_LOAD_SPEED["stator"] - 1)),
-                           100.0 * (dual0 / stat0 - 1.0)))
-    rows.append(Comparison(group, "dual over stator alone: max torque", "%",
-                           pub(100.0 * (STALL_TORQUE["dual"] / STALL_TORQUE["stator"] - 1)),
-                           100.0 * (stall_of[Mode.DUAL] / stall_of[Mode.STAT] - 1.0)
-                           if stall_of[Mode.STAT] > 0 else math.nan))
 
     for mode in Mode:
         res = sweeps[("table", mode)]
@@ -133,6 +206,13 @@ def comparisons(p: Params, sweeps: dict[tuple[str, Mode], ex.SweepResult], start
                 rows.append(Comparison(f"Output power against load, {MODE_NAMES[mode]}",
                                        f"power at {pt.settings.torque_nm:.1f} N·m", "W",
                                        published_w, pt.power_w, res.command))
+
+    res = sweeps[("table", Mode.DIFF)]
+    group = (f"Differential drive ({ex.LOAD_FREQ_HZ[Mode.DIFF] / 1e3:g} kHz): speed ripple, "
+             "peak to peak over mean")
+    for pt in res.points:
+        rows.append(Comparison(group, f"ripple at {pt.settings.torque_nm:.1f} N·m", "%", None,
+                               pt.ripple_pct, res.command))
 
     group = "Start-up (stator alone, ideal step drive at its resonance)"
     tau_fit = ex.fitted_tau(start.t_amp_s, start.free_amplitude_m, start.free_final_m)
@@ -185,15 +265,39 @@ def figures(p: Params, sweeps: dict[tuple[str, Mode], ex.SweepResult], start: St
     out["power_vs_torque.png"] = (fig, caption)
     caption = "Start-up from rest: vibration amplitude and rotor speed"
     out["startup.png"] = (startup_figure(caption, start), caption)
+    diff = sweeps[("curve", Mode.DIFF)]
+    caption = (f"Differential drive ({ex.LOAD_FREQ_HZ[Mode.DIFF] / 1e3:g} kHz): speed and "
+               "speed ripple against load torque")
+    singles = [Series(sweeps[("curve", m)].x, sweeps[("curve", m)].speeds,
+                      f"emulator, {MODE_NAMES[m]} ({ex.LOAD_FREQ_HZ[m] / 1e3:g} kHz)")
+               for m in (Mode.STAT, Mode.ROT)]
+    fig = stacked_figure(caption, "load torque (N·m)", [
+        ("rotor speed (rpm)", Panel("", [Series(diff.x, diff.speeds, "emulator, differential"),
+                                         *singles])),
+        ("speed ripple, peak to peak (%)", Panel("speed ripple", [
+            Series(diff.x, [pt.ripple_pct for pt in diff.points], "emulator, differential")])),
+    ])
+    out["differential_speed_ripple.png"] = (fig, caption)
     return out
 
 
 def write_report(directory: Path, p: Params, plan: ex.Plan, quiet: bool = True,
-                 params_label: str = "the published motor") -> Report:
-    """Run everything and write the figures, ``report.md`` and ``report.json`` to ``directory``."""
-    sweeps, start = run_experiments(p, plan, quiet)
+                 params_label: str = "the published motor", point: Params | None = None
+                 ) -> Report:
+    """Run everything and write the figures, ``report.md`` and ``report.json`` to ``directory``.
+
+    ``point`` is the point-contact model's set for the side-by-side section (default: the
+    shipped one, :func:`usmdrive.report.contact_models.point_contact_params`).
+    """
+    point = contact_models.point_contact_params() if point is None else point
+    sweeps, start, point_sweeps, point_start = run_experiments(p, plan, quiet, point)
+    assert point_start is not None
+    published = _conditions(p, Mode.STAT).published()
     rows = comparisons(p, sweeps, start)
+    rows += contact_models.rows(point_sweeps, point_start,
+                                published and _conditions(point, Mode.STAT).published())
     figs = figures(p, sweeps, start, plan.drive)
+    figs.update(contact_models.figures(p, sweeps, start, point_sweeps, point_start))
     links = []
     for name, (fig, caption) in figs.items():
         save(fig, directory / name)
@@ -218,14 +322,22 @@ def write_report(directory: Path, p: Params, plan: ex.Plan, quiet: bool = True,
                  "still turns (the sweep's torque step is its resolution).")
     notes.append("Best frequency: vertex of the parabola through the fastest point of the "
                  "downward frequency sweep and its two neighbours.")
+    notes.append("Point contact: the shipped point-contact set "
+                 f"(`{contact_models.POINT_SET}`, fitted by `tools/calibrate.py --params` to "
+                 "the same targets as the published set), whatever the parameter set of the "
+                 "rest of the report.")
+    notes.append("Ripple: peak-to-peak speed over mean speed at steady state, over whole "
+                 "ripple periods (π/n of rotor angle) spanning at least the settling window.")
     notes.append("Start-up: the plant alone, an ideal step of the drive at the stator's "
                  "resonance (no soft start). τ = 2m/c uses the stator mode's modal mass and "
                  "damping; the emulator's τ is fitted to its amplitude with the contact lifted "
                  f"(preload {ex.LIFTED_PRELOAD_N:g} N).")
-    commands = [r.command for r in sweeps.values()]
+    commands = [r.command for r in (*sweeps.values(), *point_sweeps.values())]
     (directory / "report.md").write_text(
-        markdown("Dong & Xu 2023 on the emulator", intro, rows, links, commands, notes),
+        markdown("Dong & Xu 2023 on the emulator", intro, rows, links, commands, notes,
+                 lead=CLAIMS),
         encoding="utf-8")
     write_json(directory / "report.json",
                {"drive": plan.drive.value, "params": params_label}, rows, links)
-    return Report(tuple(rows), {n: f for n, (f, _) in figs.items()}, sweeps, start)
+    return Report(tuple(rows), {n: f for n, (f, _) in figs.items()}, sweeps, start,
+                  point_sweeps, point_start)

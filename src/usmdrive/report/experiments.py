@@ -31,6 +31,8 @@ from usmdrive.report.figures import Startup
 from usmdrive.report.published import LOAD_TABLES
 from usmdrive.sweep import DriveKind, Point, Settings, default_phase, parse_values, run_settings
 
+MODE_NAMES = {Mode.STAT: "stator alone", Mode.ROT: "rotor alone", Mode.DUAL: "dual",
+              Mode.DIFF: "differential"}
 #: the published experiments' drive amplitude, Vpp
 VPP = 300.0
 #: load torques of the published table, as ``sweep load --torque`` takes them

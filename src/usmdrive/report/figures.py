@@ -161,6 +161,26 @@ def power_figure(title: str, series_power: Sequence[Series], series_eff: Sequenc
     return fig
 
 
+def stacked_figure(title: str, xlabel: str, panels: Sequence[tuple[str, Panel]]) -> Figure:
+    """Panels one above the other sharing the x axis: (y label, panel) each, the title
+    of the first panel the figure's."""
+    fig, axes = _figure(len(panels), 3.2 * len(panels) + 0.6)
+    fig.set_figwidth(SIZE[0] + 2.5)  # room for the legends beside the panels
+    for k, (ax, (ylabel, panel)) in enumerate(zip(axes, panels, strict=True)):
+        colors = _colors(len(panel.series))
+        for s, c in zip(panel.series, colors, strict=True):
+            ax.plot(s.x, s.y, "-", color=c, marker="." if len(s.x) < 60 else None,
+                    label=s.label)
+        _overlay(ax, panel.overlays)
+        ax.set_title(title if k == 0 else panel.title, fontsize=None if k == 0 else "small")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3)
+        if panel.series or any(o is not None for o in panel.overlays):
+            ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return fig
+
+
 @dataclass(frozen=True)
 class Startup:
     """A start-up transient from rest.

@@ -100,12 +100,15 @@ def table(rows: Sequence[Comparison]) -> list[str]:
 
 def markdown(title: str, intro: Sequence[str], rows: Sequence[Comparison],
              figures: Sequence[FigureLink], commands: Sequence[str],
-             notes: Sequence[str] = ()) -> str:
-    """The whole page."""
-    lines = [f"# {title}", "", *intro, ""]
+             notes: Sequence[str] = (), lead: str | None = None) -> str:
+    """The whole page; the group ``lead`` (if any) opens it, before the introduction."""
+    lines = [f"# {title}", ""]
+    if lead is not None:
+        lines += [f"## {lead}", "", *table([r for r in rows if r.group == lead]), ""]
+    lines += [*intro, ""]
     groups: list[str] = []
     for r in rows:
-        if r.group not in groups:
+        if r.group not in groups and r.group != lead:
             groups.append(r.group)
     for g in groups:
         lines += [f"## {g}", "", *table([r for r in rows if r.group == g]), ""]

@@ -1,0 +1,47 @@
+"""The laser velocimeter's ripple reading, kept apart from the other instruments so the
+firmware model, which answers for it, can import it without the bench's readings."""
+
+from __future__ import annotations
+
+from collections import deque
+
+#: span of the velocimeter's ripple reading, s
+RIPPLE_SPAN_S = 1.0
+
+
+class SpeedRipple:
+    """The velocimeter's ripple reading: peak-to-peak over mean of its speed readings
+    over the last ``span_s`` seconds.
+
+    Parameters
+    ----------
+    span_s : float
+        Span of the readings kept, s.
+    """
+
+    def __init__(self, span_s: float = RIPPLE_SPAN_S) -> None:
+        self.span_s = span_s
+        self._readings: deque[tuple[float, float]] = deque()
+
+    def clear(self) -> None:
+        """Forget every reading (a reset)."""
+        self._readings.clear()
+
+    def record(self, time_s: float, speed_rpm: float) -> None:
+        """Keep one speed reading (rpm) taken at ``time_s`` (s)."""
+        if self._readings and time_s < self._readings[-1][0]:
+            self._readings.clear()  # time went back: a reset of the engine
+        self._readings.append((time_s, speed_rpm))
+        while self._readings[0][0] < time_s - self.span_s:
+            self._readings.popleft()
+
+    def ripple_pct(self) -> float:
+        """Peak-to-peak over mean of the readings kept, %; 0 for a rotor at rest or
+        before any reading."""
+        if not self._readings:
+            return 0.0
+        speeds = [v for _, v in self._readings]
+        mean = sum(speeds) / len(speeds)
+        if mean == 0.0:
+            return 0.0
+        return 100.0 * (max(speeds) - min(speeds)) / abs(mean)
