@@ -193,7 +193,8 @@ def fit(p0: params.Params, starts: int = 1, seed: int = 1, dual: str = "all",
                             differential)
         except Exception:  # a trial point outside the model's domain: penalise it
             return np.full(size, 100.0)
-        scaled = np.array([m / b for _, m, b in found])
+        scaled = np.array([m / b * (REQUIRED_WEIGHT if _required(name) else 1.0)
+                           for name, m, b in found])
         return np.sign(scaled) * np.abs(scaled) ** SHARPNESS
 
     start_cost = 0.5 * float(np.sum(fun(x0) ** 2))
@@ -209,6 +210,16 @@ def fit(p0: params.Params, starts: int = 1, seed: int = 1, dual: str = "all",
     if best.cost >= start_cost * (1.0 - KEEP):
         return p0
     return _with(p0, dict(zip(names, np.exp(best.x), strict=True)))
+
+
+#: the single modes' targets (Table 1 speeds and stall torques) must hold whatever the
+#: rest: their band-scaled misfit counts this much more in the fit
+REQUIRED_WEIGHT = 1.5
+
+
+def _required(name: str) -> bool:
+    """Whether the target ``name`` is one of the single modes' (stator, rotor)."""
+    return name.startswith(("stator ", "rotor "))
 
 
 #: smallest relative lowering of the cost for which a fit replaces its start

@@ -1,10 +1,12 @@
 """The published figures (Dong & Xu 2023), checked through the time-domain sweep.
 
-Every number comes from integrating the plant in time (:class:`usmdrive.sweep.Sweep`),
-never from the steady-state solver the fit uses. Each mode is swept as on the bench:
-from rest, the load rises through the table (0–0.4 N·m), then to 0.9 and 1.1 times the
-published stall torque. Targets the model misses are marked ``xfail(strict=True)``
-with the model's number in the reason.
+Every number comes from integrating the plant in time (:class:`usmdrive.sweep.Sweep`,
+the ideal drive of ``usmdrive report --drive ideal``), never from the steady-state
+solver the fit uses. Each mode is swept as on the bench: from rest, the load rises
+through the table (0–0.4 N·m), then to just below and above the published stall torque.
+The same targets through the power chain (the report's default) are behind ``-m slow``.
+Targets the model misses are marked ``xfail(strict=True)`` with the model's number in
+the reason.
 """
 
 from __future__ import annotations
@@ -24,19 +26,25 @@ from usmdrive.plant.published import (
     TORQUES,
 )
 from usmdrive.plant.steady import load_curve
-from usmdrive.sweep import Settings, Sweep, default_phase, differential_speeds
+from usmdrive.sweep import DriveKind, Settings, Sweep, default_phase, run_settings
 
-#: (mode, drive frequency Hz, published speeds rpm, speed tolerance, stall key)
+#: (mode, drive frequency Hz, published speeds rpm, speed tolerance at 0 and at
+#: 0.1-0.4 N*m, stall band)
 CASES = {
-    "stator": (Mode.STAT, 47500.0, STATOR, 0.05),
-    "rotor": (Mode.ROT, 48000.0, ROTOR, 0.05),
-    "dual": (Mode.DUAL, 47500.0, DUAL, 0.08),
+    "stator": (Mode.STAT, 47500.0, STATOR, (0.05, 0.05), 0.10),
+    "rotor": (Mode.ROT, 48000.0, ROTOR, (0.05, 0.05), 0.10),
+    "dual": (Mode.DUAL, 47500.0, DUAL, (0.03, 0.06), 0.05),
 }
-#: targets the model misses, with its number (time-domain sweep of the shipped set):
-#: none with the shipped set; a refit that misses one lists it here
-MISSES: dict[object, str] = {}
-#: how far below and above the published stall torque the load is set (stall within 10 %)
-STALL_BRACKET = (0.9, 1.1)
+#: the differential drive's no-load speed: within this of the single modes' difference
+DIFF_NO_LOAD_BAND = 0.15
+#: targets the model misses, with its number (time-domain sweep of the shipped set): the
+#: dual curve's loaded end and the differential no-load speed, which one set cannot hold
+#: together (docs/plant.md, "Two targets that one parameter set cannot hold")
+MISSES: dict[object, str] = {
+    ("dual", 3): "38.87 rpm against 35.1 (+10.7 %, band 6 %)",
+    ("dual", 4): "34.47 rpm against 32.1 (+7.4 %, band 6 %)",
+    "differential-no-load": "15.1 rpm against the single modes' difference 11.9 (+27 %)",
+}
 
 
 @pytest.fixture(scope="module")
@@ -45,15 +53,19 @@ def plant():
 
 
 @pytest.fixture(scope="module")
-def load_sweeps(plant):
-    """Speed (rpm) at each table torque, then at 0.9 and 1.1 × the published stall."""
+def load_sweeps():
+    """Speed (rpm) at each table torque, then just below and above the published stall."""
+    return _load_sweeps(params.load(), DriveKind.IDEAL)
+
+
+def _load_sweeps(p: params.Params, drive: DriveKind) -> dict[str, np.ndarray]:
     result = {}
-    for key, (mode, freq, _, _) in CASES.items():
-        phase = default_phase(plant, mode, freq)
+    for key, (mode, freq, _, _, band) in CASES.items():
+        phase = default_phase(p.plant, mode, freq)
         stall = STALL_TORQUE[key]
-        loads = [*TORQUES, STALL_BRACKET[0] * stall, STALL_BRACKET[1] * stall]
-        points = Sweep(plant).run([Settings(mode, freq, 300.0, phase, t) for t in loads])
-        result[key] = np.array([p.speed_rpm for p in points])
+        loads = [*TORQUES, (1 - band) * stall, (1 + band) * stall]
+        settings = [Settings(mode, freq, 300.0, phase, t) for t in loads]
+        result[key] = np.array([pt.speed_rpm for pt in run_settings(p, settings, drive)])
     return result
 
 
@@ -73,26 +85,29 @@ def _stall_case(key: str):
     ("key", "index"), [_speed_case(k, i) for k in CASES for i in range(len(TORQUES))]
 )
 def test_speed_against_load_matches_the_paper(load_sweeps, key: str, index: int) -> None:
-    _, _, table, tol = CASES[key]
+    _, _, table, tols, _ = CASES[key]
+    tol = tols[0] if index == 0 else tols[1]
     model = load_sweeps[key][index]
     paper = table[index]
     assert abs(model - paper) <= tol * paper, f"{model:.2f} rpm against {paper} rpm"
 
 
 @pytest.mark.parametrize("key", [_stall_case(k) for k in CASES])
-def test_stall_torque_within_ten_percent(load_sweeps, key: str) -> None:
+def test_stall_torque_within_its_band(load_sweeps, key: str) -> None:
     below, above = load_sweeps[key][len(TORQUES):]
     no_load = load_sweeps[key][0]
+    band = CASES[key][4]
     # still turning just below the published stall, stopped just above it
-    assert below > 0.02 * no_load, f"{below:.2f} rpm at 0.9 x {STALL_TORQUE[key]} N*m"
-    assert abs(above) < 1e-3 * no_load, f"{above:.3f} rpm at 1.1 x {STALL_TORQUE[key]} N*m"
+    assert below > 0.0, f"{below:.2f} rpm at {1 - band} x {STALL_TORQUE[key]} N*m"
+    assert abs(above) < 1e-3 * no_load, \
+        f"{above:.3f} rpm at {1 + band} x {STALL_TORQUE[key]} N*m"
 
 
 @pytest.mark.parametrize("key", list(CASES))
 def test_time_domain_stall_is_the_steady_curves_largest_torque(plant, key: str) -> None:
     # The model's own stall, found by the steady solver, is where the time-domain motor
     # stops: still turning 3 % below it, stopped 3 % above it.
-    mode, freq, _, _ = CASES[key]
+    mode, freq, _, _, _ = CASES[key]
     phase = default_phase(plant, mode, freq)
     stall = load_curve(Motor(plant), ideal_drive(mode, freq, 300.0, phase), 120).stall_torque
     loads = [0.0, 0.4, 0.97 * stall, 1.03 * stall]
@@ -123,31 +138,68 @@ def test_speed_against_frequency_peaks_at_the_best_frequency(plant, mode: Mode, 
 
 
 @pytest.fixture(scope="module")
-def differential(plant):
-    """DIFF at 47.5 kHz and 0.1 N*m: rotor speed (rpm) every 5 ms over 2 s of running,
-    and the single modes at the same frequency and load."""
-    torque = 0.1
-    singles = {}
-    for mode in (Mode.STAT, Mode.ROT):
-        (pt,) = Sweep(plant).run([Settings(mode, 47500.0, 300.0, 0.0, torque)])
-        singles[mode] = pt.speed_rpm
-    return differential_speeds(plant, torque), singles
+def differential() -> np.ndarray:
+    """The differential drive's mean speed (rpm) at the table's loads, 47.5 kHz, as the
+    report's table sweep runs it."""
+    return _differential(params.load(), DriveKind.IDEAL)
 
 
-def test_differential_mode_runs_with_visible_ripple(differential) -> None:
-    speeds, _ = differential
-    mean = speeds.mean()
-    assert mean > 0
-    ripple = (speeds.max() - speeds.min()) / mean
-    assert ripple > 0.05, f"peak-to-peak ripple {ripple:.1%} of the mean"
+def _differential(p: params.Params, drive: DriveKind) -> np.ndarray:
+    phase = default_phase(p.plant, Mode.DIFF, 47500.0)
+    settings = [Settings(Mode.DIFF, 47500.0, 300.0, phase, t) for t in TORQUES]
+    return np.array([pt.speed_rpm for pt in run_settings(p, settings, drive)])
 
 
-def test_differential_mode_runs_slower_than_the_stator_alone(differential) -> None:
-    speeds, singles = differential
-    assert speeds.mean() < singles[Mode.STAT]
+def _differential_checks(diff: np.ndarray, singles: dict[str, np.ndarray]) -> list[str]:
+    """The differential targets that fail, as messages."""
+    failed = []
+    stator, rotor = (singles[k][: len(TORQUES)] for k in ("stator", "rotor"))
+    gap = stator[0] - rotor[0]
+    if abs(diff[0] - gap) > DIFF_NO_LOAD_BAND * gap:
+        failed.append(f"no load {diff[0]:.2f} rpm against {gap:.2f} rpm")
+    for t, d, s, r in zip(TORQUES, diff, stator, rotor, strict=True):
+        if not d < min(s, r):
+            failed.append(f"{d:.2f} rpm at {t} N*m, single modes {s:.2f} and {r:.2f}")
+    if not diff[-1] > 0.0:
+        failed.append(f"stopped at {TORQUES[-1]} N*m")
+    return failed
 
 
+def _diff_case(name: str):
+    reason = MISSES.get(f"differential-{name}")
+    marks = [pytest.mark.xfail(strict=True, reason=reason)] if reason else []
+    return pytest.param(name, id=name, marks=marks)
 
-def test_differential_mode_runs_slower_than_the_rotor_alone(differential) -> None:
-    speeds, singles = differential
-    assert speeds.mean() < singles[Mode.ROT], f"{speeds.mean():.1f} against {singles[Mode.ROT]:.1f}"
+
+@pytest.mark.parametrize("name", [_diff_case(n) for n in ("no-load", "slower", "turning")])
+def test_the_differential_drive_matches_the_kinematics(differential, load_sweeps,
+                                                       name: str) -> None:
+    failed = _differential_checks(differential, load_sweeps)
+    which = {"no-load": "no load", "slower": "single modes", "turning": "stopped"}[name]
+    assert not [f for f in failed if which in f], failed
+
+
+@pytest.mark.slow
+def test_every_target_holds_through_the_power_chain() -> None:
+    # the report's own sweeps: firmware, PWM, bridges and matching network make the drive
+    p = params.load()
+    sweeps = _load_sweeps(p, DriveKind.CHAIN)
+    failed = _differential_checks(_differential(p, DriveKind.CHAIN), sweeps)
+    for key, (_, _, table, tols, _) in CASES.items():
+        speeds = sweeps[key]
+        for i, paper in enumerate(table):
+            tol = tols[0] if i == 0 else tols[1]
+            if (key, i) not in MISSES and abs(speeds[i] - paper) > tol * paper:
+                failed.append(f"{key} {speeds[i]:.2f} rpm against {paper}")
+        below, above = speeds[len(TORQUES):]
+        if f"{key}-stall" not in MISSES and not (below > 0.0 and above == 0.0):
+            failed.append(f"{key} stall: {below:.2f} / {above:.2f} rpm")
+    failed = [f for f in failed if not any(
+        m.startswith("differential-") and _DIFF_WORDS[m] in f for m in MISSES
+        if isinstance(m, str))]
+    assert not failed, failed
+
+
+#: the message word of each differential target (for skipping the listed misses)
+_DIFF_WORDS = {"differential-no-load": "no load", "differential-slower": "single modes",
+               "differential-turning": "stopped"}

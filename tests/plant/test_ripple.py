@@ -56,7 +56,8 @@ def test_the_velocimeter_ripple_spans_the_last_second() -> None:
     assert ripple.ripple_pct() == 0.0
     for k in range(200):  # 10 +- 1 rpm for 2 s
         ripple.record(0.01 * k, 10.0 + (1.0 if k % 2 else -1.0))
-    assert ripple.ripple_pct() == pytest.approx(20.0, rel=1e-9)
+    # the last second holds 101 readings, one more at 11 than at 9
+    assert ripple.ripple_pct() == pytest.approx(100 * 2 / (10 + 1 / 101), rel=1e-9)
     for k in range(200, 360):  # then a steady 10 rpm for 1.6 s
         ripple.record(0.01 * k, 10.0)
     assert ripple.ripple_pct() == 0.0  # the ripple left the window

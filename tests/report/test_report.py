@@ -11,6 +11,7 @@ from matplotlib.image import imread
 from numpy.testing import assert_allclose
 
 from usmdrive import cli
+from usmdrive.modes import Mode
 from usmdrive.plant.published import DUAL, NO_LOAD_SPEED, ROTOR, STALL_TORQUE, STATOR
 
 FIGURES = {
@@ -25,6 +26,15 @@ FIGURES = {
                             ("load torque (N·m)", "efficiency, output / piezo electrical "
                                                   "power (%)")],
     "startup.png": [("time (ms)", "vibration amplitude (µm)"), ("time (ms)", "rotor speed (rpm)")],
+    "differential_speed_ripple.png": [("load torque (N·m)", "rotor speed (rpm)"),
+                                      ("load torque (N·m)", "speed ripple, peak to peak (%)")],
+    # four panels three a row: the lowest of each column has the x label, the first of each
+    # row the y label; the last two places stay empty
+    "contact_models_load.png": [("", "rotor speed (rpm)"), ("load torque (N·m)", ""),
+                                ("load torque (N·m)", ""),
+                                ("load torque (N·m)", "rotor speed (rpm)"), ("", ""), ("", "")],
+    "contact_models_startup.png": [("time (ms)", "vibration amplitude (µm)"),
+                                   ("time (ms)", "rotor speed (rpm)")],
 }
 
 
@@ -165,3 +175,58 @@ def test_no_published_values_beside_another_preload(tmp_path, published) -> None
     assert "not the paper's 150 N: no published values" in (tmp_path / "report.md").read_text()
     (ax,) = report.figures["load_curve_stat.png"].axes
     assert [ln.get_label() for ln in ax.get_lines()] == ["emulator"]
+
+
+def test_the_page_opens_with_the_papers_claims(report_dir) -> None:
+    directory, report = report_dir
+    page = (directory / "report.md").read_text()
+    headings = re.findall(r"^## (.*)$", page, flags=re.M)
+    assert headings[0] == "The paper's claims"
+    # before the introduction
+    assert page.index("## The paper's claims") < page.index("The experiments of Dong & Xu")
+    claims = {r.quantity: r for r in report.rows if r.group == "The paper's claims"}
+    gain = claims["dual over stator alone: no-load speed"]
+    assert gain.published == pytest.approx(100 * (48.1 / 30.2 - 1))
+    stat0 = report.sweeps[("table", Mode.STAT)].speeds[0]
+    dual0 = report.sweeps[("table", Mode.DUAL)].speeds[0]
+    assert gain.emulator == pytest.approx(100 * (dual0 / stat0 - 1))
+    total = claims["dual over the sum of the single modes: no load"]
+    assert total.published == pytest.approx(100 * (48.1 / 50.3 - 1))
+    rot0 = report.sweeps[("table", Mode.ROT)].speeds[0]
+    assert total.emulator == pytest.approx(100 * (dual0 / (stat0 + rot0) - 1))
+    slower = next(r for q, r in claims.items() if q.startswith("differential over the slower"))
+    diff = report.sweeps[("table", Mode.DIFF)].speeds
+    singles = [min(s, r) for s, r in zip(report.sweeps[("table", Mode.STAT)].speeds,
+                                        report.sweeps[("table", Mode.ROT)].speeds, strict=True)]
+    assert slower.emulator == pytest.approx(max(100 * d / s for d, s in zip(diff, singles,
+                                                                            strict=True)))
+
+
+def test_the_differential_ripple_is_the_sweeps(report_dir) -> None:
+    _, report = report_dir
+    rows = [r for r in report.rows if r.group.startswith("Differential drive")]
+    points = report.sweeps[("table", Mode.DIFF)].points
+    assert [r.emulator for r in rows] == [pt.ripple_pct for pt in points]
+    assert all(r.published is None for r in rows)
+    assert rows[0].emulator > 5.0  # counter-running waves ripple
+    (_, ripple) = report.figures["differential_speed_ripple.png"].axes
+    (line,) = ripple.get_lines()
+    curve = report.sweeps[("curve", Mode.DIFF)]
+    assert list(line.get_ydata()) == [pt.ripple_pct for pt in curve.points]
+
+
+def test_both_contact_models_run_the_same_sweeps_against_the_paper(report_dir) -> None:
+    _, report = report_dir
+    assert set(report.point_sweeps) == {k for k in report.sweeps if k[0] != "freq"}
+    rows = {r.quantity: r for r in report.rows if r.group.startswith("Point contact")}
+    point_stat = report.point_sweeps[("table", Mode.STAT)].speeds
+    assert rows["stator alone: speed at 0.0 N·m"].emulator == point_stat[0]
+    assert rows["stator alone: speed at 0.0 N·m"].published == STATOR[0]
+    assert "--params" in report.point_sweeps[("table", Mode.STAT)].command
+    # the two models differ (each its own fit), and both start the rotor
+    assert point_stat != report.sweeps[("table", Mode.STAT)].speeds
+    assert report.point_startup.speed_rpm[-1] > 10.0
+    for ax in report.figures["contact_models_load.png"].axes[:4]:
+        labels = [ln.get_label() for ln in ax.get_lines()]
+        assert "distributed contact (Dong & Xu)" in labels
+        assert "point contact (Mashimo & Terashima)" in labels

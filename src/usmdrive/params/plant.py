@@ -17,12 +17,12 @@ from usmdrive.params.schema import param
 GEOMETRY = "assumed: 60 mm class traveling-wave motor geometry (Zhao, Ultrasonic Motors, 2011)"
 FIT = "fit: tools/calibrate.py against the load table of Dong & Xu 2023"
 MODAL_MASS = (
-    "assumed: stator 0.16 kg, rotor 0.10 kg, referred to the contact-surface amplitude "
-    "(a 60 mm class steel vibrator ring with comb teeth weighs 0.2-0.3 kg; a travelling "
-    "mode carries a large part of it). At resonance the load curves fix only the damping "
-    "c = m w/Q, so the mass sets Q: 0.02 kg gave an unphysical Q of 6-14, these give "
-    "Q of 34-49 (fit); the rotor's mass also sets how fast its response falls 0.5 kHz off "
-    "its resonance (the dual drive at 47.5 kHz)"
+    "stator assumed: 0.16 kg referred to the contact-surface amplitude (a 60 mm class steel "
+    "vibrator ring with comb teeth weighs 0.2-0.3 kg; a travelling mode carries a large part "
+    "of it; at resonance the load curves fix only the damping c = m w/Q, so the mass sets "
+    "Q). rotor fit: tools/calibrate.py (from 0.10 kg): at its own resonance only c matters, "
+    "but its detuning impedance m (w_r^2 - w^2) sets how much of its crest speed it keeps "
+    "0.5 kHz below it, where the dual and differential drives run"
 )
 
 
