@@ -10,6 +10,7 @@ lets the motor restart.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import enum
 import math
@@ -202,6 +203,19 @@ def _plant_advance(motor: Motor, drive: Drive) -> Advance:
     return advance
 
 
+def _engine_advance(engine, bus_voltage_v: float) -> Advance:
+    """Advance of a run through the power chain: speed and torque as the bench
+    instruments read them, input power from the 12 V supply (``bus_voltage_v``, V)."""
+    def advance(dt: float) -> tuple[float, float, float]:
+        engine.step(dt)
+        firmware = engine.firmware
+        bench = firmware.bench  # what the bench instruments read now
+        supply_w = bus_voltage_v * sum(firmware.chain.supply_currents)
+        return bench.speed_rpm / RPM_PER_RAD_S, bench.torque_nm, supply_w
+
+    return advance
+
+
 def _settle_plant(
     motor: Motor, drive: Drive, window: float
 ) -> tuple[float, float, float, float, float]:
@@ -226,9 +240,10 @@ class Sweep:
                 self._started = True
             # A differential drive ripples with the rotor angle: average over longer windows.
             window = 0.5 if s.mode is Mode.DIFF else WINDOW_S
-            advance = _plant_advance(self.motor, drive)
-            speed, torque, power, p_in, t = _settle_windows(advance, window)
-            ripple = _ripple_pct(advance, speed, self.motor.wave_number, window)
+            speed, torque, power, p_in, t = _settle_plant(self.motor, drive, window)
+            # measured on a copy: the sweep goes on from the point as it settled
+            ripple = _ripple_pct(_plant_advance(copy.deepcopy(self.motor), drive), speed,
+                                 self.motor.wave_number, window)
             points.append(Point(s, speed * RPM_PER_RAD_S, torque, power, t, p_in, ripple))
         return points
 
@@ -315,11 +330,7 @@ class ChainSweep:
         self._started = False
 
     def _advance(self, dt: float) -> tuple[float, float, float]:
-        self.engine.step(dt)
-        firmware = self.engine.firmware
-        bench = firmware.bench  # what the bench instruments read now
-        supply_w = self.bus_voltage_v * sum(firmware.chain.supply_currents)
-        return bench.speed_rpm / RPM_PER_RAD_S, bench.torque_nm, supply_w
+        return _engine_advance(self.engine, self.bus_voltage_v)(dt)
 
     def run(self, settings: Sequence[Settings]) -> list[Point]:
         """Steady running at each setting in order."""
@@ -342,7 +353,10 @@ class ChainSweep:
                 self._started = True
             window = 0.5 if s.mode is Mode.DIFF else WINDOW_S
             speed, torque, power, p_in, elapsed = _settle_windows(self._advance, window)
-            ripple = _ripple_pct(self._advance, speed, self.engine.motor.wave_number, window)
+            # measured on a copy: the sweep goes on from the point as it settled
+            probe = copy.deepcopy(self.engine)
+            ripple = _ripple_pct(_engine_advance(probe, self.bus_voltage_v), speed,
+                                 probe.motor.wave_number, window)
             points.append(Point(s, speed * RPM_PER_RAD_S, torque, power, elapsed, p_in,
                                 ripple))
         return points

@@ -43,7 +43,7 @@ DIFF_NO_LOAD_BAND = 0.15
 MISSES: dict[object, str] = {
     ("dual", 3): "38.87 rpm against 35.1 (+10.7 %, band 6 %)",
     ("dual", 4): "34.47 rpm against 32.1 (+7.4 %, band 6 %)",
-    "differential-no-load": "15.1 rpm against the single modes' difference 11.9 (+27 %)",
+    "differential-no-load": "15.1 rpm against the single modes' difference 12.0 (+26 %)",
 }
 
 
