@@ -335,6 +335,10 @@ def _finite(model: DriveModel, command: Command, reply: str, pending: bool) -> N
     _number(reply)
 
 
+def _ripple(model: DriveModel, command: Command, reply: str, pending: bool) -> None:
+    assert _number(reply) >= 0.0, reply  # peak to peak over |mean|, %
+
+
 def _exact(text: str):
     def check(model: DriveModel, command: Command, reply: str, pending: bool) -> None:
         assert reply == text, (command.id, reply)
@@ -356,6 +360,7 @@ _CHECKS = {
     CommandId.SYST_TIME: _time,
     CommandId.SYST_OVER: _exact("0"),
     CommandId.MEAS_SPE: lambda m, c, r, p: m.check_speed(r),
+    CommandId.MEAS_SPE_RIPP: _ripple,
     CommandId.MEAS_VOLT: lambda m, c, r, p: m.check_voltage(r),
     CommandId.MEAS_FREQ: lambda m, c, r, p: _check_produced(m, r),
     CommandId.MEAS_PHAS: _phase,
