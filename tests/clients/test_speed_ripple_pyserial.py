@@ -16,8 +16,13 @@ from usmdrive.testing.plugin import stop_process
 @pytest.fixture
 def port(tmp_path: Path) -> Iterator[serial.Serial]:
     with (tmp_path / "serve.err").open("w") as err:
-        proc = subprocess.Popen([sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual"],
-                                stdout=subprocess.PIPE, stderr=err, text=True, cwd=tmp_path)
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual"],
+            stdout=subprocess.PIPE,
+            stderr=err,
+            text=True,
+            cwd=tmp_path,
+        )
         try:
             assert proc.stdout is not None
             name = proc.stdout.readline().strip()

@@ -50,14 +50,16 @@ def load_sweeps(plan: ex.Plan) -> list[ex.SweepDef]:
     return [s for s in plan.sweeps() if s.kind != "freq"]
 
 
-def run(p: Params, plan: ex.Plan, on_point: Callable[[Point], None] | None = None
-        ) -> tuple[Sweeps, Startup]:
+def run(
+    p: Params, plan: ex.Plan, on_point: Callable[[Point], None] | None = None
+) -> tuple[Sweeps, Startup]:
     """The load sweeps and the start-up under the parameter set ``p``."""
     out = {}
     for sweep in load_sweeps(plan):
         res = ex.run_sweep(p, sweep, plan.drive, on_point)
         out[(sweep.kind, sweep.mode)] = ex.SweepResult(
-            sweep, f"{res.command} --params {POINT_SET_IN_SOURCE}", res.points)
+            sweep, f"{res.command} --params {POINT_SET_IN_SOURCE}", res.points
+        )
     return out, ex.startup(p)
 
 
@@ -70,45 +72,101 @@ def rows(point: Sweeps, start: Startup, published: bool) -> list[Comparison]:
         name = ex.MODE_NAMES[mode]
         for i, (torque, speed) in enumerate(zip(res.x, res.speeds, strict=True)):
             pub = entry[2][i] if entry and published else None
-            out.append(Comparison(GROUP, f"{name}: speed at {torque:.1f} N·m", "rpm", pub,
-                                  speed, res.command))
+            out.append(
+                Comparison(
+                    GROUP, f"{name}: speed at {torque:.1f} N·m", "rpm", pub, speed, res.command
+                )
+            )
         curve = point[("curve", mode)]
         key = ex.published_key(mode)
         pub_stall = STALL_TORQUE[key] if key and published else None
-        out.append(Comparison(GROUP, f"{name}: max torque (stall)", "N·m", pub_stall,
-                              ex.stall(curve.x, curve.speeds)[0], curve.command))
-    out.append(Comparison(GROUP, "start-up: 63 % rise of the rotor speed", "ms", None,
-                          1e3 * ex.rise_time(start.t_speed_s, start.speed_rpm)))
+        out.append(
+            Comparison(
+                GROUP,
+                f"{name}: max torque (stall)",
+                "N·m",
+                pub_stall,
+                ex.stall(curve.x, curve.speeds)[0],
+                curve.command,
+            )
+        )
+    out.append(
+        Comparison(
+            GROUP,
+            "start-up: 63 % rise of the rotor speed",
+            "ms",
+            None,
+            1e3 * ex.rise_time(start.t_speed_s, start.speed_rpm),
+        )
+    )
     return out
 
 
-def figures(p: Params, distributed: Sweeps, start: Startup, point: Sweeps,
-            point_start: Startup) -> dict[str, tuple[Figure, str]]:
+def figures(
+    p: Params, distributed: Sweeps, start: Startup, point: Sweeps, point_start: Startup
+) -> dict[str, tuple[Figure, str]]:
     """Load curves of every mode and the start-up under both models: file -> (figure,
     caption)."""
     panels = []
     for mode in Mode:
         freq = ex.LOAD_FREQ_HZ[mode]
         cond = Conditions(mode, ex.VPP, p.plant.contact.preload_n)
-        panels.append(Panel(
-            f"{ex.MODE_NAMES[mode]} ({freq / 1e3:g} kHz)",
-            [Series(distributed[("curve", mode)].x, distributed[("curve", mode)].speeds,
-                    "distributed contact (Dong & Xu)"),
-             Series(point[("curve", mode)].x, point[("curve", mode)].speeds,
-                    "point contact (Mashimo & Terashima)")],
-            [load_overlay(cond, freq)]))
+        panels.append(
+            Panel(
+                f"{ex.MODE_NAMES[mode]} ({freq / 1e3:g} kHz)",
+                [
+                    Series(
+                        distributed[("curve", mode)].x,
+                        distributed[("curve", mode)].speeds,
+                        "distributed contact (Dong & Xu)",
+                    ),
+                    Series(
+                        point[("curve", mode)].x,
+                        point[("curve", mode)].speeds,
+                        "point contact (Mashimo & Terashima)",
+                    ),
+                ],
+                [load_overlay(cond, freq)],
+            )
+        )
     caption = "Speed against load torque under both contact models, each with its own fit"
-    out = {"contact_models_load.png": (facet_figure(caption, "load torque (N·m)",
-                                                    "rotor speed (rpm)", panels), caption)}
+    out = {
+        "contact_models_load.png": (
+            facet_figure(caption, "load torque (N·m)", "rotor speed (rpm)", panels),
+            caption,
+        )
+    }
     runs = (("distributed contact", start), ("point contact", point_start))
     caption = "Start-up from rest under both contact models (stator alone, ideal step drive)"
-    fig = stacked_figure(caption, "time (ms)", [
-        ("vibration amplitude (µm)", Panel("", [
-            Series([1e3 * t for t in run.t_amp_s], [1e6 * a for a in run.amplitude_m], label)
-            for label, run in runs])),
-        ("rotor speed (rpm)", Panel("rotor speed", [
-            Series([1e3 * t for t in run.t_speed_s], list(run.speed_rpm), label)
-            for label, run in runs])),
-    ])
+    fig = stacked_figure(
+        caption,
+        "time (ms)",
+        [
+            (
+                "vibration amplitude (µm)",
+                Panel(
+                    "",
+                    [
+                        Series(
+                            [1e3 * t for t in run.t_amp_s],
+                            [1e6 * a for a in run.amplitude_m],
+                            label,
+                        )
+                        for label, run in runs
+                    ],
+                ),
+            ),
+            (
+                "rotor speed (rpm)",
+                Panel(
+                    "rotor speed",
+                    [
+                        Series([1e3 * t for t in run.t_speed_s], list(run.speed_rpm), label)
+                        for label, run in runs
+                    ],
+                ),
+            ),
+        ],
+    )
     out["contact_models_startup.png"] = (fig, caption)
     return out
