@@ -166,7 +166,7 @@ def _values(args: argparse.Namespace, name: str, default: float | None) -> list[
 
 
 #: columns of a sweep's rows (the swept one is moved first)
-_COLUMNS = ("torque_nm", "freq_hz", "phase_deg", "speed_rpm", "power_w")
+_COLUMNS = ("torque_nm", "freq_hz", "phase_deg", "speed_rpm", "power_w", "ripple_pct")
 
 
 def _rows(points: list[Point], first: str) -> list[dict[str, float]]:
@@ -178,6 +178,7 @@ def _rows(points: list[Point], first: str) -> list[dict[str, float]]:
             pt.settings.phase_deg,
             pt.speed_rpm,
             pt.power_w,
+            pt.ripple_pct,
         )
         row = dict(zip(_COLUMNS, values, strict=True))
         rows.append({first: row.pop(first), **row})

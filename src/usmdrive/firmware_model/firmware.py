@@ -16,6 +16,7 @@ from collections.abc import Callable
 from typing import Protocol
 
 from usmdrive import __version__
+from usmdrive.bench.velocimeter import SpeedRipple
 from usmdrive.firmware_model.conditions import (
     DriveState,
     operation_condition,
@@ -139,6 +140,8 @@ class Firmware:
         self.tripped = False
         self.chain = IDLE
         self.bench = BenchReadings()
+        #: the velocimeter's readings over the last second, for its ripple
+        self.speed_ripple = SpeedRipple()
         self._errors: list[tuple[int, str]] = []
         self._stalled_s = 0.0
         self._stall_reported = False
@@ -177,6 +180,7 @@ class Firmware:
         self.chain = chain
         self.bench = bench
         self._update_conditions()
+        self.speed_ripple.record(self.engine.time(), bench.speed_rpm)
 
     def control(self, dt: float, chain: ChainReadings, bench: BenchReadings) -> BridgeRequest:
         """One control period of ``dt`` seconds with the latest readings."""
@@ -341,6 +345,7 @@ class Firmware:
         self._bus_read = False
         self._stalled_s = 0.0
         self._stall_reported = False
+        self.speed_ripple.clear()
 
     # ------------------------------------------------------------ commands
     def _set(self, **changes: object) -> None:
@@ -393,6 +398,8 @@ class Firmware:
         which = args[0] if args else None
         if cid is CommandId.MEAS_SPE:
             return self.bench.speed_rpm
+        if cid is CommandId.MEAS_SPE_RIPP:
+            return self.speed_ripple.ripple_pct()
         if cid is CommandId.MEAS_TORQ:
             return self.bench.torque_nm
         if cid is CommandId.MEAS_POW:
