@@ -247,7 +247,7 @@ def test_fidelities_agree_at_small_pulse_widths(published) -> None:
 
 def test_power_balance_through_commutations(published) -> None:
     # At 5 % of full amplitude the rotor groups' currents reach zero inside dead times and
-    # stay there (no diode conducting) for about 11 ticks a period: the walk's pieces,
+    # stay there (no diode conducting) for about 4 ticks a period: the walk's pieces,
     # fractional ticks included, still account for every joule
     env = EnvelopeChain.from_params(published)
     n = period_counts_for(47500.0, published.power.pwm.clock_hz)

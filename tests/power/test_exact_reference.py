@@ -39,10 +39,11 @@ def test_from_rest_at_a_fifth_of_full_amplitude(published) -> None:
     assert out["rms_pct"] <= 100 * BOUND
 
 
-def test_discontinuous_conduction_at_five_percent(published) -> None:
-    # A' in DUAL at 5 %: the current reaches zero where the primary lies between the two
-    # diode levels, and stays there for about 11 ticks a period
-    regs = exact_reference.scaled_registers(published, Mode.DUAL, 30.0, 0.05)
+def test_discontinuous_conduction_at_four_percent(published) -> None:
+    # A' in DUAL at 4 %: the current reaches zero where the primary lies between the two
+    # diode levels, and stays there for about 17 ticks a period (at 5 % only 4.4 with
+    # the shipped network, docs/power.md)
+    regs = exact_reference.scaled_registers(published, Mode.DUAL, 30.0, 0.04)
     chain = SwitchChain(published, registers=regs)
     out = exact_reference.compare(published, 2, [(regs, 48)], chain)
     print(out)
@@ -58,7 +59,7 @@ def test_discontinuous_conduction_at_five_percent(published) -> None:
             (t1 - t0) if isinstance(topo, FloatingBridge) else 0.0
         ),
     )
-    assert sum(floating) > 5.0  # ticks a period with no diode conducting
+    assert sum(floating) > 10.0  # ticks a period with no diode conducting
 
 
 def test_through_a_soft_start(published) -> None:
