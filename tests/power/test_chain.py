@@ -134,8 +134,8 @@ def test_fidelities_agree_through_a_soft_start(published, mode, ramp_s) -> None:
     # the chain's rule (commutation inside the tick, zero current in the band between
     # the diode levels); solve() is not used. With both on a tick-by-tick sign rule the
     # chain's chatter around a small current's zero rang the network and left 0.20 % of
-    # full scale, 0.38 deg and 0.80 % relative; measured now 0.088 % (4 ms) and 0.071 %
-    # (40 ms), 0.36 deg, 0.32 % relative.
+    # full scale, 0.38 deg and 0.80 % relative; measured now 0.092 % (4 ms) and 0.075 %
+    # (40 ms), 0.39 deg, 0.28 % relative.
     out = bench.fidelity_soft_start(
         published,
         mode,
@@ -149,7 +149,7 @@ def test_fidelities_agree_through_a_soft_start(published, mode, ramp_s) -> None:
     assert out["worst_phase_deg"] <= 0.5  # above 5 % of full scale
     assert out["worst_relative_pct"] <= 0.5  # above 15 % of full scale
     assert out["end_pct_of_full_scale"] <= 0.05  # measured 0.03
-    assert out["bus_end_pct"] <= 0.5  # measured 0.22
+    assert out["bus_end_pct"] <= 0.5  # measured 0.20
     assert out["end_amplitude_v"] == pytest.approx(150.0, rel=0.03)
 
 
