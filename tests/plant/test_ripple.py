@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from usmdrive import params
-from usmdrive.bench.velocimeter import SpeedRipple
+from usmdrive.firmware_model.speed_ripple import SpeedRipple
 from usmdrive.modes import Mode
 from usmdrive.plant import RPM_PER_RAD_S, Motor
 from usmdrive.sweep import Settings, Sweep, default_phase, ripple_period_s

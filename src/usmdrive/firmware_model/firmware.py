@@ -16,7 +16,6 @@ from collections.abc import Callable
 from typing import Protocol
 
 from usmdrive import __version__
-from usmdrive.bench.velocimeter import SpeedRipple
 from usmdrive.firmware_model.conditions import (
     DriveState,
     operation_condition,
@@ -31,6 +30,7 @@ from usmdrive.firmware_model.request import BridgeRequest
 from usmdrive.firmware_model.sensors import SensorPoller
 from usmdrive.firmware_model.sequencer import Sequencer
 from usmdrive.firmware_model.settings import RESET, DriveSettings
+from usmdrive.firmware_model.speed_ripple import SpeedRipple
 from usmdrive.firmware_model.watches import Debounced
 from usmdrive.params.firmware import FirmwareParams
 from usmdrive.power.pwm import PwmRegisters

@@ -1,5 +1,6 @@
-"""The laser velocimeter's ripple reading, kept apart from the other instruments so the
-firmware model, which answers for it, can import it without the bench's readings."""
+"""The laser velocimeter's ripple reading, kept with the firmware model that answers
+``MEAS:SPE:RIPP?`` for it (the bench package imports the firmware model's readings, so
+it cannot live there without a package import cycle)."""
 
 from __future__ import annotations
 
