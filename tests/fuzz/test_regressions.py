@@ -131,6 +131,10 @@ def test_a_partial_line_is_discarded_when_the_host_closes_the_port(tmp_path: Pat
         live.send(b"FREQ 5")
         time.sleep(0.2)  # the bytes reach the emulator before the port closes
         live.reconnect()
+        # A host that writes within the emulator's reaction time to the hang-up can be
+        # taken for the same host (PROTOCOL.md 1, "Limit of the rule"); one that waits
+        # a few milliseconds after opening never is.
+        time.sleep(0.02)
         live.send(b"0000\nFREQ?;:SYST:ERR?\n")
         frequency, error = live.read_units(2)
         # "0000" alone is a syntax error; "FREQ 50000" must not have run.
