@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from usmdrive.errors import UsageError
+from usmdrive.firmware_model.speed_ripple import peak_to_peak_pct
 from usmdrive.modes import Direction, Mode
 from usmdrive.params import Params, PlantParams
 from usmdrive.plant import RPM_PER_RAD_S, Drive, Motor, ideal_drive
@@ -173,11 +174,7 @@ def _ripple_pct(advance: Advance, speed_rad_s: float, wave_number: int, window: 
     periods = max(1, math.ceil(window / period - 1e-9))
     span = min(periods * period, RIPPLE_MAX_S)
     n = RIPPLE_SAMPLES * periods
-    speeds = np.array([advance(span / n)[0] for _ in range(n)])
-    mean = float(speeds.mean())
-    if mean == 0.0:
-        return 0.0
-    return float(100.0 * (speeds.max() - speeds.min()) / abs(mean))
+    return peak_to_peak_pct([advance(span / n)[0] for _ in range(n)])
 
 
 def piezo_power_w(drive: Drive, group_currents: Sequence[complex]) -> float:

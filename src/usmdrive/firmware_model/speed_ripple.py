@@ -5,9 +5,21 @@ it cannot live there without a package import cycle)."""
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Sequence
 
 #: span of the velocimeter's ripple reading, s
 RIPPLE_SPAN_S = 1.0
+
+
+def peak_to_peak_pct(speeds: Sequence[float]) -> float:
+    """Peak-to-peak over the magnitude of the mean of ``speeds`` (any one unit), %; 0 for
+    no readings or a zero mean (a rotor at rest)."""
+    if len(speeds) == 0:
+        return 0.0
+    mean = sum(speeds) / len(speeds)
+    if mean == 0.0:
+        return 0.0
+    return 100.0 * (max(speeds) - min(speeds)) / abs(mean)
 
 
 class SpeedRipple:
@@ -39,10 +51,4 @@ class SpeedRipple:
     def ripple_pct(self) -> float:
         """Peak-to-peak over mean of the readings kept, %; 0 for a rotor at rest or
         before any reading."""
-        if not self._readings:
-            return 0.0
-        speeds = [v for _, v in self._readings]
-        mean = sum(speeds) / len(speeds)
-        if mean == 0.0:
-            return 0.0
-        return 100.0 * (max(speeds) - min(speeds)) / abs(mean)
+        return peak_to_peak_pct([v for _, v in self._readings])
