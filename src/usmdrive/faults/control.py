@@ -51,7 +51,7 @@ from usmdrive.faults.kinds import (
 from usmdrive.protocol import Vibrator
 from usmdrive.protocol.arguments import NumericParam
 from usmdrive.protocol.errors import ErrorCode, ErrorQueue, ScpiError
-from usmdrive.protocol.formatting import format_error, format_reply
+from usmdrive.protocol.formatting import format_error, format_reply, format_response_message
 from usmdrive.protocol.framer import Frame, FrameKind, decode
 from usmdrive.protocol.lexer import lex_parameter
 from usmdrive.protocol.mnemonics import HeaderPattern
@@ -288,7 +288,8 @@ class ControlInterpreter:
             if reply is not None:
                 replies.append(reply)
         # One response message per line, as on the host port (IEEE 488.2 8.4).
-        return [";".join(replies).encode("ascii") + b"\n"] if replies else []
+        message = format_response_message(replies)
+        return [message] if message else []
 
     def _run_unit(self, unit: str) -> str | None:
         m = _HEADER.fullmatch(unit)

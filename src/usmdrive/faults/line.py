@@ -44,9 +44,10 @@ def corrupt(data: bytes, drop: float, flip: float, rng: np.random.Generator) -> 
         return data
     raw = np.frombuffer(data, dtype=np.uint8)
     draws = rng.random((raw.size, DRAWS_PER_BYTE))
-    flips = draws[:, 1:] < flip
-    mask = (flips * (1 << np.arange(DATA_BITS))).sum(axis=1).astype(np.uint8)
-    return (raw ^ mask)[draws[:, 0] >= drop].tobytes()
+    if flip > 0.0:
+        # bit j of a byte flips on its draw j + 1 (little-endian bit order)
+        raw = raw ^ np.packbits(draws[:, 1:] < flip, axis=1, bitorder="little")[:, 0]
+    return raw[draws[:, 0] >= drop].tobytes()
 
 
 class LineNoise:

@@ -81,6 +81,11 @@ class RunningEngine(Protocol):
         """Control period, s."""
         ...
 
+    @property
+    def ticks(self) -> int:
+        """Control periods run since start (simulated time is ``ticks * dt``)."""
+        ...
+
     def time(self) -> float:
         """Simulated time, s."""
         ...

@@ -57,8 +57,8 @@ class ControlPort:
         rng = np.random.default_rng([seed, LINE_STREAM])
         self.handler = FaultyLine(host_handler, engine.faults, engine.time, rng)
         def whole_periods() -> float:
-            # the time is a whole number of periods: report it without float noise
-            return range_point(0.0, engine.dt, round(engine.time() / engine.dt))
+            # the time as the host's SYST:TIME? gives it: whole periods, no float noise
+            return range_point(0.0, engine.dt, engine.ticks)
 
         control = ControlInterpreter(engine.faults, whole_periods, on_change=log or note)
         port = PtyPort(link=path, mode=0o600)
