@@ -107,7 +107,7 @@ def differential_table(p: params.Params) -> np.ndarray:
 
     phase = default_phase(p.plant, Mode.DIFF, 47500.0)
     points = Sweep(p.plant).run([Settings(Mode.DIFF, 47500.0, 300.0, phase, t)
-                                 for t in TORQUES])
+                                 for t in TORQUES], ripple=False)
     return np.array([pt.speed_rpm for pt in points])
 
 

@@ -227,8 +227,9 @@ class Sweep:
         self.motor = Motor(plant)
         self._started = False
 
-    def run(self, settings: Sequence[Settings]) -> list[Point]:
-        """Steady running at each setting in order."""
+    def run(self, settings: Sequence[Settings], ripple: bool = True) -> list[Point]:
+        """Steady running at each setting in order; ``ripple=False`` leaves
+        ``ripple_pct`` NaN (not measured) for callers that do not use it."""
         points = []
         for s in settings:
             drive = s.drive()
@@ -240,9 +241,9 @@ class Sweep:
             window = 0.5 if s.mode is Mode.DIFF else WINDOW_S
             speed, torque, power, p_in, t = _settle_plant(self.motor, drive, window)
             # measured on a copy: the sweep goes on from the point as it settled
-            ripple = _ripple_pct(_plant_advance(copy.deepcopy(self.motor), drive), speed,
-                                 self.motor.wave_number, window)
-            points.append(Point(s, speed * RPM_PER_RAD_S, torque, power, t, p_in, ripple))
+            ripple_pct = _ripple_pct(_plant_advance(copy.deepcopy(self.motor), drive),
+                                     speed, self.motor.wave_number, window) if ripple else math.nan
+            points.append(Point(s, speed * RPM_PER_RAD_S, torque, power, t, p_in, ripple_pct))
         return points
 
 
@@ -326,13 +327,12 @@ class ChainSweep:
 
         self.engine = Engine(params)
         self.bus_voltage_v = params.power.bridge.bus_voltage_v
+        self._advance = _engine_advance(self.engine, self.bus_voltage_v)
         self._started = False
 
-    def _advance(self, dt: float) -> tuple[float, float, float]:
-        return _engine_advance(self.engine, self.bus_voltage_v)(dt)
-
-    def run(self, settings: Sequence[Settings]) -> list[Point]:
-        """Steady running at each setting in order."""
+    def run(self, settings: Sequence[Settings], ripple: bool = True) -> list[Point]:
+        """Steady running at each setting in order; ``ripple=False`` leaves
+        ``ripple_pct`` NaN (not measured) for callers that do not use it."""
         firmware = self.engine.firmware
         points = []
         for s in settings:
@@ -352,12 +352,13 @@ class ChainSweep:
                 self._started = True
             window = 0.5 if s.mode is Mode.DIFF else WINDOW_S
             speed, torque, power, p_in, elapsed = _settle_windows(self._advance, window)
-            # measured on a copy: the sweep goes on from the point as it settled
-            probe = copy.deepcopy(self.engine)
-            ripple = _ripple_pct(_engine_advance(probe, self.bus_voltage_v), speed,
-                                 probe.motor.wave_number, window)
+            ripple_pct = math.nan
+            if ripple:  # measured on a copy: the sweep goes on from the point as it settled
+                probe = copy.deepcopy(self.engine)
+                ripple_pct = _ripple_pct(_engine_advance(probe, self.bus_voltage_v), speed,
+                                         probe.motor.wave_number, window)
             points.append(Point(s, speed * RPM_PER_RAD_S, torque, power, elapsed, p_in,
-                                ripple))
+                                ripple_pct))
         return points
 
 
@@ -370,17 +371,19 @@ class DriveKind(enum.Enum):
 
 def run_settings(params: Params, settings: Sequence[Settings],
                  drive: DriveKind = DriveKind.CHAIN,
-                 on_point: Callable[[Point], None] | None = None) -> list[Point]:
+                 on_point: Callable[[Point], None] | None = None,
+                 ripple: bool = True) -> list[Point]:
     """Steady running at each setting in order, on one motor started from rest.
 
     This is what ``usmdrive sweep load|freq|phase`` runs; the report calls it too, so
     its tables are the sweep's numbers. ``on_point`` is called after each point (a
-    progress bar); the points are the same with or without it.
+    progress bar); the points are the same with or without it. ``ripple=False`` skips
+    the ripple measurement (``ripple_pct`` NaN).
     """
     runner = ChainSweep(params) if drive is DriveKind.CHAIN else Sweep(params.plant)
     points = []
     for s in settings:  # one at a time on the same runner: the same run as all at once
-        (point,) = runner.run([s])
+        (point,) = runner.run([s], ripple=ripple)
         points.append(point)
         if on_point is not None:
             on_point(point)

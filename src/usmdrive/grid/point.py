@@ -65,7 +65,7 @@ def compute(task: GridTask) -> GridResult:
 
     Module-level (picklable by reference) so process pools and dask workers can run it.
     """
-    (point,) = run_settings(task.params, [task.settings], task.drive)
+    (point,) = run_settings(task.params, [task.settings], task.drive, ripple=False)
     return GridResult(
         task.index,
         task.coords,
