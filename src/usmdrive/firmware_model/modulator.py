@@ -237,7 +237,9 @@ class Modulator:
         if request.amplitude_vpp <= 0.0 or bus_v <= 0.0:
             # Output off: the PWM stops with both low sides on (zero-width pulses that
             # kept switching would still drive the groups through the dead-time diodes).
+            # Nothing is left to settle: the loop's first look waits for the next request.
             self._ff_key = None
+            self._new_request = False
             idle = channel_settings(
                 request.mode, request.direction, 0, request.phase_deg, n, dead_counts=self._dead
             )
