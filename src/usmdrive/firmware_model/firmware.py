@@ -177,14 +177,18 @@ class Firmware:
         The status conditions are judged on them, so a condition that held only
         inside one ``SYST:STEP`` still latches its event.
         """
+        self._judge(chain, bench)
+        self.speed_ripple.record(self.engine.time(), bench.speed_rpm)
+
+    def _judge(self, chain: ChainReadings, bench: BenchReadings) -> None:
         self.chain = chain
         self.bench = bench
         self._update_conditions()
-        self.speed_ripple.record(self.engine.time(), bench.speed_rpm)
 
     def control(self, dt: float, chain: ChainReadings, bench: BenchReadings) -> BridgeRequest:
         """One control period of ``dt`` seconds with the latest readings."""
-        self.observe(chain, bench)
+        # judged again for host commands since the tick (the velocimeter read it once)
+        self._judge(chain, bench)
         if not self.tripped and max(chain.supply_currents) > self.trip_current_a:
             self.tripped = True
             self.settings = dataclasses.replace(self.settings, output=False)

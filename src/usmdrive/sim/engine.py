@@ -225,9 +225,9 @@ class Engine:
         if self._heating.add(dt, self.motor, drive, out, self.bench.ambient_c):
             self.retune()
         self._bench_readings = self.bench.read(out, self.thermal.temps)
-        self.firmware.observe(self._chain_readings, self._bench_readings)
         self.ticks += periods
         self.time_s = self.ticks * self.dt  # whole periods: no drift by rounding
+        self.firmware.observe(self._chain_readings, self._bench_readings)  # at the tick's end
         self._ticks.ran(
             self.firmware, periods, self.modulator.change, speed_before, float(self.motor.x[8])
         )
