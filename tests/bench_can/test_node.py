@@ -25,8 +25,8 @@ from usmdrive.bench.can import (
 )
 from usmdrive.protocol import Command, CommandId
 from usmdrive.sim import Engine
-from usmdrive.sim.engine import MACRO_PERIODS
 from usmdrive.sim.scenario import Profile, Scenario
+from usmdrive.sim.ticks import MACRO_PERIODS
 
 from .conftest import drain, output_on
 

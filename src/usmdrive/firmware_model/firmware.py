@@ -121,7 +121,7 @@ class Firmware:
         engine: EnginePort,
         sensors: SensorPoller,
         params: FirmwareParams,
-        modulator: Modulator | None = None,
+        modulator: Modulator,
     ) -> None:
         self.engine = engine
         self.sensors = sensors
@@ -225,8 +225,6 @@ class Firmware:
         The modulator decides them from the readings :meth:`control` took and the groups
         the current detection reads open.
         """
-        if self.modulator is None:
-            raise RuntimeError("this firmware has no PWM modulator")
         return self.modulator.registers(
             request, bus_v, self.chain, self.groups_reading_open(), self.engine.time()
         )

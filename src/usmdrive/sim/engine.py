@@ -46,9 +46,9 @@ from usmdrive.sim.envelope_stage import EnvelopeStage
 from usmdrive.sim.heating import Heating
 from usmdrive.sim.scenario import Scenario
 from usmdrive.sim.switch_stage import SwitchStage
-from usmdrive.sim.ticks import MACRO_PERIODS, TickLengths, periods_to_breakpoint
+from usmdrive.sim.ticks import TickLengths, periods_to_breakpoint
 
-__all__ = ["MACRO_PERIODS", "Engine", "Fidelity"]
+__all__ = ["Engine", "Fidelity"]
 
 
 class Fidelity(enum.Enum):

@@ -159,9 +159,10 @@ class EmulatedDrive:
         return self._stderr()
 
 
-def stop_process(process: subprocess.Popen, timeout_s: float = 30.0) -> str:
+def stop_process(process: subprocess.Popen, timeout_s: float = 30.0) -> str | None:
     """SIGTERM an emulator process, SIGKILL it if it has not exited within ``timeout_s``
-    seconds; returns its stderr (``process.returncode`` tells how it ended)."""
+    seconds; returns its stderr where that is a pipe, else None (``process.returncode``
+    tells how it ended)."""
     process.terminate()
     try:
         _, err = process.communicate(timeout=timeout_s)
