@@ -11,6 +11,7 @@ import subprocess
 import sys
 import textwrap
 import threading
+import time
 from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
@@ -172,7 +173,13 @@ def test_python_can_client_in_another_process_reads_and_brakes_the_bench(
         assert free["last"]["BENCH_STATUS"]["OutputOn"] == 1
 
         assert ask("brake 0.3") == "sent"
-        assert float(emulator.query("LOAD:TORQ?")) == pytest.approx(0.3)
+        # The frame crosses the SLCAN pty, the query the host's: the server may read the
+        # host's first. Time stands still meanwhile (virtual clock), so asking again is
+        # harmless; the brake must arrive within WAIT_S.
+        deadline = time.monotonic() + WAIT_S
+        while float(emulator.query("LOAD:TORQ?")) != pytest.approx(0.3):
+            assert time.monotonic() < deadline, "the brake set point never arrived"
+            time.sleep(0.01)
         assert emulator.query("SYST:STEP 1;*OPC?") == "1"
         braked = json.loads(ask("collect 220"))
         braked_rpm = braked["last"]["BENCH_SPEED"]["Speed"]
