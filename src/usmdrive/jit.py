@@ -1,0 +1,97 @@
+"""The switch between compiled kernels (numba) and their plain-Python references.
+
+Every hot numeric path has two implementations: the plain-Python one, which is the
+reference the tests hold the other to, and a kernel compiled with numba. The
+environment variable ``USMDRIVE_JIT`` chooses: unset or ``1`` runs the kernels, ``0``
+runs the references everywhere (read once, at import). Kernels are compiled on first
+use and cached on disk by numba (``cache=True``), so only the first run after an
+install pays the compile; :func:`compile_kernels` does it up front and says so once on
+stderr with the time it took.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from collections.abc import Callable
+from typing import IO, Any, TypeVar
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+ENV = "USMDRIVE_JIT"
+
+
+def _read_switch() -> bool:
+    value = os.environ.get(ENV, "1").strip()
+    if value not in ("0", "1", ""):
+        # a typo must not silently pick one path
+        raise SystemExit(f"usmdrive: {ENV} must be 0 or 1, not {value!r}")
+    return value != "0"
+
+
+#: whether the compiled kernels run (False: the plain-Python references everywhere)
+ENABLED: bool = _read_switch()
+
+#: warm-up calls of every kernel module, registered at its import: name -> call
+_WARMUPS: dict[str, Callable[[], None]] = {}
+_compiled_once = False
+#: every dispatcher :func:`njit` made, for the cache statistics
+_KERNELS: list[Any] = []
+
+
+def enabled() -> bool:
+    """True when the compiled kernels run, False when the references do."""
+    return ENABLED
+
+
+def njit(fn: F | None = None, **options: Any) -> Any:
+    """``numba.njit(cache=True, nogil=True)`` when the kernels are enabled.
+
+    With ``USMDRIVE_JIT=0`` the function is returned unchanged (numba is not even
+    imported), so a kernel's body can also be read and stepped through as Python.
+    """
+
+    def wrap(f: F) -> F:
+        if not ENABLED:
+            return f
+        import numba
+
+        settings = {"cache": True, "nogil": True, **options}
+        dispatcher = numba.njit(**settings)(f)
+        _KERNELS.append(dispatcher)
+        return dispatcher  # type: ignore[no-any-return]
+
+    return wrap(fn) if fn is not None else wrap
+
+
+def register_warmup(name: str, call: Callable[[], None]) -> None:
+    """Register ``call``, which runs every kernel of module ``name`` once on small inputs."""
+    _WARMUPS[name] = call
+
+
+def compile_kernels(stream: IO[str] | None = None) -> float:
+    """Compile (or load from cache) every registered kernel; return the seconds it took.
+
+    The first time in a process that something had to be compiled rather than loaded
+    from numba's cache, one line goes to ``stream`` (stderr by default) with the time.
+    A no-op returning 0.0 when the kernels are disabled.
+    """
+    global _compiled_once
+    if not ENABLED or _compiled_once:
+        return 0.0
+    _compiled_once = True
+    started = time.perf_counter()
+    for call in list(_WARMUPS.values()):
+        call()
+    took = time.perf_counter() - started
+    # a signature numba compiled rather than loaded from its on-disk cache
+    misses = sum(sum(d.stats.cache_misses.values()) for d in _KERNELS)
+    if misses:
+        out = stream if stream is not None else sys.stderr
+        out.write(
+            f"usmdrive: compiled {misses} numeric kernel(s) in {took:.1f} s "
+            "(once after an install; later runs load them from numba's cache)\n"
+        )
+        out.flush()
+    return took
