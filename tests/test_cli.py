@@ -16,7 +16,8 @@ from pathlib import Path
 import pytest
 
 from tests.cli_process import CliProcess
-from usmdrive import cli
+from usmdrive import cli, jit
+from usmdrive.errors import UsmdriveError
 
 #: values a range or list option may start with '-'
 DASHED = ["-180:180:15", "-1e-3", "-5,0,5", "-.5", "-3"]
@@ -105,10 +106,13 @@ def test_bench_reports_progress_on_stderr_before_each_section(monkeypatch, capsy
 
     monkeypatch.setattr(bench_cmd, "AVAILABLE", {n: section(n) for n in ("plant", "latency")})
     monkeypatch.setattr(sys, "stderr", err)
-    assert cli.main(["bench", "--only", "plant", "latency"]) == 0
+    assert cli.main(["bench", "--only", "plant", "latency", "--no-reference"]) == 0
     out = capsys.readouterr().out
-    assert json.loads(out) == {
+    figures = json.loads(out)
+    figures.pop("jit_compile_s", None)
+    assert figures == {
         "cpu_count": os.cpu_count(),
+        "jit": jit.enabled(),
         "plant_figure": 1.0,
         "latency_figure": 1.0,
     }
@@ -117,8 +121,33 @@ def test_bench_reports_progress_on_stderr_before_each_section(monkeypatch, capsy
     assert "plant: done in" in seen["latency"]
     assert err.getvalue().count("\n") == 4
     monkeypatch.setattr(sys, "stderr", err := io.StringIO())
-    assert cli.main(["bench", "--only", "plant", "--quiet"]) == 0
+    assert cli.main(["bench", "--only", "plant", "--quiet", "--no-reference"]) == 0
     assert err.getvalue() == ""
+
+
+def test_bench_reference_run_is_a_child_with_the_kernels_off(monkeypatch) -> None:
+    from usmdrive.commands import bench_cmd
+
+    calls: list[tuple[list[str], str | None]] = []
+
+    def child(argv, env, **_kw):
+        calls.append((argv, env.get(jit.ENV)))
+        figures = {"plant_rtf": 2.0, "plant_steps": 7}
+        return subprocess.CompletedProcess(argv, 0, stdout=json.dumps(figures), stderr="")
+
+    monkeypatch.setattr(bench_cmd.subprocess, "run", child)
+    assert bench_cmd.reference_figures("plant", "set.toml") == {"plant_rtf_reference": 2.0}
+    (argv, switch), = calls
+    assert switch == "0"
+    assert argv[1:] == ["-m", "usmdrive", "bench", "--only", "plant", "--quiet",
+                        "--no-reference", "--params", "set.toml"]
+
+    def failing(argv, env, **_kw):
+        return subprocess.CompletedProcess(argv, 2, stdout="", stderr="x\nusmdrive: error: no\n")
+
+    monkeypatch.setattr(bench_cmd.subprocess, "run", failing)
+    with pytest.raises(UsmdriveError, match="reference run of bench section plant failed"):
+        bench_cmd.reference_figures("plant", None)
 
 
 #: a differential sweep of 301 points (ideal drive): seconds, stopped after a few

@@ -5,12 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
-from usmdrive import params
-from usmdrive.errors import UsageError
+from usmdrive import jit, params
+from usmdrive.errors import UsageError, UsmdriveError
 
 HELP = "benchmark the models; prints one JSON object"
 
@@ -77,6 +78,20 @@ AVAILABLE: dict[str, Callable[[params.Params, str | None], dict[str, float]]] = 
 }
 
 
+#: the figures measured again with ``USMDRIVE_JIT=0`` (the plain-Python references),
+#: reported beside the compiled run's as ``<key>_reference``
+HEADLINE = (
+    "plant_rtf",
+    "switch_rtf",
+    "chain_rtf",
+    "latency_p50_ms",
+    "latency_p99_ms",
+    "commands_per_s",
+    "tracking_wall_s",
+    "grid1000_points_per_s",
+)
+
+
 #: what each section does (its progress line)
 PURPOSE = {
     "plant": "plant integrator against the Radau reference",
@@ -102,6 +117,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="accepted for compatibility: the output is always one JSON object",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    parser.add_argument(
+        "--no-reference",
+        action="store_true",
+        help="skip the second run of each section with USMDRIVE_JIT=0 (the *_reference keys)",
+    )
+
+
+def reference_figures(name: str, params_file: str | None) -> dict[str, object]:
+    """Section ``name`` run again in a child process with ``USMDRIVE_JIT=0``.
+
+    A child, because the switch is read once at import: this process has compiled
+    kernels loaded. Returns the headline figures it measured as ``<key>_reference``.
+    """
+    argv: Sequence[str] = [sys.executable, "-m", "usmdrive", "bench", "--only", name,
+                           "--quiet", "--no-reference"]
+    if params_file is not None:
+        argv = [*argv, "--params", params_file]
+    child = subprocess.run(argv, env={**os.environ, jit.ENV: "0"}, capture_output=True,
+                           text=True, check=False)
+    if child.returncode != 0:
+        last = (child.stderr.strip().splitlines() or ["no message"])[-1]
+        raise UsmdriveError(f"the reference run of bench section {name} failed: {last}")
+    figures = json.loads(child.stdout)
+    return {f"{key}_reference": figures[key] for key in HEADLINE if key in figures}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -110,19 +149,30 @@ def run(args: argparse.Namespace) -> int:
     missing = [n for n in names if n not in AVAILABLE]
     if missing:
         raise UsageError(f"bench section(s) not available in this version: {', '.join(missing)}")
-    out: dict[str, object] = {"cpu_count": os.cpu_count()}
+    with_reference = jit.enabled() and not args.no_reference
+    out: dict[str, object] = {"cpu_count": os.cpu_count(), "jit": jit.enabled()}
+    if jit.enabled():
+        # compile (or load) every kernel before any section times anything
+        out["jit_compile_s"] = jit.compile_kernels()
     for k, name in enumerate(names, start=1):
         # progress on stderr: stdout holds the JSON object alone
-        if not args.quiet:
-            sys.stderr.write(f"usmdrive bench: [{k}/{len(names)}] {name}: {PURPOSE[name]} ...\n")
-            sys.stderr.flush()
+        _progress(args.quiet, f"[{k}/{len(names)}] {name}: {PURPOSE[name]} ...")
         started = time.monotonic()
         out.update(AVAILABLE[name](p, args.params))
-        if not args.quiet:
-            sys.stderr.write(
-                f"usmdrive bench: [{k}/{len(names)}] {name}: done in "
-                f"{time.monotonic() - started:.1f} s\n"
-            )
+        _progress(args.quiet, f"[{k}/{len(names)}] {name}: done in "
+                              f"{time.monotonic() - started:.1f} s")
+        if with_reference:
+            _progress(args.quiet, f"[{k}/{len(names)}] {name}: again with {jit.ENV}=0 ...")
+            started = time.monotonic()
+            out.update(reference_figures(name, args.params))
+            _progress(args.quiet, f"[{k}/{len(names)}] {name}: reference done in "
+                                  f"{time.monotonic() - started:.1f} s")
     json.dump(out, sys.stdout)
     sys.stdout.write("\n")
     return 0
+
+
+def _progress(quiet: bool, line: str) -> None:
+    if not quiet:
+        sys.stderr.write(f"usmdrive bench: {line}\n")
+        sys.stderr.flush()
