@@ -23,6 +23,7 @@ from usmdrive.host.errors import (
     DriveProtocolError,
     DriveTimeout,
 )
+from usmdrive.host.lines import LineReader
 from usmdrive.host.replies import (
     Identity,
     parse_bool,
@@ -237,7 +238,8 @@ class DriveClient:
         #: whether every reply owed so far has been read (False: resync before anything)
         self._in_step = True
         self._markers = itertools.count(random.randrange(_MARKER_FLOOR, _MARKER_CEILING // 2))
-        link.reset_input_buffer()  # stale replies from an earlier session
+        self._lines = LineReader(link)
+        self._lines.discard()  # stale replies from an earlier session
 
     # -- lifecycle ------------------------------------------------------------------
 
@@ -245,6 +247,11 @@ class DriveClient:
     def serial(self) -> serial.SerialBase:
         """The underlying pyserial port."""
         return self._serial
+
+    @property
+    def lines(self) -> LineReader:
+        """The reader of the reply stream: the bytes it holds belong to the port."""
+        return self._lines
 
     @property
     def timeout(self) -> float | None:
@@ -288,12 +295,10 @@ class DriveClient:
             raise DriveConnectionError(f"writing to the port failed: {exc}") from exc
 
     def _readline(self, waiting_for: str) -> str:
-        try:
-            raw = self._serial.read_until(b"\n")
-        except (serial.SerialException, OSError) as exc:
-            raise DriveConnectionError(f"reading from the port failed: {exc}") from exc
-        if not raw.endswith(b"\n"):
-            got = f" (got {raw!r} so far)" if raw else ""
+        raw = self._lines.readline(self.timeout)
+        if raw is None:
+            partial = self._lines.buffered
+            got = f" (got {partial!r} so far)" if partial else ""
             raise DriveTimeout(f"no reply to {waiting_for!r} within {self.timeout} s{got}")
         return raw.decode("ascii", errors="replace").rstrip("\r\n")
 
@@ -331,32 +336,28 @@ class DriveClient:
             next call.
         """
         self._in_step = False
-        self._serial.reset_input_buffer()
+        self._lines.discard()
         marker = str(next(self._markers))
         self._send(f"{ECHO_QUERY} {marker}")
         deadline = time.monotonic() + self.resync_timeout
-        pending = b""
-        while time.monotonic() < deadline:
-            try:
-                pending += self._serial.read_until(b"\n")
-            except (serial.SerialException, OSError) as exc:
-                raise DriveConnectionError(f"reading from the port failed: {exc}") from exc
-            if pending.endswith(b"\n"):
-                if pending.strip() == marker.encode("ascii"):
-                    self._in_step = True
-                    return
-                pending = b""  # a reply owed to an earlier line: dropped
+        expected = marker.encode("ascii")
+        while True:
+            line = self._lines.readline(max(0.0, deadline - time.monotonic()))
+            if line is None:
+                break
+            if line.strip() == expected:
+                self._in_step = True
+                return
+            # otherwise a reply owed to an earlier line: dropped
         raise DriveTimeout(
             f"could not resynchronise with the drive: the marker {marker} "
             f"did not come back within {self.resync_timeout} s"
         )
 
     def _unread(self) -> bool:
-        """Bytes have arrived that no call asked for (a port without the count: none)."""
-        try:
-            return self._serial.in_waiting > 0
-        except (serial.SerialException, OSError, AttributeError):
-            return False
+        """Bytes have arrived that no call asked for, held by the line buffer or waiting
+        in the port (a port without the count: held ones only)."""
+        return self._lines.has_unread()
 
     @contextlib.contextmanager
     def _owed(self, *, reads: bool = True) -> Iterator[None]:

@@ -42,7 +42,7 @@ def _round_trips_ms(drive: DriveClient, command: str, count: int) -> list[float]
 def _pipelined_rate(drive: DriveClient, command: str, count: int, window: int) -> float:
     """Replies per second with up to ``window`` queries in flight."""
     line = f"{command}\n".encode("ascii")
-    link = drive.serial
+    link, replies = drive.serial, drive.lines  # the client's own line buffer
     sent = received = 0
     start = time.perf_counter()
     while received < count:
@@ -50,8 +50,7 @@ def _pipelined_rate(drive: DriveClient, command: str, count: int, window: int) -
         if burst > 0:
             link.write(line * burst)
             sent += burst
-        drive_reply = link.read_until(b"\n")
-        if not drive_reply.endswith(b"\n"):
+        if replies.readline(drive.timeout) is None:
             raise DriveTimeout(f"no reply to {command!r} after {received} of {count}")
         received += 1
     return count / (time.perf_counter() - start)

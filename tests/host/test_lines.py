@@ -1,0 +1,76 @@
+"""LineReader: whole reply lines from a port read in chunks, the rest kept for later."""
+
+from __future__ import annotations
+
+import serial
+
+from usmdrive.host.lines import LineReader
+
+
+class _CountingPort:
+    """A port double holding ``data``: counts the reads and the bytes each asked for."""
+
+    timeout = 0.01
+
+    def __init__(self, data: bytes) -> None:
+        self.data = bytearray(data)
+        self.asked: list[int] = []
+
+    @property
+    def in_waiting(self) -> int:
+        return len(self.data)
+
+    def read(self, size: int = 1) -> bytes:
+        self.asked.append(size)
+        chunk = bytes(self.data[:size])
+        del self.data[:size]
+        return chunk
+
+    def reset_input_buffer(self) -> None:
+        self.data.clear()
+
+
+def test_a_reply_is_read_in_one_call_not_byte_by_byte() -> None:
+    reply = b"47505.93824228029;300.0;23.1;-12.5;0.41;12.3\n"
+    port = _CountingPort(reply + b"1\n")
+    lines = LineReader(port)  # type: ignore[arg-type]
+    assert lines.readline(1.0) == reply[:-1]
+    assert port.asked == [len(reply) + 2]
+    # the second line was read with the first: it comes from the buffer, no read
+    assert lines.readline(1.0) == b"1"
+    assert port.asked == [len(reply) + 2]
+
+
+def test_lines_split_across_chunks_and_several_in_one_chunk() -> None:
+    with serial.serial_for_url("loop://", timeout=0.05) as link:
+        lines = LineReader(link)
+        link.write(b"25.")
+        assert lines.readline(0.1) is None  # no line end yet: nothing returned
+        assert lines.buffered == b"25."  # and the partial line is kept
+        link.write(b"9;2.49\r\nFWD\n*")
+        assert lines.readline(0.1) == b"25.9;2.49\r"  # the CR is the caller's to strip
+        assert lines.readline(0.1) == b"FWD"
+        assert lines.buffered == b"*"
+        assert lines.has_unread()
+
+
+def test_discard_drops_the_held_bytes_and_the_ports() -> None:
+    with serial.serial_for_url("loop://", timeout=0.05) as link:
+        lines = LineReader(link)
+        link.write(b"late reply\nhalf")
+        assert lines.readline(0.1) == b"late reply"
+        link.write(b" more")
+        assert lines.has_unread()
+        lines.discard()
+        assert not lines.has_unread()
+        assert lines.buffered == b""
+        link.write(b"own\n")
+        assert lines.readline(0.1) == b"own"
+
+
+def test_a_time_out_returns_none_without_losing_bytes() -> None:
+    port = _CountingPort(b"")
+    lines = LineReader(port)  # type: ignore[arg-type]
+    assert lines.readline(0.0) is None
+    port.data += b"10.0\n"
+    assert lines.readline(0.0) == b"10.0"
