@@ -75,6 +75,18 @@ def test_after_a_timeout_the_next_query_gets_its_own_reply(port: str) -> None:
         assert drive.query("SYST:ECHO? 4711") == "4711"
 
 
+@pytest.mark.parametrize("check", [True, False])
+def test_a_late_step_and_query_reply_is_never_the_next_ones(port: str, check: bool) -> None:
+    # the trackers' one-line iteration: its late message must not answer the next line
+    with DriveClient(port, timeout=SHORT_TIMEOUT_S, check=check, resync_timeout=60.0) as drive:
+        with pytest.raises(DriveTimeout):
+            drive.step_and_query(SLOW_STEP_S, "SYST:TIME?", first="FREQ 50000")
+        drive.serial.timeout = 60.0  # from here on every reply comes in time
+        # SLOW_STEP_S alone would be the late message's time (10.0)
+        assert drive.step_and_query(0.5, "SYST:TIME?;:FREQ?") == f"{SLOW_STEP_S + 0.5};50000.0"
+        assert drive.in_step
+
+
 def test_unchecked_queries_resynchronise_too(port: str) -> None:
     with DriveClient(port, timeout=SHORT_TIMEOUT_S, check=False) as drive:
         with pytest.raises(DriveTimeout):

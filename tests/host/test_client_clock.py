@@ -49,3 +49,43 @@ def test_clock_helpers_name_the_servers_clock_and_refuse_the_other(served) -> No
         assert "runs the real clock (SYST:CLOC? REAL)" in str(step.value)
         assert "--clock virtual" in str(step.value)
         assert drive.next_error() == (0, "No error")  # the -221 was taken off the queue
+
+
+def test_step_and_query_is_one_line_of_settings_step_and_queries(served) -> None:
+    clock, port = served
+    with DriveClient(port) as drive:
+        if clock == "real":
+            with pytest.raises(ClockMismatchError) as step:
+                drive.step_and_query(0.01, "SYST:TIME?", first="FREQ 50000")
+            assert step.value.code == -221
+            assert drive.next_error() == (0, "No error")
+            return
+        drive.reset()
+        # the setting is applied, then the step, then the queries see the state after it
+        # (50 kHz is a whole count of the PWM clock: produced as requested)
+        assert drive.step_and_query(0.01, "FREQ?;:SYST:TIME?", first="FREQ 50000") == (
+            "50000.0;0.01"
+        )
+        # a common query starts the queries: no colon before it
+        assert drive.step_and_query(0.01, "*OPC?;:SYST:TIME?") == "1;0.02"
+        # unchecked, and a line that asks the error queue itself: the same message
+        assert drive.step_and_query(0.01, "SYST:TIME?", check=False) == "0.03"
+        assert drive.step_and_query(0.01, "SYST:ERR?;:SYST:TIME?") == '0,"No error";0.04'
+
+
+def test_step_and_query_raises_for_a_setting_that_errored_and_stays_in_step(served) -> None:
+    clock, port = served
+    if clock == "real":
+        pytest.skip("the step is refused on the real clock")
+    with DriveClient(port) as drive:
+        drive.reset()
+        with pytest.raises(DriveError) as refused:
+            drive.step_and_query(0.01, "SYST:TIME?", first="FREQ 99999")
+        assert refused.value.code == -222
+        assert drive.in_step
+        # each command stands alone: the step ran, the frequency kept its value
+        assert drive.query("SYST:TIME?;:FREQ?") == "0.01;47505.93824228029"  # *RST's
+        with pytest.raises(UsageError):
+            drive.step_and_query(0.01, "SYST:TIME?", first="FREQ?")
+        with pytest.raises(UsageError):
+            drive.step_and_query(0.01, "FREQ 47000")

@@ -22,7 +22,9 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 from usmdrive.errors import UsageError, UsmdriveError
-from usmdrive.host import DriveClient
+from usmdrive.host import DriveClient, DriveProtocolError
+from usmdrive.host.client import frequency_command
+from usmdrive.host.replies import parse_float, split_units
 from usmdrive.ranges import range_point
 
 #: the PWM clock the drive's period counter divides, Hz (PROTOCOL.md 6.4)
@@ -30,6 +32,8 @@ PWM_CLOCK_HZ = 100e6
 #: one sample, one line: every reading of one instant in one response message
 #: (PROTOCOL.md 2); the order is that of the sample's fields below
 SAMPLE_QUERY = "MEAS:FREQ?;VOLT?;SPE?;PHAS?;CURR:AC?;:SYST:TIME?"
+#: readings in one sample (units of SAMPLE_QUERY's message)
+SAMPLE_UNITS = 6
 
 
 class TrackingError(UsmdriveError):
@@ -161,18 +165,38 @@ class _Tracker:
         n = round(self.clock_hz / produced_hz)
         return produced_hz * n / (n - counts)
 
-    def _wait(self) -> None:
+    def _set(self, frequency: float) -> None:
+        self.frequency = self._clamped(frequency)
+        self.drive.set_frequency(self.frequency)
+
+    def _clamped(self, frequency: float) -> float:
+        return min(self.f_max, max(self.f_min, frequency))
+
+    def _period(self, frequency: float | None) -> dict[str, float]:
+        """Request ``frequency`` (None: keep it), let one period pass, take a sample.
+
+        On a virtual clock through a :class:`DriveClient` this is one line and one
+        response message (``FREQ f;:SYST:STEP p;:MEAS:FREQ?;…``); otherwise (a real
+        clock, or a drive object that is not a client) one call each, in that order.
+        """
+        if self.virtual and isinstance(self.drive, DriveClient):
+            first = None if frequency is None else frequency_command(frequency)
+            message = self.drive.step_and_query(self.period_s, SAMPLE_QUERY, first=first)
+            return self._sample([parse_float(unit) for unit in split_units(message)])
+        if frequency is not None:
+            self.drive.set_frequency(frequency)
         if self.virtual:
             self.drive.step(self.period_s)
         else:
             self._sleep(self.period_s)
+        return self._sample(self.drive.query_floats(SAMPLE_QUERY))
 
-    def _set(self, frequency: float) -> None:
-        self.frequency = min(self.f_max, max(self.f_min, frequency))
-        self.drive.set_frequency(self.frequency)
-
-    def _measure(self) -> dict[str, float]:
-        f, volts, speed, phase, current, t = self.drive.query_floats(SAMPLE_QUERY)
+    def _sample(self, values: list[float]) -> dict[str, float]:
+        if len(values) != SAMPLE_UNITS:
+            raise DriveProtocolError(
+                f"a sample has {SAMPLE_UNITS} readings ({SAMPLE_QUERY}), got {values!r}"
+            )
+        f, volts, speed, phase, current, t = values
         return {
             "t": t,
             "freq_hz": f,
@@ -209,15 +233,18 @@ class _Tracker:
         periods = max(1, math.ceil(duration_s / self.period_s - 1e-9))
         start_s = self.drive.time()
         samples = []
+        # each period's new frequency goes out at the start of the next (with its step)
+        requested: float | None = None
         for count in range(1, periods + 1):
-            self._wait()
-            sample = self._measure()
+            sample = self._period(requested)
             if count == 1 and not sample["t"] > start_s:
                 raise self._stalled_clock(start_s, sample["t"])
             # whole periods from the integer count, so no float noise accumulates
             sample["elapsed_s"] = range_point(0.0, self.period_s, count)
             samples.append(sample)
-            self._set(self.update(sample))
+            requested = self.frequency = self._clamped(self.update(sample))
+        if requested is not None:
+            self.drive.set_frequency(requested)  # the last period's answer, as every other
         return self._result(samples, duration_s)
 
     def _result(self, samples: list[dict[str, float]], duration_s: float) -> TrackResult:

@@ -44,6 +44,9 @@ SETTLE_AFTER_OPEN_S = 0.005
 #: the drive's clock kinds as ``SYST:CLOC?`` names them
 CLOCK_REAL, CLOCK_VIRTUAL = "REAL", "VIRT"
 
+#: the longest line the drive runs, bytes without the line end (PROTOCOL.md section 2)
+MAX_LINE_BYTES = 256
+
 #: the drive's error queue holds at least 16 entries; drain no more than this per call
 _MAX_DRAIN = 64
 #: markers are drawn above this, so none equals a small reply such as ``1``
@@ -97,6 +100,11 @@ def _number(value: float) -> str:
     return repr(number)
 
 
+def frequency_command(hz: float) -> str:
+    """The set command for a drive frequency of ``hz``, Hz (``FREQ 47500.0``)."""
+    return f"FREQ {_number(hz)}"
+
+
 def _enum(kind: type[_E], value: _E | str) -> _E:
     try:
         return value if isinstance(value, kind) else kind(str(value).upper())
@@ -117,6 +125,12 @@ def _query_headers(line: str) -> list[str]:
         if words and words[0].endswith("?"):
             headers.append(words[0])
     return headers
+
+
+def _runs_whole(line: str) -> bool:
+    """Whether the drive runs ``line`` rather than discard it whole (too long, or a byte
+    outside printable ASCII and TAB), so a sentinel appended to it always answers."""
+    return len(line) <= MAX_LINE_BYTES and all(" " <= c <= "~" or c == "\t" for c in line)
 
 
 def _may_reply_like_the_error_queue(line: str) -> bool:
@@ -415,6 +429,19 @@ class DriveClient:
             )
         return (lines[0] if lines else None), self._error_reply(head, ERROR_QUERY)
 
+    def _query_with_error_unit(self, line: str) -> str:
+        """A checked line of queries whose replies cannot look like the error queue's,
+        with the sentinel as its last command: ``line;:SYST:ERR?``, one message back."""
+        with self._owed():
+            self._send(f"{line};:{ERROR_QUERY}")
+            message = self._readline(line)
+            units = split_units(message)
+            sentinel = self._error_reply(units[-1] if units else "", line)
+        self._raise_for(sentinel)
+        if len(units) < 2:
+            raise DriveProtocolError(f"{line!r} sent no reply yet queued no error")
+        return message[: len(message) - len(units[-1]) - 1]
+
     # -- commands -------------------------------------------------------------------
 
     def write(self, command: str, *, check: bool | None = None) -> None:
@@ -570,12 +597,77 @@ class DriveClient:
         try:
             self.write(f"SYST:STEP {_number(seconds)}")
         except DriveError as exc:
-            if exc.code != -221 or self.clock() != CLOCK_REAL:
+            refusal = self._clock_refusal(exc)
+            if refusal is None:
                 raise
-            sentence = clock_mismatch(
-                CLOCK_REAL, True, advice="serve the drive with --clock virtual to step its time"
-            )
-            raise ClockMismatchError(str(sentence), exc.queued) from exc
+            raise refusal from exc
+
+    def step_and_query(
+        self, seconds: float, query: str, *, first: str | None = None, check: bool | None = None
+    ) -> str:
+        """One line that sets, steps and queries: ``first;:SYST:STEP s;:query``.
+
+        What :meth:`write` of ``first``, :meth:`step` and :meth:`query` do one after
+        the other, in one line and one response message: the queries see the state
+        ``seconds`` later, with the settings of ``first`` applied before the step.
+
+        Parameters
+        ----------
+        seconds : float
+            Virtual time to advance, s (0 < s ≤ 60).
+        query : str
+            One or more queries from the root (``MEAS:SPE?;TORQ?``).
+        first : str, optional
+            Set commands to run before the step (``FREQ 47500.0``); no queries.
+        check : bool, optional
+            As for :meth:`query` (the client's default unless given).
+
+        Returns
+        -------
+        str
+            The response message of the line's queries (units joined by ``;``).
+
+        Raises
+        ------
+        ClockMismatchError
+            The drive refused the step (-221) because it runs the real clock.
+        DriveError
+            With ``check``: a command of the line errored (its queries' units are not
+            returned) or an earlier error was still queued.
+        """
+        if first is not None and _query_headers(first):
+            raise UsageError(f"{first!r} contains a query; the queries go in query")
+        if not _query_headers(query):
+            raise UsageError(f"{query!r} contains no query")
+        head = "" if first is None else f"{first.rstrip().rstrip(';')};:"
+        queries = query.strip().lstrip(":").rstrip(";")
+        root = "" if queries.startswith("*") else ":"  # a common command takes no colon
+        line = f"{head}SYST:STEP {_number(seconds)};{root}{queries}"
+        one_line = f"{line};:{ERROR_QUERY}"
+        try:
+            if (
+                self._checks(check)
+                and not _may_reply_like_the_error_queue(line)
+                and _runs_whole(one_line)
+            ):
+                return self._query_with_error_unit(line)
+            # unchecked, or a line the sentinel cannot join: the sentinel on a line of its own
+            return self.query(line, check=check)
+        except DriveError as exc:
+            refusal = self._clock_refusal(exc)
+            if refusal is None:
+                raise
+            raise refusal from exc
+
+    def _clock_refusal(self, exc: DriveError) -> ClockMismatchError | None:
+        """The error for a step the drive refused (-221) because it runs the real
+        clock; None for any other error."""
+        if exc.code != -221 or self.clock() != CLOCK_REAL:
+            return None
+        sentence = clock_mismatch(
+            CLOCK_REAL, True, advice="serve the drive with --clock virtual to step its time"
+        )
+        return ClockMismatchError(str(sentence), exc.queued)
 
     def set_power(self, on: bool) -> None:
         """``SYST:POW ON|OFF``: the 12 V bridge supply hard switch."""
@@ -593,7 +685,7 @@ class DriveClient:
 
     def set_frequency(self, hz: float) -> None:
         """``FREQ``: drive frequency, Hz (40000–60000)."""
-        self.write(f"FREQ {_number(hz)}")
+        self.write(frequency_command(hz))
 
     def frequency(self) -> float:
         """``FREQ?``: the frequency actually produced after PWM quantisation, Hz."""
