@@ -6,12 +6,15 @@ import itertools
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from usmdrive import params
 from usmdrive.control import PhaseTracker, SpeedTracker, motional_phase_deg
 from usmdrive.control.trackers import SAMPLE_QUERY, TrackingError
+from usmdrive.host import DriveClient
+from usmdrive.testing.plugin import EmulatedDrive
 
 C0 = params.load().plant.stator.clamped_capacitance_f
 
@@ -297,3 +300,49 @@ def test_tracker_times_are_whole_periods_without_float_noise() -> None:
         0.9,
         1.0,
     ]
+
+
+class _Calls:
+    """A drive object that is not a DriveClient: the tracker makes one call per command."""
+
+    def __init__(self, drive: DriveClient) -> None:
+        self._drive = drive
+
+    def __getattr__(self, name: str):
+        return getattr(self._drive, name)
+
+
+def _tracked(tmp_path: Path, proxy: bool) -> tuple[list[dict[str, float]], list[str]]:
+    """Samples of one second of speed tracking on a fresh emulator, and the lines sent."""
+    served = EmulatedDrive(["--clock", "virtual"], tmp_path)
+    sent: list[str] = []
+    try:
+        with DriveClient(served.port, timeout=60.0) as drive:
+            drive.set_load_torque(0.2)
+            drive.set_output(True)
+            drive.step(0.3)
+            send = drive._send
+
+            def recording(*lines: str) -> None:
+                sent.extend(lines)
+                send(*lines)
+
+            drive._send = recording  # type: ignore[method-assign]
+            tracker = SpeedTracker(_Calls(drive) if proxy else drive, c0_f=C0, target_rpm=22.0)
+            return tracker.run(1.0).samples, sent
+    finally:
+        served.stop()
+
+
+def test_one_line_per_period_tracks_exactly_as_one_call_per_command(tmp_path: Path) -> None:
+    (tmp_path / "calls").mkdir()
+    (tmp_path / "lines").mkdir()
+    by_calls, _ = _tracked(tmp_path / "calls", proxy=True)
+    by_lines, sent = _tracked(tmp_path / "lines", proxy=False)
+    assert by_lines == by_calls  # the same samples, bit for bit
+    steps = [line for line in sent if "SYST:STEP 0.02" in line]
+    assert len(steps) == len(by_lines) == 50
+    # every period is one line: its frequency (from the second on), step and sample
+    assert all(line.endswith(f";:{SAMPLE_QUERY};:SYST:ERR?") for line in steps)
+    assert all(line.startswith("FREQ ") for line in steps[1:])
+    assert not any("MEAS:" in line for line in sent if line not in steps)

@@ -2,7 +2,9 @@
 
 Both speak only the serial protocol through :class:`~usmdrive.host.DriveClient`. Each
 iteration they let time pass (``SYST:STEP`` on a virtual-clock emulator, a sleep on a
-real port), read the drive's measurements and move the frequency.
+real port), read the drive's measurements and move the frequency. On a virtual clock an
+iteration is one line and one response message: the frequency the last sample asked
+for, the step and the next sample (``FREQ f;:SYST:STEP p;:MEAS:FREQ?;…``).
 
 **Clamped-capacitance compensation.** The phase detector measures the current into a
 piezo group against its voltage; that current is the clamped capacitance's plus the
