@@ -73,19 +73,43 @@ def test_step_and_query_is_one_line_of_settings_step_and_queries(served) -> None
         assert drive.step_and_query(0.01, "SYST:ERR?;:SYST:TIME?") == '0,"No error";0.04'
 
 
-def test_step_and_query_raises_for_a_setting_that_errored_and_stays_in_step(served) -> None:
+@pytest.fixture
+def virtual_drive(served) -> Iterator[DriveClient]:
+    """A client of the virtual-clock emulator at *RST (the real clock's case is skipped)."""
     clock, port = served
     if clock == "real":
         pytest.skip("the step is refused on the real clock")
     with DriveClient(port) as drive:
         drive.reset()
-        with pytest.raises(DriveError) as refused:
-            drive.step_and_query(0.01, "SYST:TIME?", first="FREQ 99999")
-        assert refused.value.code == -222
-        assert drive.in_step
-        # each command stands alone: the step ran, the frequency kept its value
-        assert drive.query("SYST:TIME?;:FREQ?") == "0.01;47505.93824228029"  # *RST's
-        with pytest.raises(UsageError):
-            drive.step_and_query(0.01, "SYST:TIME?", first="FREQ?")
-        with pytest.raises(UsageError):
-            drive.step_and_query(0.01, "FREQ 47000")
+        yield drive
+
+
+def test_step_and_query_raises_for_a_setting_that_errored_and_stays_in_step(
+    virtual_drive: DriveClient,
+) -> None:
+    drive = virtual_drive
+    with pytest.raises(DriveError) as refused:
+        drive.step_and_query(0.01, "SYST:TIME?", first="FREQ 99999")
+    assert refused.value.code == -222
+    assert drive.in_step
+    # each command stands alone: the step ran, the frequency kept its value
+    assert drive.query("SYST:TIME?;:FREQ?") == "0.01;47505.93824228029"  # *RST's
+    with pytest.raises(UsageError):
+        drive.step_and_query(0.01, "SYST:TIME?", first="FREQ?")
+    with pytest.raises(UsageError):
+        drive.step_and_query(0.01, "FREQ 47000")
+
+
+def test_step_and_query_near_the_line_limit_keeps_its_sentinel_apart(
+    virtual_drive: DriveClient,
+) -> None:
+    drive = virtual_drive
+    tail = ";:SYST:STEP 0.01;:SYST:TIME?"
+    # a line the drive runs, but not with ;:SYST:ERR? appended (past 256 bytes)
+    first = " " * (250 - len(tail) - len("FREQ 50000")) + "FREQ 50000"
+    assert drive.step_and_query(0.01, "SYST:TIME?", first=first) == "0.01"
+    # a line the drive discards whole: its error, not a timeout
+    with pytest.raises(DriveError) as refused:
+        drive.step_and_query(0.01, "SYST:TIME?", first=" " * 250 + "FREQ 50000")
+    assert refused.value.code == -363
+    assert drive.query("SYST:TIME?;:FREQ?") == "0.01;50000.0"

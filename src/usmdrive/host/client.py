@@ -430,8 +430,9 @@ class DriveClient:
         return (lines[0] if lines else None), self._error_reply(head, ERROR_QUERY)
 
     def _query_with_error_unit(self, line: str) -> str:
-        """A checked line of queries whose replies cannot look like the error queue's,
-        with the sentinel as its last command: ``line;:SYST:ERR?``, one message back."""
+        """A checked line of queries with the sentinel as its last command,
+        ``line;:SYST:ERR?``: one message back, whose last unit is the sentinel's
+        whatever the units before it look like (``line`` must run whole)."""
         with self._owed():
             self._send(f"{line};:{ERROR_QUERY}")
             message = self._readline(line)
@@ -645,11 +646,7 @@ class DriveClient:
         line = f"{head}SYST:STEP {_number(seconds)};{root}{queries}"
         one_line = f"{line};:{ERROR_QUERY}"
         try:
-            if (
-                self._checks(check)
-                and not _may_reply_like_the_error_queue(line)
-                and _runs_whole(one_line)
-            ):
+            if self._checks(check) and _runs_whole(one_line):
                 return self._query_with_error_unit(line)
             # unchecked, or a line the sentinel cannot join: the sentinel on a line of its own
             return self.query(line, check=check)
