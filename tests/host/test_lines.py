@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import serial
 
+from usmdrive.host import DriveClient
 from usmdrive.host.lines import LineReader
 
 
@@ -74,3 +75,33 @@ def test_a_time_out_returns_none_without_losing_bytes() -> None:
     assert lines.readline(0.0) is None
     port.data += b"10.0\n"
     assert lines.readline(0.0) == b"10.0"
+
+
+class _ChunkedDrive(_CountingPort):
+    """A port to a drive that answers ``TWO?`` with two lines in one chunk (a reply
+    owed to nobody after the first), ``FAST?`` with ``1`` and an echo with its marker."""
+
+    def __init__(self) -> None:
+        super().__init__(b"")
+
+    def write(self, data: bytes) -> int:
+        for line in data.decode("ascii").splitlines():
+            if line == "TWO?":
+                self.data += b"mine\nnobody's\n"
+            elif line == "FAST?":
+                self.data += b"1\n"
+            elif line.startswith(":SYST:ECHO? "):
+                self.data += line.split()[1].encode("ascii") + b"\n"
+        return len(data)
+
+    def flush(self) -> None:
+        pass
+
+
+def test_a_line_held_in_the_buffer_is_never_the_next_querys_reply() -> None:
+    drive = DriveClient.over(_ChunkedDrive(), check=False)  # type: ignore[arg-type]
+    assert drive.query("TWO?") == "mine"
+    # the second line came in the same chunk: held, not waiting in the port
+    assert drive.serial.in_waiting == 0 and drive.lines.buffered == b"nobody's\n"
+    assert drive.query("FAST?") == "1"  # the client resynchronised first
+    assert drive.in_step
