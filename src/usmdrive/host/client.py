@@ -23,6 +23,7 @@ from usmdrive.host.errors import (
     DriveProtocolError,
     DriveTimeout,
 )
+from usmdrive.host.lines import LineReader
 from usmdrive.host.replies import (
     Identity,
     parse_bool,
@@ -42,6 +43,9 @@ ECHO_QUERY = ":SYST:ECHO?"
 SETTLE_AFTER_OPEN_S = 0.005
 #: the drive's clock kinds as ``SYST:CLOC?`` names them
 CLOCK_REAL, CLOCK_VIRTUAL = "REAL", "VIRT"
+
+#: the longest line the drive runs, bytes without the line end (PROTOCOL.md section 2)
+MAX_LINE_BYTES = 256
 
 #: the drive's error queue holds at least 16 entries; drain no more than this per call
 _MAX_DRAIN = 64
@@ -96,6 +100,11 @@ def _number(value: float) -> str:
     return repr(number)
 
 
+def frequency_command(hz: float) -> str:
+    """The set command for a drive frequency of ``hz``, Hz (``FREQ 47500.0``)."""
+    return f"FREQ {_number(hz)}"
+
+
 def _enum(kind: type[_E], value: _E | str) -> _E:
     try:
         return value if isinstance(value, kind) else kind(str(value).upper())
@@ -116,6 +125,12 @@ def _query_headers(line: str) -> list[str]:
         if words and words[0].endswith("?"):
             headers.append(words[0])
     return headers
+
+
+def _runs_whole(line: str) -> bool:
+    """Whether the drive runs ``line`` rather than discard it whole (too long, or a byte
+    outside printable ASCII and TAB), so a sentinel appended to it always answers."""
+    return len(line) <= MAX_LINE_BYTES and all(" " <= c <= "~" or c == "\t" for c in line)
 
 
 def _may_reply_like_the_error_queue(line: str) -> bool:
@@ -237,7 +252,8 @@ class DriveClient:
         #: whether every reply owed so far has been read (False: resync before anything)
         self._in_step = True
         self._markers = itertools.count(random.randrange(_MARKER_FLOOR, _MARKER_CEILING // 2))
-        link.reset_input_buffer()  # stale replies from an earlier session
+        self._lines = LineReader(link)
+        self._lines.discard()  # stale replies from an earlier session
 
     # -- lifecycle ------------------------------------------------------------------
 
@@ -245,6 +261,11 @@ class DriveClient:
     def serial(self) -> serial.SerialBase:
         """The underlying pyserial port."""
         return self._serial
+
+    @property
+    def lines(self) -> LineReader:
+        """The reader of the reply stream: the bytes it holds belong to the port."""
+        return self._lines
 
     @property
     def timeout(self) -> float | None:
@@ -288,12 +309,10 @@ class DriveClient:
             raise DriveConnectionError(f"writing to the port failed: {exc}") from exc
 
     def _readline(self, waiting_for: str) -> str:
-        try:
-            raw = self._serial.read_until(b"\n")
-        except (serial.SerialException, OSError) as exc:
-            raise DriveConnectionError(f"reading from the port failed: {exc}") from exc
-        if not raw.endswith(b"\n"):
-            got = f" (got {raw!r} so far)" if raw else ""
+        raw = self._lines.readline(self.timeout)
+        if raw is None:
+            partial = self._lines.buffered
+            got = f" (got {partial!r} so far)" if partial else ""
             raise DriveTimeout(f"no reply to {waiting_for!r} within {self.timeout} s{got}")
         return raw.decode("ascii", errors="replace").rstrip("\r\n")
 
@@ -331,32 +350,28 @@ class DriveClient:
             next call.
         """
         self._in_step = False
-        self._serial.reset_input_buffer()
+        self._lines.discard()
         marker = str(next(self._markers))
         self._send(f"{ECHO_QUERY} {marker}")
         deadline = time.monotonic() + self.resync_timeout
-        pending = b""
-        while time.monotonic() < deadline:
-            try:
-                pending += self._serial.read_until(b"\n")
-            except (serial.SerialException, OSError) as exc:
-                raise DriveConnectionError(f"reading from the port failed: {exc}") from exc
-            if pending.endswith(b"\n"):
-                if pending.strip() == marker.encode("ascii"):
-                    self._in_step = True
-                    return
-                pending = b""  # a reply owed to an earlier line: dropped
+        expected = marker.encode("ascii")
+        while True:
+            line = self._lines.readline(max(0.0, deadline - time.monotonic()))
+            if line is None:
+                break
+            if line.strip() == expected:
+                self._in_step = True
+                return
+            # otherwise a reply owed to an earlier line: dropped
         raise DriveTimeout(
             f"could not resynchronise with the drive: the marker {marker} "
             f"did not come back within {self.resync_timeout} s"
         )
 
     def _unread(self) -> bool:
-        """Bytes have arrived that no call asked for (a port without the count: none)."""
-        try:
-            return self._serial.in_waiting > 0
-        except (serial.SerialException, OSError, AttributeError):
-            return False
+        """Bytes have arrived that no call asked for, held by the line buffer or waiting
+        in the port (a port without the count: held ones only)."""
+        return self._lines.has_unread()
 
     @contextlib.contextmanager
     def _owed(self, *, reads: bool = True) -> Iterator[None]:
@@ -413,6 +428,20 @@ class DriveClient:
                 f"one response message expected: {lines!r}"
             )
         return (lines[0] if lines else None), self._error_reply(head, ERROR_QUERY)
+
+    def _query_with_error_unit(self, line: str) -> str:
+        """A checked line of queries with the sentinel as its last command,
+        ``line;:SYST:ERR?``: one message back, whose last unit is the sentinel's
+        whatever the units before it look like (``line`` must run whole)."""
+        with self._owed():
+            self._send(f"{line};:{ERROR_QUERY}")
+            message = self._readline(line)
+            units = split_units(message)
+            sentinel = self._error_reply(units[-1] if units else "", line)
+        self._raise_for(sentinel)
+        if len(units) < 2:
+            raise DriveProtocolError(f"{line!r} sent no reply yet queued no error")
+        return message[: len(message) - len(units[-1]) - 1]
 
     # -- commands -------------------------------------------------------------------
 
@@ -569,12 +598,73 @@ class DriveClient:
         try:
             self.write(f"SYST:STEP {_number(seconds)}")
         except DriveError as exc:
-            if exc.code != -221 or self.clock() != CLOCK_REAL:
+            refusal = self._clock_refusal(exc)
+            if refusal is None:
                 raise
-            sentence = clock_mismatch(
-                CLOCK_REAL, True, advice="serve the drive with --clock virtual to step its time"
-            )
-            raise ClockMismatchError(str(sentence), exc.queued) from exc
+            raise refusal from exc
+
+    def step_and_query(
+        self, seconds: float, query: str, *, first: str | None = None, check: bool | None = None
+    ) -> str:
+        """One line that sets, steps and queries: ``first;:SYST:STEP s;:query``.
+
+        What :meth:`write` of ``first``, :meth:`step` and :meth:`query` do one after
+        the other, in one line and one response message: the queries see the state
+        ``seconds`` later, with the settings of ``first`` applied before the step.
+
+        Parameters
+        ----------
+        seconds : float
+            Virtual time to advance, s (0 < s ≤ 60).
+        query : str
+            One or more queries from the root (``MEAS:SPE?;TORQ?``).
+        first : str, optional
+            Set commands to run before the step (``FREQ 47500.0``); no queries.
+        check : bool, optional
+            As for :meth:`query` (the client's default unless given).
+
+        Returns
+        -------
+        str
+            The response message of the line's queries (units joined by ``;``).
+
+        Raises
+        ------
+        ClockMismatchError
+            The drive refused the step (-221) because it runs the real clock.
+        DriveError
+            With ``check``: a command of the line errored (its queries' units are not
+            returned) or an earlier error was still queued.
+        """
+        if first is not None and _query_headers(first):
+            raise UsageError(f"{first!r} contains a query; the queries go in query")
+        if not _query_headers(query):
+            raise UsageError(f"{query!r} contains no query")
+        head = "" if first is None else f"{first.rstrip().rstrip(';')};:"
+        queries = query.strip().lstrip(":").rstrip(";")
+        root = "" if queries.startswith("*") else ":"  # a common command takes no colon
+        line = f"{head}SYST:STEP {_number(seconds)};{root}{queries}"
+        one_line = f"{line};:{ERROR_QUERY}"
+        try:
+            if self._checks(check) and _runs_whole(one_line):
+                return self._query_with_error_unit(line)
+            # unchecked, or a line the sentinel cannot join: the sentinel on a line of its own
+            return self.query(line, check=check)
+        except DriveError as exc:
+            refusal = self._clock_refusal(exc)
+            if refusal is None:
+                raise
+            raise refusal from exc
+
+    def _clock_refusal(self, exc: DriveError) -> ClockMismatchError | None:
+        """The error for a step the drive refused (-221) because it runs the real
+        clock; None for any other error."""
+        if exc.code != -221 or self.clock() != CLOCK_REAL:
+            return None
+        sentence = clock_mismatch(
+            CLOCK_REAL, True, advice="serve the drive with --clock virtual to step its time"
+        )
+        return ClockMismatchError(str(sentence), exc.queued)
 
     def set_power(self, on: bool) -> None:
         """``SYST:POW ON|OFF``: the 12 V bridge supply hard switch."""
@@ -592,7 +682,7 @@ class DriveClient:
 
     def set_frequency(self, hz: float) -> None:
         """``FREQ``: drive frequency, Hz (40000–60000)."""
-        self.write(f"FREQ {_number(hz)}")
+        self.write(frequency_command(hz))
 
     def frequency(self) -> float:
         """``FREQ?``: the frequency actually produced after PWM quantisation, Hz."""
