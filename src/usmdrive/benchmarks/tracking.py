@@ -25,7 +25,7 @@ TARGET_RPM = 23.0
 
 
 def run(params: Params, params_file: str | None) -> dict[str, object]:
-    """``tracking_10min_wall_s`` and the run's metrics."""
+    """``tracking_wall_s`` (wall seconds of the ten simulated minutes) and the run's metrics."""
     with tempfile.TemporaryDirectory() as tmp:
         scenario = write_scenario(
             Path(tmp) / "cold.toml", load=[(0.0, 0.2)], initial_temp_c=params.bench.ambient_temp_c
@@ -64,7 +64,7 @@ def run(params: Params, params_file: str | None) -> dict[str, object]:
             proc.terminate()
             proc.wait(timeout=20)
     return {
-        "tracking_10min_wall_s": wall,
+        "tracking_wall_s": wall,
         "tracking_lock_time_s": result.lock_time_s,
         "tracking_speed_error_pct_max": result.speed_error_pct_max,
         "tracking_freq_final_hz": result.freq_final_hz,
