@@ -15,9 +15,10 @@ the primary leaves that band or a gate edge ends the dead time.
 
 For fixed registers and a period whose dead segments each keep one diode throughout
 (with a margin the current's curvature cannot close), the whole period is one affine map
-(composed once, cached); consecutive periods are applied as cached matrix powers,
-vectorised over the four channels (they are independent: the bus is stiff). A period in
-which a current comes near zero inside a dead segment is walked event by event.
+(composed once, cached); consecutive periods are applied by a block kernel over the four
+channels (they are independent: the bus is stiff; :mod:`usmdrive.power.period_stack`).
+A period in which a current comes near zero inside a dead segment is walked event by
+event.
 Intermediate samples are only computed when waveforms are recorded.
 
 Augmented state of one channel (SI units)::
@@ -46,6 +47,7 @@ from usmdrive.params.power import PowerParams
 from usmdrive.power.bridge import BridgeTopology, has_dead_leg, topology
 from usmdrive.power.envelope import channel_loads
 from usmdrive.power.network import I1, IL, IM, N_STATES, VC, Bvd, MatchingNetwork
+from usmdrive.power.period_stack import PeriodStack, maps_hold
 from usmdrive.power.pwm import (
     N_CHANNELS,
     ChannelRegisters,
@@ -58,6 +60,7 @@ from usmdrive.power.pwm import (
     dead_counts_for,
     period_counts_for,
 )
+from usmdrive.power.switch_kernel import CURVATURE_MARGIN
 
 ONE, EMF, QBUS, QDIODE = 5, 6, 7, 8
 N_AUG = 9
@@ -81,9 +84,6 @@ ROOT_TOL = 1e-13
 MAX_EVENTS = 64
 #: a mode turning faster than this per tick (rad) makes a topology stiff (see stiff())
 STIFF_LIMIT = 0.05
-#: the dip of a function between two tick boundaries is at most max|g''| dt^2 / 8; the
-#: margin asked of the boundary values is twice that
-CURVATURE_MARGIN = 0.25
 
 
 @dataclass(frozen=True)
@@ -146,7 +146,7 @@ class PeriodMap:
         """True when the diodes assumed hold over the period entered in ``x``."""
         if not len(self.signs):
             return True
-        return bool(_maps_hold(self.check_rows @ x, self.curve_rows @ x))
+        return bool(maps_hold(self.check_rows @ x, self.curve_rows @ x))
 
 
 @dataclass(frozen=True)
@@ -901,7 +901,8 @@ class SwitchChain:
     registers : PwmRegisters, optional
         Initial registers; default all bridges off.
     block_periods : int
-        Largest number of periods applied at once as matrix powers.
+        Largest number of periods the plain-numpy reference applies at once as matrix
+        powers (``USMDRIVE_JIT=0``; the compiled kernel takes any number).
     """
 
     def __init__(
@@ -928,13 +929,11 @@ class SwitchChain:
         self.block_periods = block_periods
         self._maps: list[PeriodMap | None] = [None] * N_CHANNELS
         self._map_keys: list[tuple | None] = [None] * N_CHANNELS
-        # per-channel maps stacked for vectorised application (rebuilt when one changes)
-        self._powers = np.zeros((N_CHANNELS, block_periods + 1, N_AUG, N_AUG))
-        self._powers_built = [False] * N_CHANNELS
-        self._single = np.zeros((N_CHANNELS, N_AUG + 3, N_AUG), complex)
-        self._phasor_rows = np.zeros((N_CHANNELS, 3, N_AUG), complex)
-        self._check_rows = np.zeros((N_CHANNELS, 0, N_AUG))
-        self._curve_rows = np.zeros((N_CHANNELS, 0, N_AUG))
+        # the installed maps stacked for the block kernel (identity where walked)
+        self._stack = PeriodStack(N_CHANNELS, block_periods)
+        # the registers and bus voltage every channel was last found mapped for
+        self._mapped_for: PwmRegisters | None = None
+        self._mapped_bus = 0.0
 
     @property
     def bus_voltage(self) -> float:
@@ -961,6 +960,7 @@ class SwitchChain:
         )
         self.circuits = tuple(circuits)
         self._map_keys[channel] = None
+        self._mapped_for = None
 
     def set_contact_emf(self, emf: Sequence[float]) -> None:
         """Contact reaction as a voltage in each motional branch, held until changed, V."""
@@ -980,76 +980,21 @@ class SwitchChain:
         """Make ``pmap`` channel c's period map for ``regs`` (None: walk every period)."""
         self._maps[c] = pmap
         self._map_keys[c] = self._setting_key(c, regs)
-        pw = self._powers[c]
-        pw[0] = np.eye(N_AUG)
-        pw[1] = pmap.phi if pmap is not None else np.eye(N_AUG)
-        self._powers_built[c] = False  # higher powers only when a block needs them
-        self._phasor_rows[c] = pmap.phasor_rows if pmap is not None else 0.0
-        n_rows = max([len(m.check_rows) for m in self._maps if m is not None], default=0)
-        # padding rows read the constant 1 (a current of 1 A, no curvature): never binding
-        check = np.zeros((N_CHANNELS, n_rows, N_AUG))
-        check[:, :, ONE] = 1.0
-        curve = np.zeros((N_CHANNELS, n_rows, N_AUG))
-        for k, m in enumerate(self._maps):
-            if m is not None and len(m.check_rows):
-                check[k, : len(m.check_rows)] = m.check_rows
-                curve[k, : len(m.curve_rows)] = m.curve_rows
-        self._check_rows, self._curve_rows = check, curve
-        # one stacked complex map for single-period calls: next state, phasors, checks
-        self._single = np.concatenate(
-            [
-                np.stack([m.phi if m is not None else np.eye(N_AUG) for m in self._maps]),
-                self._phasor_rows,
-                check,
-                curve,
-            ],
-            axis=1,
-        ).astype(complex)
-
-    def _build_powers(self) -> None:
-        for c in range(N_CHANNELS):
-            if not self._powers_built[c]:
-                pw = self._powers[c]
-                for k in range(2, self.block_periods + 1):
-                    pw[k] = pw[1] @ pw[k - 1]
-                self._powers_built[c] = True
+        self._stack.install(c, pmap)
+        self._mapped_for = None
 
     def _mapped(self, regs: PwmRegisters) -> bool:
         """Every channel has a period map for ``regs`` (no walk needed)."""
-        return all(
+        bus_v = self.bus_voltage
+        if self._mapped_for is regs and self._mapped_bus == bus_v:
+            return True  # nothing installed since the same registers were found mapped
+        mapped = all(
             self._maps[c] is not None and self._map_keys[c] == self._setting_key(c, regs)
             for c in range(N_CHANNELS)
         )
-
-    def _advance_one(self) -> PeriodRecord | None:
-        """One period with the cached maps (None where one must be walked or rebuilt)."""
-        regs = self.pwm.begin_period()
-        if not self._mapped(regs):
-            return None
-        out = np.einsum("cij,cj->ci", self._single, self.x)
-        n_rows = self._check_rows.shape[1]
-        if (
-            n_rows
-            and not _maps_hold(
-                out[:, N_AUG + 3 : N_AUG + 3 + n_rows].real, out[:, N_AUG + 3 + n_rows :].real
-            ).all()
-        ):
-            return None
-        period_s = regs.period_counts * self.tick_s
-        t0 = self.time_s
-        x_next = out[:, :N_AUG].real
-        bus = (x_next[:, QBUS] - self.x[:, QBUS]) / period_s
-        self.x = x_next
-        self.pwm.end_periods(1)
-        phasors = out[:, N_AUG : N_AUG + 3]
-        return PeriodRecord(
-            np.array([t0]),
-            np.array([period_s]),
-            phasors[None, :, 0],
-            phasors[None, :, 1],
-            phasors[None, :, 2],
-            bus[None, :],
-        )
+        if mapped:
+            self._mapped_for, self._mapped_bus = regs, bus_v
+        return mapped
 
     def _step_walked(self, regs: PwmRegisters) -> tuple[np.ndarray, np.ndarray]:
         """One period, each channel by its map where the map holds, else walked.
@@ -1089,12 +1034,8 @@ class SwitchChain:
         """
         if n_periods < 1:
             raise UsageError(f"n_periods must be >= 1, got {n_periods}")
-        if n_periods == 1:
-            fast = self._advance_one()
-            if fast is not None:
-                return fast
         # a pending write is latched at the next period start, so while one is pending the
-        # chain steps single periods; otherwise blocks of cached matrix powers
+        # chain steps single periods; otherwise as many as the maps hold for
         t0 = self.time_s
         phasors = np.empty((n_periods, N_CHANNELS, 3), complex)
         bus = np.empty((n_periods, N_CHANNELS))
@@ -1104,39 +1045,21 @@ class SwitchChain:
             regs = self.pwm.begin_period()
             period_s = regs.period_counts * self.tick_s
             pending = self.pwm.shadow is not regs
-            k_len = 1 if pending else min(self.block_periods, n_periods - done)
-            accepted = 0
+            k_len = 1 if pending else n_periods - done
+            taken = 0
             if self._mapped(regs):
-                if k_len > 1:
-                    self._build_powers()
-                # states at the starts of periods done .. done + k_len, all channels
-                starts = np.einsum("ckij,cj->cki", self._powers[:, : k_len + 1], self.x)
-                accepted = k_len
-                if self._check_rows.shape[1]:
-                    block = starts[:, :k_len]
-                    holds = _maps_hold(
-                        np.einsum("cki,cdi->ckd", block, self._check_rows),
-                        np.einsum("cki,cdi->ckd", block, self._curve_rows),
-                    )
-                    bad = np.flatnonzero(~holds.all(axis=0))
-                    if bad.size:
-                        accepted = int(bad[0])
-            if accepted == 0:
+                taken = self._stack.advance(self.x, k_len, period_s, phasors, bus, done)
+            if taken == 0:
                 phasors[done], charge = self._step_walked(regs)
                 bus[done] = charge / period_s
-                period_list[done] = period_s
-                self.pwm.end_periods(1)
-                done += 1
-                continue
-            block = starts[:, :accepted]
-            phasors[done : done + accepted] = np.einsum("cki,cqi->kcq", block, self._phasor_rows)
-            dq = starts[:, 1 : accepted + 1, QBUS] - block[:, :, QBUS]
-            bus[done : done + accepted] = dq.T / period_s
-            period_list[done : done + accepted] = period_s
-            self.x = starts[:, accepted].copy()
-            self.pwm.end_periods(accepted)
-            done += accepted
-        t_start = t0 + np.concatenate(([0.0], np.cumsum(period_list)[:-1]))
+                taken = 1
+            period_list[done : done + taken] = period_s
+            self.pwm.end_periods(taken)
+            done += taken
+        t_start = np.empty(n_periods)
+        t_start[0] = 0.0
+        np.cumsum(period_list[:-1], out=t_start[1:])
+        t_start += t0
         return PeriodRecord(
             t_start, period_list, phasors[:, :, 0], phasors[:, :, 1], phasors[:, :, 2], bus
         )
@@ -1303,7 +1226,3 @@ class SwitchChain:
             out["motional"],
         )
 
-
-def _maps_hold(check: np.ndarray, curve: np.ndarray) -> np.ndarray:
-    """Per leading index, whether a period map's diodes hold (rows on the last axis)."""
-    return check.min(axis=-1) > CURVATURE_MARGIN * np.abs(curve).max(axis=-1)
