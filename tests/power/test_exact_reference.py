@@ -118,8 +118,9 @@ def test_the_scope_reproduction(published) -> None:
 @pytest.mark.slow
 def test_the_issue_registers(published) -> None:
     # The registers that scope command wrote before the envelope's diode rule followed
-    # the exact commutation (A' and B' one count narrower): exactly 29.666 V on A', where
-    # the chain on the tick rule gave 29.963 V
+    # the exact commutation (A' and B' one count narrower): exactly 29.347 V on A' (29.666 V
+    # with the parameter set before the plant's refit, where the chain on the tick rule
+    # gave 29.963 V)
     n = 2105
     channels = [
         ChannelRegisters(True, a, b)
@@ -134,7 +135,7 @@ def test_the_issue_registers(published) -> None:
     )
     want = np.abs(exact_reference.fundamental(trace, n)[-window:]).mean()
     print(got, want)
-    assert want == pytest.approx(29.666, abs=5e-4)
+    assert want == pytest.approx(29.347, abs=5e-4)
     assert got == pytest.approx(want, rel=BOUND)
 
 
