@@ -9,7 +9,7 @@ import sys
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from usmdrive import params
+from usmdrive import jit, params
 from usmdrive.commands.serve_links import replace_stale_link
 from usmdrive.diagnostics import Diagnostics, DiagnosticStream
 from usmdrive.errors import UsageError
@@ -225,6 +225,7 @@ def _serve(args: argparse.Namespace, diagnostics: Diagnostics) -> int:
         scenario=scenario,
         seed=args.seed,
     )
+    jit.compile_kernels()  # before the port is announced: no first command waits on numba
     # --can: the bench as a CAN node; for slcan its adapter pty is served beside the port.
     can_bench, can_port = _attach_can(args.can, engine) if args.can else (None, None)
     log: list[TelemetryLog] = []  # created once the port is up

@@ -30,7 +30,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from usmdrive import jit
 from usmdrive.params.plant import PlantParams
+from usmdrive.plant import kernel
 from usmdrive.plant.contact import Contact, ContactState
 from usmdrive.plant.vibrator import Vibrator, exp_foh
 
@@ -186,6 +188,15 @@ class Motor:
         self._last_drive: Drive | None = None
         #: (state, drive frequency, c_s, c_r) left by the last step for the next one
         self._damping: tuple[bytes, float, float, float] | None = None
+        # the compiled kernel's copy of the above (kernel.K_*) and its parameter array,
+        # packed again only when the vibrators are swapped (heating retunes them)
+        self._kept = kernel.new_kept()
+        self._packed: tuple[Vibrator, Vibrator, Contact, np.ndarray] | None = None
+        self._drive_arrays = (np.empty(kernel.N_DRIVE), np.empty(kernel.N_DRIVE))
+        #: the voltage phasors of those arrays seen as complex (packing is per call)
+        self._drive_volts = tuple(kernel.drive_volts(d) for d in self._drive_arrays)
+        #: the drives last packed into those arrays (a Drive is immutable: by identity)
+        self._packed_drive: list[Drive | None] = [None, None]
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
@@ -193,6 +204,40 @@ class Motor:
         self.x = np.zeros(N_STATE)
         self._h = self.min_step
         self._damping = None
+        self._kept = kernel.new_kept()
+
+    # -------------------------------------------------------- compiled kernel
+    def _kernel_args(self) -> tuple[np.ndarray, np.ndarray]:
+        """The parameter and kept-state arrays of :mod:`usmdrive.plant.kernel`, the
+        contact's half-angle warm start copied in (the reference's evaluations share it)."""
+        packed = self._packed
+        if (packed is None or packed[0] is not self.stator or packed[1] is not self.rotor
+                or packed[2] is not self.contact):
+            packed = self._packed = (self.stator, self.rotor, self.contact,
+                                     kernel.pack_params(self))
+        kept = self._kept
+        kept[kernel.K_HALF_Y], kept[kernel.K_HALF_A] = self.contact._last_half
+        return packed[3], kept
+
+    def _kernel_done(self) -> None:
+        """Hand the kernel's half-angle warm start back to the contact."""
+        kept = self._kept
+        self.contact._last_half = (float(kept[kernel.K_HALF_Y]), float(kept[kernel.K_HALF_A]))
+
+    def _packed_drives(self, drive: Drive, drive_end: Drive | None
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """``drive`` and ``drive_end`` (default: ``drive``) as the kernel's drive arrays."""
+        d0, d1 = self._drive_arrays
+        packed = self._packed_drive
+        if packed[0] is not drive:
+            kernel.pack_drive(drive, d0, self._drive_volts[0])
+            packed[0] = drive
+        if drive_end is None:
+            return d0, d0  # a held drive: the kernels only read the end
+        if packed[1] is not drive_end:
+            kernel.pack_drive(drive_end, d1, self._drive_volts[1])
+            packed[1] = drive_end
+        return d0, d1
 
     @staticmethod
     def modes(x: np.ndarray) -> tuple[complex, complex, complex, complex]:
@@ -292,6 +337,11 @@ class Motor:
 
         The voltages move linearly from ``drive`` to ``drive_end`` (default: held).
         """
+        if jit.enabled():
+            p, kept = self._kernel_args()
+            kernel.motor_step(p, kept, self.x, float(h), *self._packed_drives(drive, drive_end))
+            self._kernel_done()
+            return
         end = drive if drive_end is None else drive_end
         x = self.x
         q = self.modes(x)
@@ -371,6 +421,13 @@ class Motor:
         whose motional branches are the modes). Returns the contact damping of the
         stator's and the rotor's modes at the new state, N·s/m.
         """
+        if jit.enabled():
+            p, kept = self._kernel_args()
+            d, _ = self._packed_drives(drive, None)
+            c_s, c_r = kernel.motor_step_rotor(p, kept, self.x, float(h), d)
+            self._damping = None
+            self._kernel_done()
+            return c_s, c_r
         x = self.x
         q = self.modes(x)
         omega_rotor = float(x[Ix.OMEGA])
@@ -397,6 +454,14 @@ class Motor:
         # it with the smallest step rather than the long one of steady running.
         h = self._h if drive == self._last_drive else self.min_step
         self._last_drive = end
+        if jit.enabled():
+            p, kept = self._kernel_args()
+            steps, self._h = kernel.motor_advance(
+                p, kept, self.x, float(duration), *self._packed_drives(drive, drive_end),
+                drive_end is not None, float(h), float(self.max_step), float(self.min_step),
+                float(self.step_tolerance))
+            self._kernel_done()
+            return steps
         x = self.x
         d1 = drive
         while t < duration - 1e-15:
@@ -427,6 +492,13 @@ class Motor:
 
     def rhs(self, t: float, x: np.ndarray, drive: Drive) -> np.ndarray:
         """Time derivative of state ``x`` under ``drive`` (same model as :meth:`step`)."""
+        if jit.enabled():
+            p, kept = self._kernel_args()
+            dx = np.empty(N_STATE)
+            d, _ = self._packed_drives(drive, None)
+            kernel.motor_rhs(p, kept, np.ascontiguousarray(x, dtype=float), d, dx)
+            self._kernel_done()
+            return dx
         q = self.modes(x)
         omega_rotor = float(x[Ix.OMEGA])
         omega = drive.omega
@@ -463,6 +535,8 @@ class Motor:
     def outputs(self, drive: Drive, x: np.ndarray | None = None) -> Outputs:
         """Measurements of state ``x`` (default: the current state) under ``drive``."""
         x = self.x if x is None else x
+        if jit.enabled():
+            return self._kernel_outputs(drive, x)
         q = self.modes(x)
         omega_rotor = float(x[Ix.OMEGA])
         omega = drive.omega
@@ -486,6 +560,27 @@ class Motor:
             group_currents=group,  # type: ignore[arg-type]
             motional_currents=motional,  # type: ignore[arg-type]
             contact_damping=(c_s, c_r),
+        )
+
+
+    def _kernel_outputs(self, drive: Drive, x: np.ndarray) -> Outputs:
+        """:meth:`outputs` by the kernel."""
+        p, kept = self._kernel_args()
+        d, _ = self._packed_drives(drive, None)
+        out = np.empty(kernel.N_OUTPUTS)
+        kernel.motor_outputs(p, kept, np.ascontiguousarray(x, dtype=float), d, out)
+        self._kernel_done()
+        v = out.tolist()
+        c, w, g, m = kernel.O_CONTACT, kernel.O_WAVES, kernel.O_GROUP, kernel.O_MOTIONAL
+        return Outputs(
+            speed_rad_s=v[0],
+            shaft_torque_nm=v[1],
+            power_w=v[2],
+            contact=ContactState(*v[c:c + 5]),
+            waves=Waves(*v[w:w + 5]),
+            group_currents=tuple(complex(v[g + 2 * i], v[g + 2 * i + 1]) for i in range(4)),  # type: ignore[arg-type]
+            motional_currents=tuple(complex(v[m + 2 * i], v[m + 2 * i + 1]) for i in range(4)),  # type: ignore[arg-type]
+            contact_damping=(v[kernel.O_DAMPING], v[kernel.O_DAMPING + 1]),
         )
 
 
