@@ -16,6 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from usmdrive import jit
 from usmdrive.grid import ExecutorKind, GridSpec, build, run_grid
 from usmdrive.modes import Mode
 from usmdrive.params import Params
@@ -38,7 +39,10 @@ def _rows(path: Path) -> list[str]:
 
 
 def run(params: Params, workers: int | None = None) -> dict[str, float | int | bool]:
-    """``grid1000_inproc_s``, ``grid1000_pool_s``, ``grid1000_dask_s`` (wall seconds).
+    """``grid1000_inproc_s``, ``grid1000_pool_s``, ``grid1000_dask_s`` (wall seconds) and
+    ``grid1000_points_per_s`` (points a wall second in-process, on one core).
+
+    The compiled kernels are loaded first: compiling them is not the grid's time.
 
     Also the CPU seconds of the in-process run and the 1-minute load average before the
     runs: on a shared machine the wall times say little about the speed-up without them.
@@ -46,6 +50,7 @@ def run(params: Params, workers: int | None = None) -> dict[str, float | int | b
     import distributed
 
     spec = grid_spec(params)
+    jit.compile_kernels()
     workers = workers or os.cpu_count() or 1
     out: dict[str, float | int | bool] = {"grid1000_workers": workers,
                                           "grid1000_loadavg_1min": os.getloadavg()[0]}
@@ -55,6 +60,7 @@ def run(params: Params, workers: int | None = None) -> dict[str, float | int | b
         run_grid(spec, files[ExecutorKind.INPROC])
         out["grid1000_inproc_s"] = time.perf_counter() - start
         out["grid1000_inproc_cpu_s"] = time.process_time() - cpu
+        out["grid1000_points_per_s"] = spec.size / out["grid1000_inproc_s"]
         start = time.perf_counter()
         run_grid(spec, files[ExecutorKind.POOL], executor=ExecutorKind.POOL, workers=workers)
         out["grid1000_pool_s"] = time.perf_counter() - start

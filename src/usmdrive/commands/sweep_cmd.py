@@ -129,10 +129,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--executor",
         choices=["inproc", "pool", "dask"],
         default=None,
-        help="inproc: serially here; pool: local processes (the default "
-        "where there is more than one core: the plant cannot be "
-        "vectorised across points); dask: a dask.distributed cluster "
-        "(--scheduler)",
+        help="inproc: here (points of --drive ideal in lockstep batches); pool: "
+        "local processes (the default where there is more than one core); dask: a "
+        "dask.distributed cluster (--scheduler)",
     )
     grid.add_argument(
         "--workers", type=_count, default=None, help="pool size (default: every core)"
@@ -144,7 +143,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="dask scheduler address, e.g. tcp://127.0.0.1:8786",
     )
     grid.add_argument(
-        "--batch", type=_count, default=1, help="points per task sent to a worker (default 1)"
+        "--batch",
+        type=_count,
+        default=None,
+        help="points per task sent to a worker (default: automatic; one with the power "
+        "chain, up to 64 with --drive ideal, whose points run in lockstep)",
     )
     grid.add_argument(
         "--log",

@@ -1,7 +1,9 @@
 """Where grid points are computed: in this process, a local process pool, or dask.
 
-Every executor runs the same function (:func:`usmdrive.grid.point.compute`) on the
-same self-contained tasks, so the rows are bit-identical whichever runs them. The
+Every executor runs the same function (:func:`usmdrive.grid.point.compute_batch`) on
+batches of the same self-contained tasks, so the rows are bit-identical whichever runs
+them and however the points are batched (a batch of the ideal drive runs in lockstep,
+:mod:`usmdrive.grid.lockstep`). The
 executors hand results back as points finish (not in grid order) and keep only a
 bounded number of points in flight, so a stop request takes effect quickly: nothing
 new is started, the points already running are finished and handed back.
@@ -11,6 +13,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import enum
+import itertools
 import multiprocessing
 import os
 import re
@@ -28,6 +31,10 @@ from usmdrive.grid.spec import GridTask
 POLL_S = 0.2
 #: how often a pool worker checks that the sweep that started it is still there, s
 PARENT_CHECK_S = 1.0
+#: most points of one automatic batch (the ideal drive's points run in lockstep)
+MAX_AUTO_BATCH = 64
+#: an in-process batch grows while it takes less than this, s
+INPROC_BATCH_S = 0.1
 
 
 #: what a dask scheduler address looks like (protocol optional, a port required)
@@ -53,12 +60,31 @@ def _batches(tasks: Iterable[GridTask], size: int) -> Iterator[list[GridTask]]:
         yield batch
 
 
-def run_inproc(tasks: Iterable[GridTask], stop: Callable[[], bool]) -> Iterator[GridResult]:
-    """Compute the points one after the other here; stops between points."""
-    for task in tasks:
-        if stop():
+def run_inproc(tasks: Iterable[GridTask], stop: Callable[[], bool],
+               batch: int | None = None) -> Iterator[GridResult]:
+    """Compute the points here, ``batch`` at a time; stops between batches.
+
+    With ``batch`` None the batch starts at one point and doubles (up to
+    :data:`MAX_AUTO_BATCH`) while a batch takes less than :data:`INPROC_BATCH_S`, so a
+    stop request still takes effect within a fraction of a second.
+    """
+    size = batch or 1
+    pending = iter(tasks)
+    while not stop():
+        chunk = list(itertools.islice(pending, size))
+        if not chunk:
             return
-        yield from compute_batch([task])
+        started = time.monotonic()
+        yield from compute_batch(chunk)
+        if batch is None and time.monotonic() - started < INPROC_BATCH_S:
+            size = min(2 * size, MAX_AUTO_BATCH)
+
+
+def auto_batch(points: int, slots: int) -> int:
+    """Points per task for ``points`` cheap points on ``slots`` workers: at least four
+    tasks a worker (a stop request and the load balance stay fine-grained), at most
+    :data:`MAX_AUTO_BATCH` points (what one lockstep call handles well)."""
+    return max(1, min(MAX_AUTO_BATCH, points // (4 * max(1, slots))))
 
 
 def _alive(pid: int) -> bool:

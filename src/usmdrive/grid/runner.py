@@ -9,6 +9,7 @@ KeyboardInterrupt at once; rows already written stay (each is flushed as written
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 import threading
 import time
@@ -17,11 +18,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from usmdrive.grid.executors import ExecutorKind, run_dask, run_inproc, run_pool
+from usmdrive import jit
+from usmdrive.grid.executors import (
+    ExecutorKind,
+    auto_batch,
+    run_dask,
+    run_inproc,
+    run_pool,
+)
 from usmdrive.grid.point import GridResult
 from usmdrive.grid.progress import progress_bar
 from usmdrive.grid.spec import GridSpec
 from usmdrive.grid.store import ResultsWriter, read_done
+from usmdrive.sweep import DriveKind
 
 
 @dataclass
@@ -92,7 +101,7 @@ def run_grid(
     executor: ExecutorKind = ExecutorKind.INPROC,
     workers: int | None = None,
     scheduler: str | None = None,
-    batch: int = 1,
+    batch: int | None = None,
     log: Path | None = None,
     quiet: bool = True,
     stop: StopFlag | None = None,
@@ -114,8 +123,11 @@ def run_grid(
         Pool size (default: every core).
     scheduler : str, optional
         Address of the dask scheduler (required for dask).
-    batch : int
-        Points per task sent to a worker.
+    batch : int, optional
+        Points per task sent to a worker, or computed at a time in-process. Default:
+        automatic (one a task with the power chain; with the ideal drive several, which
+        run in lockstep, :func:`~usmdrive.grid.executors.auto_batch`; in-process a
+        batch growing while it stays short). The rows are the same whatever the batch.
     log : Path, optional
         Appends ``index<TAB>wall seconds since start`` for every point computed (after
         its row is written): an audit of what this run computed.
@@ -129,13 +141,21 @@ def run_grid(
     stop = stop or StopFlag()
     done = read_done(out, spec) if resume else frozenset()
     todo = spec.tasks(skip=done)
-    if executor is ExecutorKind.POOL:
-        results = run_pool(todo, stop, workers, batch)
-    elif executor is ExecutorKind.DASK:
-        assert scheduler is not None, "dask needs a scheduler address"
-        results = run_dask(todo, stop, scheduler, batch)
+    jit.compile_kernels()  # here once, before any worker would compile them on its own
+    if executor is ExecutorKind.INPROC:
+        results = run_inproc(todo, stop, batch)
     else:
-        results = run_inproc(todo, stop)
+        if batch is None:
+            # the power chain's points take seconds each: one a task; the plant's
+            # alone take milliseconds and run in lockstep: many a task
+            slots = workers or os.cpu_count() or 1
+            batch = (auto_batch(spec.size - len(done), slots)
+                     if spec.drive is DriveKind.IDEAL else 1)
+        if executor is ExecutorKind.POOL:
+            results = run_pool(todo, stop, workers, batch)
+        else:
+            assert scheduler is not None, "dask needs a scheduler address"
+            results = run_dask(todo, stop, scheduler, batch)
     computed = 0
     start = time.monotonic()
     log_fh = open(log, "a", encoding="utf-8") if log is not None else None  # noqa: SIM115

@@ -618,8 +618,8 @@ def new_kept() -> np.ndarray:
     return k
 
 
-def _warm_up() -> None:
-    """Run every kernel once on a small motor (both contact models, a ramp, a reversal)."""
+def warm_up_params() -> np.ndarray:
+    """Parameters of a small motor for the warm-ups (distributed contact)."""
     p = np.zeros(N_PARAMS)
     for o, lever in ((STATOR, 0.2), (ROTOR, 0.2)):
         p[o + V_M], p[o + V_K], p[o + V_C] = 0.01, 8.9e8, 5.0
@@ -629,10 +629,22 @@ def _warm_up() -> None:
     p[M_RADIUS], p[M_WAVE_NUMBER], p[M_CREST_RE] = 0.03, 9.0, 1.0
     p[M_INERTIA], p[M_VISCOUS], p[M_BEARING], p[M_BREAKAWAY] = 1e-5, 1e-5, 1e-3, 2e-3
     p[E_TWO], p[E_HALF] = 2.0, 0.5
+    return p
+
+
+def warm_up_drives() -> tuple[np.ndarray, np.ndarray]:
+    """A drive at rest and one driving both vibrators, for the warm-ups."""
     d0 = np.zeros(N_DRIVE)
     d0[0] = 2.0 * math.pi * 47500.0
     d1 = d0.copy()
     d1[2], d1[3], d1[6], d1[7] = -150.0, 150.0, -150.0, -150.0
+    return d0, d1
+
+
+def _warm_up() -> None:
+    """Run every kernel once on a small motor (both contact models, a ramp, a reversal)."""
+    p = warm_up_params()
+    d0, d1 = warm_up_drives()
     out = np.empty(N_OUTPUTS)
     for model in (0.0, 1.0):
         p[C_POINT] = model
