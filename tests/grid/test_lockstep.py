@@ -5,8 +5,7 @@ from __future__ import annotations
 import pytest
 
 from usmdrive.grid import build, compute
-from usmdrive.grid.lockstep import compute_lockstep
-from usmdrive.grid.point import compute_batch
+from usmdrive.grid.lockstep import compute_batch, compute_lockstep
 from usmdrive.modes import Mode
 from usmdrive.sweep import DriveKind
 

@@ -1,10 +1,9 @@
 """Where grid points are computed: in this process, a local process pool, or dask.
 
-Every executor runs the same function (:func:`usmdrive.grid.point.compute_batch`) on
-batches of the same self-contained tasks, so the rows are bit-identical whichever runs
-them and however the points are batched (a batch of the ideal drive runs in lockstep,
-:mod:`usmdrive.grid.lockstep`). The
-executors hand results back as points finish (not in grid order) and keep only a
+Every executor runs the same function (:func:`usmdrive.grid.lockstep.compute_batch`)
+on batches of the same self-contained tasks, so the rows are bit-identical whichever
+runs them and however the points are batched (a batch of the ideal drive runs in
+lockstep). The executors hand results back as points finish (not in grid order) and keep only a
 bounded number of points in flight, so a stop request takes effect quickly: nothing
 new is started, the points already running are finished and handed back.
 """
@@ -24,7 +23,8 @@ from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 from usmdrive.errors import UsageError
-from usmdrive.grid.point import GridResult, compute_batch
+from usmdrive.grid.lockstep import compute_batch
+from usmdrive.grid.point import GridResult
 from usmdrive.grid.spec import GridTask
 
 #: how long a wait for results lasts before the stop flag is looked at again, s

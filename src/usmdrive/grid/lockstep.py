@@ -7,13 +7,15 @@ share the window, so a batch of them can walk the windows together: one compiled
 then each point is judged by its own settle test, in numpy, and leaves the batch when
 steady. Every point goes through the arithmetic it would go through alone, so the
 results are bit for bit those of :func:`usmdrive.grid.point.compute`.
+:func:`compute_batch`, what every executor runs, sends a batch's points this way.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from usmdrive.grid.point import GridResult
+from usmdrive import jit
+from usmdrive.grid.point import GridResult, compute
 from usmdrive.grid.spec import GridTask
 from usmdrive.modes import Mode
 from usmdrive.params import Params
@@ -103,3 +105,27 @@ def compute_lockstep(tasks: list[GridTask]) -> list[GridResult]:
                    float(r[1]), float(r[2]), float(r[3]), float(r[4]))
         for t, r in zip(tasks, results.tolist(), strict=True)
     ]
+
+
+def compute_batch(tasks: list[GridTask]) -> list[GridResult]:
+    """:func:`~usmdrive.grid.point.compute` over several tasks, in their order (one
+    round trip to a worker).
+
+    With the compiled kernels, the points of the ideal drive run in lockstep by mode
+    (:func:`compute_lockstep`, the same numbers); with ``USMDRIVE_JIT=0`` every
+    point runs alone on the reference plant.
+    """
+    if not jit.enabled():
+        return [compute(t) for t in tasks]
+    results: list[GridResult | None] = [None] * len(tasks)
+    by_mode: dict[Mode, list[int]] = {}
+    for i, task in enumerate(tasks):
+        if can_lockstep(task):
+            by_mode.setdefault(task.settings.mode, []).append(i)
+        else:
+            results[i] = compute(task)
+    for members in by_mode.values():
+        batch = compute_lockstep([tasks[i] for i in members])
+        for i, result in zip(members, batch, strict=True):
+            results[i] = result
+    return results  # type: ignore[return-value]

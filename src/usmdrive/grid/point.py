@@ -13,9 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from usmdrive import jit
 from usmdrive.grid.spec import GridTask
-from usmdrive.modes import Mode
 from usmdrive.sweep import run_settings
 
 #: result columns of a row, after the key columns (``phase_deg`` is added when it is not
@@ -78,28 +76,3 @@ def compute(task: GridTask) -> GridResult:
         point.input_power_w,
         point.settle_s,
     )
-
-
-def compute_batch(tasks: list[GridTask]) -> list[GridResult]:
-    """:func:`compute` over several tasks, in their order (one round trip to a worker).
-
-    With the compiled kernels, the points of the ideal drive run in lockstep by mode
-    (:mod:`usmdrive.grid.lockstep`, the same numbers); with ``USMDRIVE_JIT=0`` every
-    point runs alone on the reference plant.
-    """
-    from usmdrive.grid import lockstep
-
-    if not jit.enabled():
-        return [compute(t) for t in tasks]
-    results: list[GridResult | None] = [None] * len(tasks)
-    by_mode: dict[Mode, list[int]] = {}
-    for i, task in enumerate(tasks):
-        if lockstep.can_lockstep(task):
-            by_mode.setdefault(task.settings.mode, []).append(i)
-        else:
-            results[i] = compute(task)
-    for members in by_mode.values():
-        batch = lockstep.compute_lockstep([tasks[i] for i in members])
-        for i, result in zip(members, batch, strict=True):
-            results[i] = result
-    return results  # type: ignore[return-value]
