@@ -32,3 +32,11 @@ def test_a_mixed_batch_keeps_its_order(published) -> None:
     tasks = [*ideal.tasks(), *stat.tasks()]
     tasks = [tasks[1], tasks[2], tasks[0]]  # two modes interleaved
     assert compute_batch(tasks) == [compute(t) for t in tasks]
+
+
+def test_automatic_batches_are_many_points_but_several_tasks_a_worker() -> None:
+    from usmdrive.grid.executors import MAX_AUTO_BATCH, auto_batch
+
+    assert auto_batch(1000, 2) == MAX_AUTO_BATCH  # the benchmark grid: 16 tasks of 64
+    assert auto_batch(16, 2) == 2  # a small grid still spreads over both workers
+    assert auto_batch(3, 8) == 1
