@@ -76,8 +76,3 @@ def compute(task: GridTask) -> GridResult:
         point.input_power_w,
         point.settle_s,
     )
-
-
-def compute_batch(tasks: list[GridTask]) -> list[GridResult]:
-    """:func:`compute` over several tasks (one round trip to a worker for cheap points)."""
-    return [compute(t) for t in tasks]
