@@ -11,6 +11,7 @@ stderr with the time it took.
 
 from __future__ import annotations
 
+import importlib
 import os
 import sys
 import time
@@ -32,6 +33,13 @@ def _read_switch() -> bool:
 
 #: whether the compiled kernels run (False: the plain-Python references everywhere)
 ENABLED: bool = _read_switch()
+
+#: every module that defines kernels (each registers its warm-up when imported)
+KERNEL_MODULES = (
+    "usmdrive.plant.kernel",
+    "usmdrive.plant.kernel_batch",
+    "usmdrive.power.switch_kernel",
+)
 
 #: warm-up calls of every kernel module, registered at its import: name -> call
 _WARMUPS: dict[str, Callable[[], None]] = {}
@@ -70,18 +78,23 @@ def register_warmup(name: str, call: Callable[[], None]) -> None:
     _WARMUPS[name] = call
 
 
-def compile_kernels(stream: IO[str] | None = None) -> float:
+def compile_kernels(stream: IO[str] | None = None, *, every: bool = False) -> float:
     """Compile (or load from cache) every registered kernel; return the seconds it took.
 
-    The first time in a process that something had to be compiled rather than loaded
-    from numba's cache, one line goes to ``stream`` (stderr by default) with the time.
-    A no-op returning 0.0 when the kernels are disabled.
+    ``every`` imports all of :data:`KERNEL_MODULES` first, so that the kernels of
+    modules this process has not imported are compiled too (a warm cache for processes
+    started later). The first time in a process that something had to be compiled
+    rather than loaded from numba's cache, one line goes to ``stream`` (stderr by
+    default) with the time. A no-op returning 0.0 when the kernels are disabled.
     """
     global _compiled_once
     if not ENABLED or _compiled_once:
         return 0.0
     _compiled_once = True
     started = time.perf_counter()
+    if every:
+        for name in KERNEL_MODULES:
+            importlib.import_module(name)
     for call in list(_WARMUPS.values()):
         call()
     took = time.perf_counter() - started

@@ -153,7 +153,7 @@ def run(args: argparse.Namespace) -> int:
     out: dict[str, object] = {"cpu_count": os.cpu_count(), "jit": jit.enabled()}
     if jit.enabled():
         # compile (or load) every kernel before any section times anything
-        out["jit_compile_s"] = jit.compile_kernels()
+        out["jit_compile_s"] = jit.compile_kernels(every=True)
     for k, name in enumerate(names, start=1):
         # progress on stderr: stdout holds the JSON object alone
         _progress(args.quiet, f"[{k}/{len(names)}] {name}: {PURPOSE[name]} ...")
