@@ -4,6 +4,8 @@ Starts ``usmdrive serve --clock real`` in a subprocess, switches the output on (
 motor runs, the engine steps every control period), and measures ``*IDN?`` and
 ``MEAS:SPE?`` round trips and the sustained command rate with a pyserial host, then
 reads the server's overrun count and how far simulated time drifted from wall time.
+``serve_start_s`` is the wall time from starting the server to its port line (warm:
+the bench has loaded the kernels into numba's cache before any section runs).
 """
 
 from __future__ import annotations
@@ -20,14 +22,17 @@ TRACKING_S = 10.0
 
 
 def run(params_file: str | None, n: int = 2000) -> dict[str, float]:
-    """``latency_p50_ms``, ``latency_p99_ms``, ``commands_per_s`` and clock figures."""
+    """``latency_p50_ms``, ``latency_p99_ms``, ``commands_per_s``, ``serve_start_s`` and
+    clock figures."""
     cmd = [sys.executable, "-m", "usmdrive", "serve", "--clock", "real"]
     if params_file:
         cmd += ["--params", params_file]
+    started = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
         assert proc.stdout is not None
         port = proc.stdout.readline().strip()
+        serve_start_s = time.perf_counter() - started
         with DriveClient(port, timeout=5.0) as drive:
             drive.write("LOAD:TORQ 0.1;:OUTP ON")
             time.sleep(2.0)  # past the soft start: the plant runs in steady state
@@ -47,6 +52,7 @@ def run(params_file: str | None, n: int = 2000) -> dict[str, float]:
             "idn_p99_ms": float(figures["idn_p99_ms"]),
             "speed_p99_ms": float(figures["speed_p99_ms"]),
             "commands_per_s": float(figures["commands_per_s"]),
+            "serve_start_s": serve_start_s,
             "real_clock_tracking_pct": 100.0 * ((sim1 - sim0) / (wall1 - wall0) - 1.0),
             "real_clock_tracking_window_s": wall1 - wall0,
             "real_clock_overruns": overruns,

@@ -87,6 +87,7 @@ HEADLINE = (
     "latency_p50_ms",
     "latency_p99_ms",
     "commands_per_s",
+    "serve_start_s",
     "tracking_wall_s",
     "grid1000_points_per_s",
 )
