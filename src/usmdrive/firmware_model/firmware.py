@@ -24,8 +24,8 @@ from usmdrive.firmware_model.conditions import (
 )
 from usmdrive.firmware_model.errors import TEXT, DeviceError
 from usmdrive.firmware_model.modulator import Modulator
-from usmdrive.firmware_model.phase_detector import phase_deg
 from usmdrive.firmware_model.readings import IDLE, BenchReadings, ChainReadings
+from usmdrive.firmware_model.readout import READINGS, reading
 from usmdrive.firmware_model.request import BridgeRequest
 from usmdrive.firmware_model.sensors import SensorPoller
 from usmdrive.firmware_model.sequencer import Sequencer
@@ -34,7 +34,7 @@ from usmdrive.firmware_model.speed_ripple import SpeedRipple
 from usmdrive.firmware_model.watches import Debounced
 from usmdrive.params.firmware import FirmwareParams
 from usmdrive.power.pwm import PwmRegisters
-from usmdrive.protocol import Command, CommandId, ScpiError, Vibrator
+from usmdrive.protocol import Command, CommandId, ScpiError
 from usmdrive.protocol.status import ConditionRegister
 from usmdrive.ranges import range_point
 
@@ -397,35 +397,10 @@ class Firmware:
         return self._measure(cid, args)
 
     def _measure(self, cid: CommandId, args: tuple[object, ...]) -> object:
-        which = args[0] if args else None
-        if cid is CommandId.MEAS_SPE:
-            return self.bench.speed_rpm
         if cid is CommandId.MEAS_SPE_RIPP:
             return self.speed_ripple.ripple_pct()
-        if cid is CommandId.MEAS_TORQ:
-            return self.bench.torque_nm
-        if cid is CommandId.MEAS_POW:
-            return self.bench.power_w
-        if cid is CommandId.MEAS_FREQ:
-            return self.engine.produced_frequency(self.settings.frequency_hz)
-        if cid is CommandId.MEAS_CURR:
-            cur = self.sensors.currents
-            if which is Vibrator.STAT:
-                return cur[0]
-            if which is Vibrator.ROT:
-                return cur[1]
-            return cur[0] + cur[1]
-        if cid is CommandId.MEAS_PHAS:
-            k = 2 if which is Vibrator.ROT else 0
-            return phase_deg(self.chain.piezo_voltages[k], self.chain.group_currents[k])
-        if cid is CommandId.MEAS_VOLT:
-            k = 2 if which is Vibrator.ROT else 0
-            return 2.0 * abs(self.chain.piezo_voltages[k])
-        if cid is CommandId.MEAS_CURR_AC:
-            k = 2 if which is Vibrator.ROT else 0
-            return abs(self.chain.group_currents[k])
-        if cid is CommandId.MEAS_TEMP:
-            if which is Vibrator.ROT:
-                return self.bench.rotor_temp_c
-            return self.bench.stator_temp_c
+        if cid in READINGS:
+            produced = self.engine.produced_frequency(self.settings.frequency_hz)
+            which = args[0] if args else None
+            return reading(cid, which, self.bench, self.chain, self.sensors.currents, produced)
         raise ScpiError(-113, detail=f"no firmware handler for {cid.value}")
