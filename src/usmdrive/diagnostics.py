@@ -20,6 +20,7 @@ import contextlib
 import io
 import os
 import select
+import threading
 
 #: longest line written, bytes (at most PIPE_BUF: a pipe takes it whole or not at all)
 MAX_LINE = 1024
@@ -49,6 +50,8 @@ class Diagnostics:
         self.written = 0
         self._unannounced = 0  # dropped lines not yet told about
         self._pending = b""  # the rest of a line a short write cut off
+        # The engine thread notes too (a failed tick, a failed log write).
+        self._lock = threading.RLock()
         try:
             os.fstat(fd)
         except OSError:
@@ -94,6 +97,10 @@ class Diagnostics:
         bool
             Whether the line was written (else it was dropped and counted).
         """
+        with self._lock:
+            return self._line(text)
+
+    def _line(self, text: str) -> bool:
         if not self._flush_pending() or not self._announce():
             return self._drop()
         data = text.encode("utf-8", "replace")[: MAX_LINE - 1] + b"\n"

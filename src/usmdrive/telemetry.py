@@ -23,19 +23,27 @@ A write that fails (a full filesystem, the file size limit) stops the log: the f
 cut back to its last whole row, so it stays a valid CSV, ``on_failure`` is told once,
 and every row from then on is counted in :attr:`TelemetryLog.not_written`; the session
 goes on.
+
+The engine thread samples while the thread serving the host records its commands and
+flushes: every public method of the log runs under the log's own lock.
 """
 
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import os
 import stat
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 from usmdrive.errors import UsageError
+
+_R = TypeVar("_R")
 
 #: wall seconds between flushes at most
 FLUSH_S = 0.5
@@ -113,6 +121,17 @@ def neutralised(text: str) -> str:
     return "'" + text if first and first in FORMULA_STARTS else text
 
 
+def _locked(method: Callable[..., _R]) -> Callable[..., _R]:
+    """Run ``method`` under its log's lock."""
+
+    @functools.wraps(method)
+    def locked(self: TelemetryLog, *args: object, **kwargs: object) -> _R:
+        with self._lock:
+            return method(self, *args, **kwargs)
+
+    return locked
+
+
 class TelemetryLog:
     """CSV log of one session.
 
@@ -155,6 +174,7 @@ class TelemetryLog:
         on_failure: Callable[[str], None] | None = None,
     ) -> None:
         self.path = Path(path)
+        self._lock = threading.RLock()
         self._clock = clock
         self._on_failure = on_failure
         flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC
@@ -244,6 +264,7 @@ class TelemetryLog:
         self._report_skipped(now)
         self._emit(row, now)
 
+    @_locked
     def command(self, sim_s: float, line: str) -> None:
         """One line the host sent (printable text, as received; formulas neutralised)."""
         self._last_sim_s = sim_s
@@ -252,6 +273,7 @@ class TelemetryLog:
             + [""] * 7
         )
 
+    @_locked
     def sample(self, sim_s: float, values: tuple[float, ...], force: bool = False) -> None:
         """A measurement row, at most every :data:`SAMPLE_S` of simulated time.
 
@@ -266,6 +288,7 @@ class TelemetryLog:
             force=force,
         )
 
+    @_locked
     def flush_due(self) -> float:
         """Flush if :data:`FLUSH_S` has passed since the last flush; returns the wall
         seconds until the next one is due (for the serve loop's timer)."""
@@ -275,6 +298,7 @@ class TelemetryLog:
             return FLUSH_S
         return FLUSH_S - (now - self._last_flush)
 
+    @_locked
     def flush(self) -> None:
         """Write the rows queued so far, whole rows only; a failure stops the log."""
         self._last_flush = self._clock()
@@ -323,6 +347,7 @@ class TelemetryLog:
                 f"with {self.rows} whole rows, rows from now on are counted, not written"
             )
 
+    @_locked
     def summary(self) -> str:
         """One line of figures: rows offered, written, left out by the budget, and not
         written after a failure."""
@@ -334,6 +359,7 @@ class TelemetryLog:
             text += f", {self.not_written} not written after the write failed ({self.failure})"
         return text
 
+    @_locked
     def discard_if_unused(self) -> bool:
         """If no row was recorded yet (a start that failed after creating the file),
         close the log and remove the file if it is still the one this log made.
@@ -359,6 +385,7 @@ class TelemetryLog:
         self._fd = -1
         return True
 
+    @_locked
     def close(self) -> None:
         """Announce rows left out, flush and close; idempotent."""
         if self._fd >= 0:
