@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import io
+from collections.abc import Iterator
 
 import pytest
 import serial
@@ -19,29 +21,55 @@ def _poll_until(server: PtyServer, done, rounds: int = 2_000) -> None:
     raise AssertionError("condition not reached")
 
 
+def _round_trip(main: PtyServer, path: str, line: bytes) -> bytes:
+    """Write ``line`` to the port at ``path``, serve ``main`` until a whole reply line."""
+    with serial.Serial(path, timeout=0) as host:
+        host.write(line)
+        received = bytearray()
+
+        def got_line() -> bool:
+            received.extend(host.read(128))
+            return received.endswith(b"\n")
+
+        _poll_until(main, got_line)
+    return bytes(received)
+
+
 def test_companion_port_is_answered_by_the_main_loop() -> None:
     with PtyServer(PtyPort(), IdnHandler()) as main, PtyServer(PtyPort(), EchoHandler()) as side:
         main.add_companion(side)
-        with serial.Serial(side.port.path, timeout=0) as host:
-            host.write(b"jam rotor\n")
-            received = bytearray()
+        assert _round_trip(main, side.port.path, b"jam rotor\n") == b"jam rotor\n"
+        assert _round_trip(main, main.port.path, b"*IDN?\n") == IDN_REPLY
 
-            def got_line() -> bool:
-                received.extend(host.read(64))
-                return received.endswith(b"\n")
 
-            _poll_until(main, got_line)
-            assert bytes(received) == b"jam rotor\n"
-        with serial.Serial(main.port.path, timeout=0) as host:
-            host.write(b"*IDN?\n")
-            reply = bytearray()
+class _Recording:
+    """A hold that says whether it is entered while the companion's handler runs."""
 
-            def got_idn() -> bool:
-                reply.extend(host.read(128))
-                return reply.endswith(b"\n")
+    def __init__(self, handler: EchoHandler) -> None:
+        self.held = False
+        self.fed_held: list[bool] = []
+        self._handler = handler
 
-            _poll_until(main, got_idn)
-            assert bytes(reply) == IDN_REPLY
+    @contextlib.contextmanager
+    def hold(self) -> Iterator[None]:
+        self.held = True
+        try:
+            yield
+        finally:
+            self.held = False
+
+    def feed(self, data: bytes) -> bytes:
+        self.fed_held.append(self.held)
+        return self._handler.feed(data)
+
+
+def test_companion_handler_runs_inside_its_hold() -> None:
+    recording = _Recording(EchoHandler())
+    with PtyServer(PtyPort(), IdnHandler()) as main, PtyServer(PtyPort(), recording) as side:
+        main.add_companion(side, hold=recording.hold)
+        assert _round_trip(main, side.port.path, b"jam rotor\n") == b"jam rotor\n"
+        assert recording.fed_held and all(recording.fed_held)
+        assert not recording.held
 
 
 def test_send_queues_unsolicited_bytes_larger_than_the_pty_buffer() -> None:

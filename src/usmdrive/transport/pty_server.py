@@ -27,6 +27,7 @@ import select
 import selectors
 import time
 from collections.abc import Callable
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from types import TracebackType
 from typing import Protocol
@@ -37,7 +38,7 @@ from usmdrive.transport.pacing import NOMINAL_BAUD, LinePacer
 from usmdrive.transport.presence import HostPresence
 from usmdrive.transport.pty_port import PtyPort
 
-__all__ = ["Handler", "PtyPort", "PtyServer", "ServerStats", "Tick"]
+__all__ = ["Handler", "Hold", "PtyPort", "PtyServer", "ServerStats", "Tick"]
 
 #: bytes read from the host per readiness event at most
 DEFAULT_READ_CHUNK = 4096
@@ -47,6 +48,9 @@ DEFAULT_OUTPUT_LIMIT = 64 * 1024
 
 #: one engine time slice: does bounded work, returns seconds until it is due again
 Tick = Callable[[], float]
+
+#: ``hold()``: a context that keeps state another thread shares still while it lasts
+Hold = Callable[[], AbstractContextManager[object]]
 
 
 class Handler(Protocol):
@@ -247,7 +251,8 @@ class PtyServer:
 
         For handlers and ticks that talk first — a CAN adapter's received frames, say.
         Call it from the loop's own thread (the handler, the tick, or an engine
-        observer run inside the tick): the queue is not locked. With no host on the
+        observer run inside the tick), or, for a companion served with a ``hold``,
+        from a thread inside that hold: the queue is not locked. With no host on the
         port the bytes are dropped and counted in ``ServerStats.discarded_bytes`` (a
         host that opened the port but has not written yet is found and gets them), and
         so are bytes sent as the server learns that the host has left (made for it).
@@ -265,7 +270,7 @@ class PtyServer:
         # host loop's) select must now watch for.
         self._update_interest(time.monotonic())
 
-    def add_companion(self, companion: PtyServer) -> None:
+    def add_companion(self, companion: PtyServer, *, hold: Hold | None = None) -> None:
         """Serve another server's port from this loop, on this thread.
 
         The companion's selector is itself a pollable descriptor (epoll/kqueue), so
@@ -274,13 +279,19 @@ class PtyServer:
         companion's own tick and baud pacing are not served (a control port or a
         CAN adapter needs neither); its :meth:`send` works from this thread. The
         companion stays owned by its creator, who closes it.
+
+        ``hold``, if given, is entered around each poll of the companion: its handler
+        changes state another thread shares (an engine ticked on its own thread), and
+        that thread may call its :meth:`send` inside the same hold.
         """
         if self._closed or companion._closed:
             raise TransportError("server is closed")
         if companion is self or companion in self._companions:
             raise ValueError("companion already served")
         self._selector.register(
-            companion._selector.fileno(), selectors.EVENT_READ, (_COMPANION, companion)
+            companion._selector.fileno(),
+            selectors.EVENT_READ,
+            (_COMPANION, companion, hold or contextlib.nullcontext),
         )
         self._companions.append(companion)
 
@@ -308,9 +319,10 @@ class PtyServer:
                 self._check_vacancy()
                 continue
             if isinstance(key.data, tuple):
-                companion: PtyServer = key.data[1]
-                if not companion._closed:
-                    companion.poll(0.0)
+                _, companion, hold = key.data
+                with hold():
+                    if not companion._closed:
+                        companion.poll(0.0)
                 continue
             if mask & selectors.EVENT_READ:
                 self._read_host()

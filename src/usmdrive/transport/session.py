@@ -8,7 +8,7 @@ from collections.abc import Callable, Sequence
 from typing import TextIO
 
 from usmdrive.transport.pty_port import PtyPort
-from usmdrive.transport.pty_server import Handler, PtyServer, ServerStats, Tick
+from usmdrive.transport.pty_server import Handler, Hold, PtyServer, ServerStats, Tick
 from usmdrive.transport.signals import install_signal_handlers
 
 
@@ -22,6 +22,7 @@ def serve_pty(
     announce: TextIO | None = None,
     companions: Sequence[tuple[PtyServer, bool]] = (),
     on_server: Callable[[PtyServer], None] | None = None,
+    companion_hold: Hold | None = None,
 ) -> ServerStats:
     """Open a pty, print its path, serve ``handler`` until SIGINT/SIGTERM, clean up.
 
@@ -49,6 +50,8 @@ def serve_pty(
         Called with the host port's server once it exists, before serving starts: for
         work that must see the loop (its :attr:`PtyServer.stopping` flag, or
         :meth:`PtyServer.send` from the tick).
+    companion_hold : callable, optional
+        Entered around each poll of a companion (see :meth:`PtyServer.add_companion`).
 
     Returns
     -------
@@ -64,7 +67,7 @@ def serve_pty(
         raise
     with server:
         for companion, _ in companions:
-            server.add_companion(companion)
+            server.add_companion(companion, hold=companion_hold)
         if on_server is not None:
             on_server(server)
         restore = install_signal_handlers(server)
