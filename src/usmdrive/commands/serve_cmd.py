@@ -16,7 +16,9 @@ from usmdrive.errors import UsageError
 from usmdrive.protocol import Interpreter
 from usmdrive.protocol.framer import Frame, FrameKind
 from usmdrive.sim import ClockKind, Engine, Fidelity
+from usmdrive.sim.engine_thread import EngineThread
 from usmdrive.sim.scenario import load_scenario
+from usmdrive.sim.shared import SharedEngine, SnapshotInstrument
 from usmdrive.telemetry import FLUSH_S, TelemetryLog
 
 if TYPE_CHECKING:
@@ -45,7 +47,7 @@ def _frame_logger(log: list[TelemetryLog], engine: Engine) -> Callable[[Frame], 
     return record
 
 
-def _guarded(run_due, interpreter: Interpreter, note: Callable[[str], object]):
+def _guarded(run_due, post_error: Callable[[int, str], None], note: Callable[[str], object]):
     """The engine's time slice, kept from taking the port down with it.
 
     A model failure is reported once on stderr and as device error 100 on the port;
@@ -61,7 +63,7 @@ def _guarded(run_due, interpreter: Interpreter, note: Callable[[str], object]):
             if kind not in failed:
                 failed.add(kind)
                 note(f"usmdrive: engine step failed: {kind}: {exc}")
-                interpreter.push_device_error(100, "Internal firmware error")
+                post_error(100, "Internal firmware error")
             return 0.01
 
     return tick
@@ -76,6 +78,12 @@ def _flushing(tick: Tick | None, log: list[TelemetryLog]) -> Tick:
         return min(delay, log[0].flush_due()) if log else delay
 
     return tick_and_flush
+
+
+def _stop(host_port: list[PtyServer]) -> None:
+    """End the serving loop (the engine thread failed beyond what a tick survives)."""
+    if host_port:
+        host_port[0].stop()
 
 
 def _attach_can(spec: str, engine: Engine) -> tuple[CanBench, PtyServer | None]:
@@ -101,20 +109,22 @@ def _stop_steps_with(engine: Engine, server: PtyServer, interpreter: Interpreter
     engine.interrupted = interrupted
 
 
-def _releasing_delayed_replies(
-    tick: Callable[[], float], line: FaultyLine, host_port: list[PtyServer]
-) -> Callable[[], float]:
-    """Real clock: replies a LINE:DEL fault holds leave from the tick once they are due
-    (with the virtual clock they leave with the next host bytes after time has passed)."""
+#: how often the serving loop looks for delayed replies that fell due, wall s
+RELEASE_S = 1e-3
 
-    def tick_and_release() -> float:
-        delay = tick()
+
+def _releasing_delayed_replies(line: FaultyLine, host_port: list[PtyServer]) -> Tick:
+    """Real clock: replies a LINE:DEL fault holds leave from the serving loop's tick
+    once they are due (with the virtual clock they leave with the next host bytes after
+    time has passed)."""
+
+    def release() -> float:
         due = line.release()
         if due and host_port:
             host_port[0].send(due)
-        return min(delay, 1e-3) if line.held else delay
+        return RELEASE_S
 
-    return tick_and_release
+    return release
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -228,19 +238,26 @@ def _serve(args: argparse.Namespace, diagnostics: Diagnostics) -> int:
     # --can: the bench as a CAN node; for slcan its adapter pty is served beside the port.
     can_bench, can_port = _attach_can(args.can, engine) if args.can else (None, None)
     log: list[TelemetryLog] = []  # created once the port is up
+    # From here on the engine is touched only holding `shared` (docs/decisions.md).
+    shared = SharedEngine(engine)
     interpreter = Interpreter(
-        engine.firmware, on_frame=_frame_logger(log, engine) if args.log else None
+        SnapshotInstrument(shared), on_frame=_frame_logger(log, engine) if args.log else None
     )
 
     def log_failed(message: str) -> None:
         note(f"usmdrive: {message}")
-        interpreter.push_device_error(LOG_WRITE_FAILED, "Telemetry log write failed")
+        shared.post_error(LOG_WRITE_FAILED, "Telemetry log write failed")
 
     def open_log() -> None:
         log.append(TelemetryLog(args.log, on_failure=log_failed))
         engine.observers.append(lambda e: log[0].sample(e.time_s, e.measurements()))
 
-    tick = _guarded(engine.run_due, interpreter, note) if engine.clock is not None else None
+    engine_thread = None
+    if engine.clock is not None:  # one tick per hold: a command waits for one at most
+        engine_tick = _guarded(lambda: engine.run_due(0.0), shared.post_error, note)
+        engine_thread = EngineThread(shared, engine_tick, on_failure=lambda _: _stop(host_port))
+    tick: Tick | None = None
+    host_port: list[PtyServer] = []
     companions = [(can_port, True)] if can_port is not None else []
     note(f"usmdrive: serving, clock {args.clock}, fidelity {args.fidelity}")
     control = None
@@ -252,16 +269,17 @@ def _serve(args: argparse.Namespace, diagnostics: Diagnostics) -> int:
             control = ControlPort(args.control, engine, interpreter, args.seed)
             # announced ports first: the CAN adapter's path stays on stdout's second line
             companions.append(control.companion)
-        host_port: list[PtyServer] = []
 
         def on_server(server: PtyServer) -> None:
             _stop_steps_with(engine, server, interpreter)
             host_port.append(server)
             if args.log:
                 open_log()
+            if engine_thread is not None:
+                engine_thread.start()
 
-        if control is not None and tick is not None:
-            tick = _releasing_delayed_replies(tick, control.handler, host_port)
+        if control is not None and engine_thread is not None:
+            tick = _releasing_delayed_replies(control.handler, host_port)
         if args.log:
             tick = _flushing(tick, log)
         stats = serve_pty(
@@ -271,9 +289,12 @@ def _serve(args: argparse.Namespace, diagnostics: Diagnostics) -> int:
             baud_timing=args.baud_timing,
             companions=companions,
             on_server=on_server,
+            companion_hold=shared.holding,
         )
     finally:
         with ignoring_stop_signals():  # a second signal must not cut the cleanup short
+            if engine_thread is not None:
+                engine_thread.stop()  # before anything it ticks is closed
             if control is not None:
                 control.close()
             if can_bench is not None:
@@ -284,6 +305,8 @@ def _serve(args: argparse.Namespace, diagnostics: Diagnostics) -> int:
             if log and (stats is not None or not log[0].discard_if_unused()):
                 log[0].sample(engine.time_s, engine.measurements(), force=True)
                 log[0].close()
+    if engine_thread is not None and engine_thread.failure is not None:
+        raise engine_thread.failure
     note(f"usmdrive: stopped ({stats})")
     if log:
         note(f"usmdrive: {log[0].summary()}")

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
+from contextlib import AbstractContextManager, nullcontext
 from typing import Protocol, runtime_checkable
 
 from usmdrive.protocol.arguments import Limit, NumericParam
@@ -78,6 +79,19 @@ class Instrument(Protocol):
         ...
 
 
+#: local commands that read or clear the instrument's condition registers
+_CONDITION_COMMANDS = _STATUS_REGISTER_COMMANDS | {CommandId.STB, CommandId.CLS}
+
+
+@runtime_checkable
+class SharesState(Protocol):
+    """An instrument whose state another thread also changes (an engine thread's ticks)."""
+
+    def holding(self) -> AbstractContextManager[object]:
+        """Hold the instrument's state still while the context lasts."""
+        ...
+
+
 @runtime_checkable
 class ReportsConditions(Protocol):
     """An instrument that keeps the SCPI operation and questionable conditions."""
@@ -105,7 +119,9 @@ class Interpreter:
     Notes
     -----
     One interpreter serves one link and is not thread-safe: call ``feed`` and
-    ``push_device_error`` from the thread that runs the engine.
+    ``push_device_error`` from one thread. An instrument whose state another thread
+    changes (:class:`SharesState`) is held while a status command reads or clears its
+    condition registers; its ``execute`` and ``device_errors`` are its own to guard.
     """
 
     def __init__(
@@ -122,6 +138,7 @@ class Interpreter:
         registers = (instrument.condition_registers()
                      if isinstance(instrument, ReportsConditions) else (None, None))
         self._status = StatusRegisters(*registers)
+        self._hold = instrument.holding if isinstance(instrument, SharesState) else nullcontext
         self._pending = bytearray()
 
     @property
@@ -206,7 +223,10 @@ class Interpreter:
 
     def _run_command(self, command: Command, *, replies_pending: bool) -> str | None:
         try:
-            if command.id in LOCAL_COMMANDS:
+            if command.id in _CONDITION_COMMANDS:
+                with self._hold():  # the device updates the conditions every tick
+                    value = self._run_local(command, replies_pending=replies_pending)
+            elif command.id in LOCAL_COMMANDS:
                 value = self._run_local(command, replies_pending=replies_pending)
             elif command.query and command.args and isinstance(command.args[0], Limit):
                 value = self._limit(command)
