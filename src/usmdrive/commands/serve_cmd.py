@@ -80,6 +80,15 @@ def _flushing(tick: Tick | None, log: list[TelemetryLog]) -> Tick:
     return tick_and_flush
 
 
+def _one_step(engine: Engine) -> float:
+    """Run the engine's next step if it is due; the wall seconds until the one after.
+
+    One step per hold of the engine, so that a command waits for one step at most."""
+    engine.run_due(0.0)
+    assert engine.clock is not None
+    return engine.clock.wait_s(engine.time_s)
+
+
 def _stop(host_port: list[PtyServer]) -> None:
     """End the serving loop (the engine thread failed beyond what a tick survives)."""
     if host_port:
@@ -253,8 +262,8 @@ def _serve(args: argparse.Namespace, diagnostics: Diagnostics) -> int:
         engine.observers.append(lambda e: log[0].sample(e.time_s, e.measurements()))
 
     engine_thread = None
-    if engine.clock is not None:  # one tick per hold: a command waits for one at most
-        engine_tick = _guarded(lambda: engine.run_due(0.0), shared.post_error, note)
+    if engine.clock is not None:
+        engine_tick = _guarded(lambda: _one_step(engine), shared.post_error, note)
         engine_thread = EngineThread(shared, engine_tick, on_failure=lambda _: _stop(host_port))
     tick: Tick | None = None
     host_port: list[PtyServer] = []
