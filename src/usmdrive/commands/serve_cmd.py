@@ -118,20 +118,27 @@ def _stop_steps_with(engine: Engine, server: PtyServer, interpreter: Interpreter
     engine.interrupted = interrupted
 
 
-#: how often the serving loop looks for delayed replies that fell due, wall s
+#: how often the serving loop looks for delayed replies that fell due, wall s (at least)
 RELEASE_S = 1e-3
 
 
-def _releasing_delayed_replies(line: FaultyLine, host_port: list[PtyServer]) -> Tick:
+def _releasing_delayed_replies(
+    line: FaultyLine, host_port: list[PtyServer], time_s: Callable[[], float]
+) -> Tick:
     """Real clock: replies a LINE:DEL fault holds leave from the serving loop's tick
     once they are due (with the virtual clock they leave with the next host bytes after
-    time has passed)."""
+    time has passed).
+
+    While a reply is held the loop sleeps until it is due by the simulated clock
+    ``time_s`` (which follows the wall clock), not a period at a time: every wake-up
+    takes the GIL from the engine thread."""
 
     def release() -> float:
         due = line.release()
         if due and host_port:
             host_port[0].send(due)
-        return RELEASE_S
+        next_s = line.next_release_s()
+        return RELEASE_S if next_s is None else max(RELEASE_S, next_s - time_s())
 
     return release
 
@@ -288,7 +295,7 @@ def _serve(args: argparse.Namespace, diagnostics: Diagnostics) -> int:
                 engine_thread.start()
 
         if control is not None and engine_thread is not None:
-            tick = _releasing_delayed_replies(control.handler, host_port)
+            tick = _releasing_delayed_replies(control.handler, host_port, engine.time)
         if args.log:
             tick = _flushing(tick, log)
         stats = serve_pty(

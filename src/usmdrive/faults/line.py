@@ -114,6 +114,10 @@ class FaultyLine:
         """Reply bytes held back now."""
         return sum(len(b) for _, b in self._held)
 
+    def next_release_s(self) -> float | None:
+        """Simulated time at which the oldest held reply is due, s; None if none is held."""
+        return self._held[0][0] if self._held else None
+
     def feed(self, data: bytes) -> bytes:
         """Host bytes in (through the line), reply bytes out (through the line)."""
         line = self._faults.line()
