@@ -17,10 +17,12 @@ from usmdrive.sim.shared import SharedEngine
 
 __all__ = ["SWITCH_INTERVAL_S", "EngineThread"]
 
-#: the interpreter's switch interval while the engine thread runs, s (a reply gives the
-#: GIL up at each read and write: with 50 us the serving thread took a median 230 us
-#: to get it back from a ticking engine, with 10 us 70 us)
-SWITCH_INTERVAL_S = 1e-5
+#: the interpreter's switch interval while the engine thread runs, s. A reply gives the
+#: GIL up at each read and write: with 50 us the serving thread took a median 230 us to
+#: get it back from a ticking engine, with 10 us 70 us, but 10 us made the two threads
+#: trade it so often on a loaded machine that the command rate fell and the engine once
+#: lost 15 % against the wall clock
+SWITCH_INTERVAL_S = 2e-5
 #: longest the engine thread waits for a holder it yields to, s
 YIELD_WAIT_S = 5e-3
 
