@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import threading
+import time
 
 import pytest
 
@@ -137,3 +138,24 @@ def test_engine_thread_keeps_the_failure_that_ended_it() -> None:
     worker.start()
     worker.stop()
     assert isinstance(worker.failure, OSError) and told == [worker.failure]
+
+
+def test_sets_and_the_queries_after_them_keep_their_order_while_the_engine_ticks() -> None:
+    engine = Engine(params.load(), ClockKind.REAL)
+    shared = SharedEngine(engine)
+    host = Interpreter(SnapshotInstrument(shared))
+    host.feed(b"OUTP ON\n")
+    worker = EngineThread(shared, lambda: engine.run_due(0.0), on_failure=lambda exc: None)
+    worker.start()
+    try:
+        replies = []
+        for v in range(100, 300):
+            replies.append(host.feed(f"VOLT {v};VOLT?;:OUTP?;*OPC?\n".encode()))
+            if v == 200:  # the rest while the engine is known to tick
+                deadline = time.monotonic() + 30.0
+                while engine.ticks == 0 and time.monotonic() < deadline:
+                    time.sleep(0.001)
+                assert engine.ticks > 0
+    finally:
+        worker.stop()
+    assert replies == [f"{float(v)};1;1\n".encode() for v in range(100, 300)]
