@@ -1,0 +1,62 @@
+"""The switch between the compiled kernels and their references."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import usmdrive
+from usmdrive import jit
+
+PACKAGE = Path(usmdrive.__file__).parent
+
+
+def _modules_with_kernels() -> set[str]:
+    found = set()
+    for path in PACKAGE.rglob("*.py"):
+        if path.name == "jit.py":
+            continue
+        text = path.read_text(encoding="utf-8")
+        if "jit.njit" in text or "jit.register_warmup(" in text:
+            parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+            found.add(".".join(parts))
+    return found
+
+
+def test_every_module_with_kernels_is_listed() -> None:
+    # compile_kernels(every=True) warms only what KERNEL_MODULES names: a kernel module
+    # missing from it would be compiled by each process that first calls it
+    assert _modules_with_kernels() == set(jit.KERNEL_MODULES)
+
+
+def _python(code: str, switch: str) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, jit.ENV: switch}
+    return subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                          text=True, timeout=120)
+
+
+def test_the_switch_off_runs_the_references_without_numba() -> None:
+    code = (
+        "import importlib, sys\n"
+        "from usmdrive import jit\n"
+        "for name in jit.KERNEL_MODULES: importlib.import_module(name)\n"
+        "took = jit.compile_kernels(every=True)\n"
+        "print(jit.enabled(), took, len(jit._KERNELS), 'numba' in sys.modules)\n"
+    )
+    off = _python(code, "0")
+    assert off.returncode == 0, off.stderr
+    assert off.stdout.split() == ["False", "0.0", "0", "False"]
+    on = _python(code, "1")
+    assert on.returncode == 0, on.stderr
+    assert on.stdout.split()[0] == "True" and on.stdout.split()[3] == "True"
+    assert int(on.stdout.split()[2]) > 0
+
+
+def test_a_bad_switch_value_stops_with_one_line() -> None:
+    bad = _python("import usmdrive.jit", "yes")
+    assert bad.returncode != 0
+    assert bad.stderr.strip().splitlines()[-1] == (
+        "usmdrive: USMDRIVE_JIT must be 0 or 1, not 'yes'"
+    )
