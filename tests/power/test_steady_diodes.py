@@ -141,7 +141,7 @@ def test_wide_pulses_keep_the_harmonic_rule(published, width) -> None:
     h, z_out = env.networks[0].thevenin(omega, env.loop_resistance)
     motional = 0.05 - 0.06j
     regs = channel_settings(Mode.DUAL, Direction.FWD, width, 30.0, n, dead_counts=10)
-    spec, current = env._harmonic_diodes(0, regs, 12.0, omega, lambda v: h * v - z_out * motional)
+    spec, current = env._harmonic_diodes(0, regs, 12.0, omega, h, z_out, motional, 0j)
     guess = shares_of(layout, spec.levels)
     assert set(np.unique(guess)) <= {0.0, 1.0}
     np.testing.assert_array_equal(steady.shares(layout, motional, omega, guess), guess)

@@ -88,6 +88,24 @@ def _topologies(leg_a: LegState, leg_b: LegState, bus_v: float,
     return pos, (topology(seg, False, bus_v, diode_v) if has_dead_leg(seg) else None)
 
 
+#: period lengths whose Fourier tables are kept (a frequency sweep visits many)
+SPIN_CACHE = 32
+
+
+@functools.lru_cache(maxsize=SPIN_CACHE)
+def _spin_table(period_counts: int, orders: tuple[int, ...]) -> np.ndarray:
+    """``e^{-j k 2π s / N}`` for every count ``s = 0 .. N`` (rows) and order k (columns).
+
+    A layout's Fourier weights are differences of its rows at the pieces' edges; the
+    table depends on the period only, so a ramp through many widths builds it once.
+    Read-only: layouts share it.
+    """
+    edges = (2.0 * np.pi / period_counts) * np.arange(period_counts + 1, dtype=float)
+    table = np.exp(-1j * np.outer(edges, np.asarray(orders, dtype=int)))
+    table.flags.writeable = False
+    return table
+
+
 def has_dead_leg(segment: Segment) -> bool:
     """True when the segment's topology depends on the current sign."""
     return LegState.DEAD in (segment.leg_a, segment.leg_b)
@@ -178,40 +196,38 @@ class BridgeLayout:
         """Layout of one bridge for its registers, the bus voltage (V) and harmonic orders."""
         n = regs.period_counts
         ks = np.asarray(orders, dtype=int)
-        # Plain lists while walking the segments: a few dozen pieces with long dead runs,
-        # where per-segment numpy calls would cost more than the arithmetic.
-        start: list[int] = []
-        length: list[int] = []
-        source_pos: list[float] = []
-        source_neg: list[float] = []
-        bus_pos: list[float] = []
-        bus_neg: list[float] = []
-        dead: list[int] = []
+        # One entry per segment, then numpy expands the dead ones into single ticks: a
+        # period has a few segments but some 40 dead ticks.
+        seg_start: list[int] = []
+        seg_length: list[int] = []
+        seg_dead: list[bool] = []
+        levels: list[tuple[float, float, float, float]] = []
         for seg in bridge_segments(channel, regs):
             pos, neg = _topologies(seg.leg_a, seg.leg_b, bus_v, bridge.diode_drop_v)
-            if neg is not None:
-                pieces = seg.length
-                dead.extend(range(len(start), len(start) + pieces))
-                start.extend(range(seg.start, seg.start + pieces))
-                length.extend([1] * pieces)
-            else:
-                neg = pos
-                pieces = 1
-                start.append(seg.start)
-                length.append(seg.length)
-            source_pos.extend([pos.source_v] * pieces)
-            source_neg.extend([neg.source_v] * pieces)
-            bus_pos.extend([float(pos.bus_sign)] * pieces)
-            bus_neg.extend([float(neg.bus_sign)] * pieces)
+            seg_start.append(seg.start)
+            seg_length.append(seg.length)
+            seg_dead.append(neg is not None)
+            neg = pos if neg is None else neg
+            levels.append((pos.source_v, neg.source_v, float(pos.bus_sign), float(neg.bus_sign)))
+        seg_len = np.array(seg_length)
+        dead_seg = np.array(seg_dead)
+        pieces = np.where(dead_seg, seg_len, 1)  # pieces each segment becomes
+        owner = np.repeat(np.arange(len(seg_len)), pieces)
+        first = np.cumsum(pieces) - pieces  # index of each segment's first piece
+        within = np.arange(len(owner)) - first[owner]  # tick of a piece within its segment
+        piece_dead = dead_seg[owner]
+        start = np.array(seg_start)[owner] + within
+        length = np.where(piece_dead, 1, seg_len[owner])
+        table = np.array(levels)[owner]
         # the pieces tile the period, so each one ends where the next begins
-        edges = (2.0 * np.pi / n) * np.append(np.array(start, float), float(n))
-        spin = np.exp(-1j * np.outer(edges, ks))
-        weight = (spin[:-1] - spin[1:]) / (1j * np.pi * ks)
-        a = edges[:-1]
-        dead_pieces = np.array(dead, int)
-        return cls(ks, weight, np.array(source_pos), np.array(source_neg), np.array(bus_pos),
-                   np.array(bus_neg), dead_pieces, a[dead_pieces], np.array(length, float),
-                   np.array(start, float))
+        spin = _spin_table(n, tuple(ks.tolist()))
+        edges = np.append(start, n)
+        weight = (spin[edges[:-1]] - spin[edges[1:]]) / (1j * np.pi * ks)
+        dead_pieces = np.flatnonzero(piece_dead)
+        theta = (2.0 * np.pi / n) * start.astype(float)
+        return cls(ks, weight, table[:, 0].copy(), table[:, 1].copy(), table[:, 2].copy(),
+                   table[:, 3].copy(), dead_pieces, theta[dead_pieces], length.astype(float),
+                   start.astype(float))
 
     def spectrum(self, current_at: CurrentWave) -> BridgeSpectrum:
         """The spectrum with each dead tick's diodes set by the sign of the bridge current.

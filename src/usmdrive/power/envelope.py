@@ -29,9 +29,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
+from usmdrive import jit
 from usmdrive.modes import Direction, Mode
 from usmdrive.params import Params
 from usmdrive.params.power import PowerParams
+from usmdrive.power import envelope_kernels
 from usmdrive.power.bridge import BridgeLayout, BridgeSpectrum
 from usmdrive.power.diode_walk import DiodeWalk
 from usmdrive.power.modal import ModalNetwork
@@ -296,13 +298,7 @@ class EnvelopeChain:
         # The harmonic rule is cheap and, away from the zero crossings, exact; where the
         # current comes near 0 at a dead tick the periodic current decides instead,
         # starting from the harmonic rule's diodes.
-        spec, current = self._harmonic_diodes(
-            k,
-            registers,
-            bus_voltage,
-            w,
-            lambda v_br, h=h, z=z_out, i=i_mot, y=gain: h * v_br - z * (i + y * v_br),
-        )
+        spec, current = self._harmonic_diodes(k, registers, bus_voltage, w, h, z_out, i_mot, gain)
         assert spec.levels is not None
         guess = shares_of(layout, spec.levels)
         primary = (
@@ -315,25 +311,53 @@ class EnvelopeChain:
         return layout.spectrum_of(*steady.decide(layout, i_mot, w, guess, gain))
 
     def _harmonic_diodes(
-        self, k: int, registers: PwmRegisters, bus_voltage: float, w: float, piezo_of
+        self,
+        k: int,
+        registers: PwmRegisters,
+        bus_voltage: float,
+        w: float,
+        h: complex,
+        z_out: complex,
+        i_mot: complex,
+        per_volt: complex,
     ) -> tuple[BridgeSpectrum, np.ndarray]:
         """Bridge k's spectrum with its dead-time diodes by the harmonic rule.
 
-        ``piezo_of(v_bridge) -> v_piezo`` is the channel's load seen through the network;
-        the diodes follow the bridge current (fundamental plus harmonics up to the
-        15th), which follows the piezo voltage, so a few fixed-point passes settle them.
+        The piezo voltage is ``h V_bridge - z_out (i_mot + per_volt V_bridge)`` (the
+        channel's Thevenin equivalent loaded by the motional current, V); the diodes
+        follow the bridge current (fundamental plus harmonics up to the 15th), which
+        follows the piezo voltage, so a few fixed-point passes settle them.
 
         Returns
         -------
         (spectrum, current)
             The spectrum, and that current at each dead tick's start, A.
         """
+        if jit.enabled():
+            layout = self._layout(k, registers, bus_voltage)
+            decided, current_at = envelope_kernels.harmonic_diodes(
+                layout.weight,
+                layout.source_pos,
+                layout.source_neg,
+                layout.dead_pieces,
+                self._turns(layout),
+                self._ripple_admittance(k, w),
+                h,
+                z_out,
+                i_mot,
+                per_volt,
+                self.networks[k].series_impedance(w, self.loop_resistance),
+                self.networks[k].network.turns_ratio,
+                DIODE_PASSES,
+                DIODE_SETTLED,
+            )
+            return layout.spectrum_by_sign(decided), current_at
         net = self.networks[k]
         current = 0j
         ripple = np.zeros(len(ORDERS) - 1, complex)
         for _ in range(DIODE_PASSES):
             spec = self._spectrum(k, registers, bus_voltage, current, ripple)
-            v_piezo = piezo_of(spec.fundamental)
+            v_piezo = h * spec.fundamental - z_out * (i_mot + per_volt * spec.fundamental)
             previous = current
             current = net.bridge_current(w, self.loop_resistance, spec.fundamental, v_piezo)
             ripple = self._ripple(k, w, spec)
@@ -347,14 +371,19 @@ class EnvelopeChain:
     ) -> np.ndarray:
         """The harmonic current (fundamental ``current``, orders 2 and up ``ripple``, A)
         at each dead tick's start, A."""
+        return np.einsum(
+            "tk,k->t", self._turns(layout), np.concatenate(([current], ripple))
+        ).real
+
+    def _turns(self, layout: BridgeLayout) -> np.ndarray:
+        """``e^{j k θ}`` at each dead tick's start of a layout (rows) per order (cached)."""
         hit = self._dead_turns.get(id(layout))
         if hit is None or hit[0] is not layout:
             if len(self._dead_turns) >= LAYOUT_CACHE:
                 self._dead_turns.clear()
-            turns = np.exp(1j * np.outer(layout.dead_theta, ORDERS))  # e^{j k θ} per dead tick
-            hit = (layout, turns)
+            hit = (layout, np.exp(1j * np.outer(layout.dead_theta, ORDERS)))
             self._dead_turns[id(layout)] = hit
-        return np.einsum("tk,k->t", hit[1], np.concatenate(([current], ripple))).real
+        return hit[1]
 
     def _clear_of_zero(
         self, k: int, spec: BridgeSpectrum, current: np.ndarray, omega: float, primary_v: float
@@ -421,6 +450,10 @@ class EnvelopeChain:
 
     def _ripple(self, k: int, omega: float, spec: BridgeSpectrum) -> np.ndarray:
         """Harmonic currents ``V_k / Z_in(k w)`` of bridge k (orders 2 and up), A."""
+        return spec.voltage[1:] * self._ripple_admittance(k, omega)
+
+    def _ripple_admittance(self, k: int, omega: float) -> np.ndarray:
+        """``1 / Z_in(k w)`` of bridge k's network for orders 2 and up, S (cached)."""
         key = (k, omega)
         y = self._admittance_cache.get(key)
         if y is None:
@@ -431,7 +464,7 @@ class EnvelopeChain:
             if len(self._admittance_cache) > 256:
                 self._admittance_cache.clear()
             self._admittance_cache[key] = y
-        return spec.voltage[1:] * y
+        return y
 
     def _step_maps(self, k: int, omega: float, dt: float) -> tuple[np.ndarray, ...]:
         """Exact held-input step of channel k's rotating-frame network (cached).

@@ -40,6 +40,8 @@ import math
 
 import numpy as np
 
+from usmdrive import jit
+from usmdrive.power import envelope_kernels
 from usmdrive.power.bridge import BridgeLayout
 from usmdrive.power.modal import ROW_IL, ROW_VC, ModalNetwork
 
@@ -71,6 +73,8 @@ class SteadyDiodes:
         #: the rows the kernels give, scaled to the rule's (current A, primary voltage V)
         self._rows = np.array([1.0, 1.0 / modal.turns_ratio])
         self._kernels: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        #: per period: :meth:`kernel` scaled to the rule's rows (current, primary)
+        self._scaled: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._motional: dict[float, np.ndarray] = {}
         # keyed by the layout's id, which stays unique while the entry holds the layout
         self._layouts: dict[int, tuple[BridgeLayout, np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -121,31 +125,36 @@ class SteadyDiodes:
         if hit is not None:
             return hit[1], hit[2], hit[3]
         ticks = round(float(layout.length.sum()))
-        rho, cum = self.kernel(ticks)
-        rho = rho * self._rows[:, None]
-        cum = cum * self._rows[:, None]
+        rho, cum = self._scaled_kernel(ticks)
         dead = layout.dead_pieces
         tau = layout.start[dead].astype(int)  # dead tick starts
         fixed = np.ones(len(layout.start), bool)
         fixed[dead] = False
         start = layout.start[fixed].astype(int)
         length = layout.length[fixed].astype(int)
-        # response at tau to each fixed piece [s, s + l): lags (tau - u - 1) mod N for u
-        # in the piece, consecutive lags (they would wrap past 0 only for a tau inside it)
-        hi = (tau[:, None] - start[None, :] - 1) % ticks
-        per_volt = cum[:, hi + 1] - cum[:, hi + 1 - length[None, :]]
-        # and to each dead tick (one lag each)
-        tick = rho[:, (tau[:, None] - tau[None, :] - 1) % ticks]
-        a_pos = np.einsum("rtp,p->rt", per_volt, layout.source_pos[fixed]) + np.einsum(
-            "rts,s->rt", tick, layout.source_pos[dead]
-        )
-        step = layout.source_neg[dead] - layout.source_pos[dead]
-        g = tick * step[None, None, :]
+        if jit.enabled():
+            a_pos, g = envelope_kernels.periodic_response(
+                rho, cum, tau, start, length, layout.source_pos[fixed],
+                layout.source_pos[dead], layout.source_neg[dead],
+            )
+        else:
+            a_pos, g = _periodic_response(rho, cum, tau, start, length, layout)
         turn = np.exp((2j * math.pi / ticks) * tau)
         if len(self._layouts) >= LAYOUT_CACHE:
             self._layouts.clear()
         self._layouts[id(layout)] = (layout, a_pos, g, turn)
         return a_pos, g, turn
+
+    def _scaled_kernel(self, ticks: int) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`kernel` in the rule's rows (current A, primary voltage V), cached."""
+        hit = self._scaled.get(ticks)
+        if hit is None:
+            rho, cum = self.kernel(ticks)
+            if len(self._scaled) >= KERNEL_CACHE:
+                self._scaled.clear()
+            hit = (rho * self._rows[:, None], cum * self._rows[:, None])
+            self._scaled[ticks] = hit
+        return hit
 
     def _motional_current(self, omega: float) -> np.ndarray:
         """Primary current (A) and primary voltage (V) phasors per ampere of motional
@@ -185,19 +194,9 @@ class SteadyDiodes:
         ndarray of float
             ``f`` per entry of ``layout.dead_pieces``, 0..1.
         """
-        dead = layout.dead_pieces
-        if not len(dead):
+        if not len(layout.dead_pieces):
             return np.zeros(0)
-        a_pos, g, turn = self._prepared(layout)
-        primary = self._motional_current(omega)
-        if per_volt != 0j:
-            # the fundamental is linear in the shares, and so is the current it draws
-            fundamental = layout.weight[:, 0]
-            step = (layout.source_neg[dead] - layout.source_pos[dead]) * fundamental[dead]
-            motional = motional + per_volt * complex(layout.source_pos @ fundamental)
-            g = g + np.einsum("rt,s->rts", primary[:, None] * per_volt * turn, step).real
-        a = a_pos + (primary[:, None] * motional * turn).real
-        low, high = layout.source_pos[dead], layout.source_neg[dead]
+        a, g, low, high = self.problem(layout, motional, omega, per_volt)
         # the last fixed point of these registers starts closer than any rule: the engine
         # solves them again as the motor's current moves
         if self.has_shares(layout):
@@ -214,6 +213,28 @@ class SteadyDiodes:
         if settled:  # an unconverged answer must not start the next solves
             self.remember(layout, f)
         return f
+
+    def problem(
+        self, layout: BridgeLayout, motional: complex, omega: float, per_volt: complex = 0j
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The fixed-point problem :meth:`shares` solves: ``(a, G, low, high)``.
+
+        ``a`` (shape (2, ticks)) is the periodic current (A) and primary voltage (V) at
+        each dead tick's start with every share 0, ``G`` (2, ticks, ticks) their change
+        per unit share, ``low`` and ``high`` each dead tick's levels with a positive /
+        negative current, V. Arguments as for :meth:`shares`.
+        """
+        dead = layout.dead_pieces
+        a_pos, g, turn = self._prepared(layout)
+        primary = self._motional_current(omega)
+        if per_volt != 0j:
+            # the fundamental is linear in the shares, and so is the current it draws
+            fundamental = layout.weight[:, 0]
+            step = (layout.source_neg[dead] - layout.source_pos[dead]) * fundamental[dead]
+            motional = motional + per_volt * complex(layout.source_pos @ fundamental)
+            g = g + np.einsum("rt,s->rts", primary[:, None] * per_volt * turn, step).real
+        a = a_pos + (primary[:, None] * motional * turn).real
+        return a, g, layout.source_pos[dead], layout.source_neg[dead]
 
     def has_shares(self, layout: BridgeLayout) -> bool:
         """A fixed point of ``layout`` is known (it starts the next :meth:`shares`)."""
@@ -271,6 +292,33 @@ class SteadyDiodes:
         return a_pos + (drive * turn).real + np.einsum("rts,s->rt", g, shares_of(layout, levels))
 
 
+def _periodic_response(
+    rho: np.ndarray,
+    cum: np.ndarray,
+    tau: np.ndarray,
+    start: np.ndarray,
+    length: np.ndarray,
+    layout: BridgeLayout,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(a_pos, G)`` of ``SteadyDiodes._prepared`` by numpy gathers (the reference of
+    :func:`usmdrive.power.envelope_kernels.periodic_response`)."""
+    ticks = rho.shape[1]
+    dead = layout.dead_pieces
+    fixed = np.ones(len(layout.start), bool)
+    fixed[dead] = False
+    # response at tau to each fixed piece [s, s + l): lags (tau - u - 1) mod N for u
+    # in the piece, consecutive lags (they would wrap past 0 only for a tau inside it)
+    hi = (tau[:, None] - start[None, :] - 1) % ticks
+    per_volt = cum[:, hi + 1] - cum[:, hi + 1 - length[None, :]]
+    # and to each dead tick (one lag each)
+    tick = rho[:, (tau[:, None] - tau[None, :] - 1) % ticks]
+    a_pos = np.einsum("rtp,p->rt", per_volt, layout.source_pos[fixed]) + np.einsum(
+        "rts,s->rt", tick, layout.source_pos[dead]
+    )
+    step = layout.source_neg[dead] - layout.source_pos[dead]
+    return a_pos, tick * step[None, None, :]
+
+
 def shares_of(layout: BridgeLayout, levels: np.ndarray) -> np.ndarray:
     """Share of each dead tick of ``levels`` (V per piece) on the negative-current diodes."""
     dead = layout.dead_pieces
@@ -323,6 +371,20 @@ def tick_shares(
 
 
 def _fixed_point(
+    a: np.ndarray, g: np.ndarray, low: np.ndarray, high: np.ndarray, kappa: float, f: np.ndarray
+) -> tuple[np.ndarray, bool]:
+    """:func:`_fixed_point_reference`, compiled
+    (:func:`usmdrive.power.envelope_kernels.fixed_point`) unless ``USMDRIVE_JIT=0``."""
+    if jit.enabled():
+        f, settled = envelope_kernels.fixed_point(
+            np.ascontiguousarray(a), np.ascontiguousarray(g), low, high, kappa,
+            np.asarray(f, float), NEWTON_STEPS, SHARE_TOL, MIN_STEP,
+        )
+        return f, bool(settled)
+    return _fixed_point_reference(a, g, low, high, kappa, f)
+
+
+def _fixed_point_reference(
     a: np.ndarray, g: np.ndarray, low: np.ndarray, high: np.ndarray, kappa: float, f: np.ndarray
 ) -> tuple[np.ndarray, bool]:
     """Solve ``f = clip(F(i, b), 0, 1)``, ``(i, b) = a + G f``, from ``f`` (semismooth

@@ -1,0 +1,288 @@
+"""Compiled kernels of the envelope chain's dead-time decisions.
+
+Each kernel is the loop form of a numpy reference that stays in its own module and runs
+instead with ``USMDRIVE_JIT=0``:
+
+- :func:`fixed_point` of :func:`usmdrive.power.steady_diodes._fixed_point` (the shares
+  of the periodic steady state, semismooth Newton),
+- :func:`periodic_response` of ``SteadyDiodes._prepared`` (the fixed-level currents and
+  the Green's-function gather at the dead ticks),
+- :func:`harmonic_diodes` of ``EnvelopeChain._harmonic_diodes`` (the harmonic rule's
+  fixed-point passes).
+
+The loops sum in another order than numpy's, so results agree with the references to
+rounding (tests/power/test_envelope_kernels.py), not bit for bit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from usmdrive import jit
+
+
+@jit.njit(error_model="numpy")
+def _residual(
+    a: np.ndarray,
+    g: np.ndarray,
+    low: np.ndarray,
+    high: np.ndarray,
+    kappa: float,
+    f: np.ndarray,
+    r: np.ndarray,
+    want: np.ndarray,
+    d_i: np.ndarray,
+    d_b: np.ndarray,
+) -> float:
+    """Fill ``r = f - clip(F(a + G f), 0, 1)``, the unclipped ``F`` and its derivatives
+    (see ``tick_shares``); return ``r @ r``."""
+    ticks = f.shape[0]
+    norm = 0.0
+    for t in range(ticks):
+        current = a[0, t]
+        primary = a[1, t]
+        for s in range(ticks):
+            current += g[0, t, s] * f[s]
+            primary += g[1, t, s] * f[s]
+        lo, hi = low[t], high[t]
+        if primary < lo:
+            rise = kappa * (hi - primary)
+            share = -current / rise
+            want[t], d_i[t], d_b[t] = share, -1.0 / rise, share / (hi - primary)
+        elif primary > hi:
+            fall = kappa * (primary - lo)
+            want[t] = 1.0 - current / fall
+            d_i[t], d_b[t] = -1.0 / fall, current / (fall * (primary - lo))
+        else:
+            span = hi - lo
+            want[t] = (primary - lo - current / kappa) / span
+            d_i[t], d_b[t] = -1.0 / (kappa * span), 1.0 / span
+        r[t] = f[t] - min(max(want[t], 0.0), 1.0)
+        norm += r[t] * r[t]
+    return norm
+
+
+@jit.njit(error_model="numpy")
+def fixed_point(
+    a: np.ndarray,
+    g: np.ndarray,
+    low: np.ndarray,
+    high: np.ndarray,
+    kappa: float,
+    f0: np.ndarray,
+    steps: int,
+    tol: float,
+    min_step: float,
+) -> tuple[np.ndarray, bool]:
+    """Shares ``f = clip(F(a + G f), 0, 1)`` by damped semismooth Newton from ``f0``.
+
+    ``a``, ``g``, ``low``, ``high``, ``kappa`` and the result are those of
+    :func:`usmdrive.power.steady_diodes._fixed_point_reference` (``f0`` its ``f``);
+    ``steps``, ``tol`` and ``min_step`` are the Newton steps allowed, the largest
+    residual (1) that counts as found and the smallest line-search step.
+    """
+    ticks = f0.shape[0]
+    f = f0.copy()
+    r, want, d_i, d_b = np.empty(ticks), np.empty(ticks), np.empty(ticks), np.empty(ticks)
+    r_t, want_t, d_i_t, d_b_t = np.empty(ticks), np.empty(ticks), np.empty(ticks), np.empty(ticks)
+    step = np.empty(ticks)
+    trial = np.empty(ticks)
+    norm = _residual(a, g, low, high, kappa, f, r, want, d_i, d_b)
+    for _ in range(steps):
+        if np.max(np.abs(r)) <= tol:
+            return f, True
+        free = np.flatnonzero((want > 0.0) & (want < 1.0))
+        for t in range(ticks):
+            step[t] = -r[t]
+        n_free = free.shape[0]
+        if n_free:
+            is_free = np.zeros(ticks, np.bool_)
+            is_free[free] = True
+            jac = np.eye(n_free)
+            rhs = np.empty(n_free)
+            for i in range(n_free):
+                t = free[i]
+                total = -r[t]
+                for s in range(ticks):
+                    slope = d_i[t] * g[0, t, s] + d_b[t] * g[1, t, s]
+                    if not is_free[s]:
+                        total += slope * step[s]
+                rhs[i] = total
+                for j in range(n_free):
+                    s = free[j]
+                    jac[i, j] -= d_i[t] * g[0, t, s] + d_b[t] * g[1, t, s]
+            solved = np.linalg.solve(jac, rhs)
+            for i in range(n_free):
+                step[free[i]] = solved[i]
+        length = 1.0
+        while True:
+            for t in range(ticks):
+                trial[t] = min(max(f[t] + length * step[t], 0.0), 1.0)
+            n_trial = _residual(a, g, low, high, kappa, trial, r_t, want_t, d_i_t, d_b_t)
+            if n_trial < norm or length < min_step:
+                break
+            length *= 0.5
+        f[:] = trial
+        r[:], want[:], d_i[:], d_b[:] = r_t, want_t, d_i_t, d_b_t
+        norm = n_trial
+    return f, np.max(np.abs(r)) <= tol
+
+
+@jit.njit
+def periodic_response(
+    rho: np.ndarray,
+    cumulative: np.ndarray,
+    tau: np.ndarray,
+    start: np.ndarray,
+    length: np.ndarray,
+    fixed_level: np.ndarray,
+    low: np.ndarray,
+    high: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Periodic current and primary voltage at the dead ticks with every dead tick on its
+    positive-current level, and their change per dead tick moved across.
+
+    Parameters
+    ----------
+    rho, cumulative : ndarray of float, shape (2, N) and (2, N + 1)
+        The periodic response ``d`` ticks after a 1 V tick, and its running sums.
+    tau : ndarray of int
+        Each dead tick's first count.
+    start, length : ndarray of int
+        First count and length of each piece that is not a dead tick.
+    fixed_level : ndarray of float
+        Those pieces' levels, V.
+    low, high : ndarray of float
+        Each dead tick's level with a positive / negative current, V.
+
+    Returns
+    -------
+    (a_pos, g)
+        Shapes (2, ticks) and (2, ticks, ticks), as ``SteadyDiodes._prepared`` gives.
+    """
+    n = rho.shape[1]
+    ticks = tau.shape[0]
+    a_pos = np.zeros((2, ticks))
+    g = np.empty((2, ticks, ticks))
+    for r in range(2):
+        for t in range(ticks):
+            total = 0.0
+            for p in range(start.shape[0]):
+                hi = (tau[t] - start[p] - 1) % n
+                piece = cumulative[r, hi + 1] - cumulative[r, hi + 1 - length[p]]
+                total += piece * fixed_level[p]
+            for s in range(ticks):
+                response = rho[r, (tau[t] - tau[s] - 1) % n]
+                total += response * low[s]
+                g[r, t, s] = response * (high[s] - low[s])
+            a_pos[r, t] = total
+    return a_pos, g
+
+
+@jit.njit
+def harmonic_diodes(
+    weight: np.ndarray,
+    source_pos: np.ndarray,
+    source_neg: np.ndarray,
+    dead: np.ndarray,
+    turns: np.ndarray,
+    ripple_admittance: np.ndarray,
+    thevenin: complex,
+    z_out: complex,
+    motional: complex,
+    per_volt: complex,
+    series: complex,
+    turns_ratio: float,
+    passes: int,
+    settled: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The harmonic rule's dead-tick diodes, by fixed-point passes on the bridge current.
+
+    Each pass: the levels with each dead tick's diodes by the sign of the harmonic current
+    there, their harmonics, the piezo voltage ``H V_1 - Z_out (I_m + Y V_1)`` and the
+    bridge current
+    ``(V_1 - V_piezo / n) / Z_series``, the harmonics' currents ``V_k Y_k``; until the
+    fundamental current moves by less than ``settled`` of itself.
+
+    Parameters
+    ----------
+    weight : ndarray of complex, shape (pieces, orders)
+        The layout's Fourier weights.
+    source_pos, source_neg : ndarray of float
+        Each piece's level with the current positive / negative, V.
+    dead : ndarray of int
+        The dead ticks' pieces.
+    turns : ndarray of complex, shape (ticks, orders)
+        ``e^{j k θ}`` at each dead tick's start.
+    ripple_admittance : ndarray of complex, shape (orders - 1,)
+        ``1 / Z_in(k ω)`` for orders 2 and up, S.
+    thevenin, z_out : complex
+        The network's Thevenin gain ``H`` (1) and output impedance (ohm).
+    motional, per_volt : complex
+        The motional current ``I_m`` (A) and what it adds per volt of fundamental (A/V).
+    series : complex
+        Primary series impedance, ohm.
+    turns_ratio : float
+        Transformer ratio, 1.
+    passes : int
+        Passes allowed.
+    settled : float
+        Relative change of the current that stops the passes.
+
+    Returns
+    -------
+    (decided, current)
+        The harmonic current at each dead tick's start (A) whose signs gave the last
+        pass's diodes, and the current the last pass's levels draw there (A).
+    """
+    pieces, orders = weight.shape
+    ticks = dead.shape[0]
+    levels = source_pos.copy()
+    harmonics = np.zeros(orders, np.complex128)  # fundamental current, then ripple
+    current_at = np.zeros(ticks)
+    decided = np.zeros(ticks)
+    for _ in range(passes):
+        for t in range(ticks):
+            total = 0.0
+            for k in range(orders):
+                total += (turns[t, k] * harmonics[k]).real
+            decided[t] = total
+            p = dead[t]
+            levels[p] = source_neg[p] if total < 0.0 else source_pos[p]
+        voltage = np.zeros(orders, np.complex128)
+        for p in range(pieces):
+            for k in range(orders):
+                voltage[k] += levels[p] * weight[p, k]
+        previous = harmonics[0]
+        v_piezo = thevenin * voltage[0] - z_out * (motional + per_volt * voltage[0])
+        current = (voltage[0] - v_piezo / turns_ratio) / series
+        harmonics[0] = current
+        for k in range(1, orders):
+            harmonics[k] = voltage[k] * ripple_admittance[k - 1]
+        if abs(current - previous) <= settled * abs(current):
+            break
+    for t in range(ticks):
+        total = 0.0
+        for k in range(orders):
+            total += (turns[t, k] * harmonics[k]).real
+        current_at[t] = total
+    return decided, current_at
+
+
+def _warm_up() -> None:
+    """Run each kernel once on a two-tick problem (compiles, or loads numba's cache)."""
+    a = np.array([[0.1, -0.1], [1.0, -1.0]])
+    g = np.full((2, 2, 2), 0.01)
+    low, high = np.array([-0.7, -0.7]), np.array([12.7, 12.7])
+    fixed_point(a, g, low, high, 1e-3, np.zeros(2), 4, 1e-9, 1e-3)
+    rho = np.ones((2, 8))
+    cumulative = np.cumsum(np.ones((2, 9)), axis=1)
+    tau = np.array([2, 5])
+    periodic_response(rho, cumulative, tau, tau + 1, np.array([1, 2]), low, low, high)
+    weight = np.ones((4, 3), np.complex128)
+    levels = np.array([12.0, 0.0, -0.7, 0.0])
+    harmonic_diodes(weight, levels, levels, tau - 2, np.ones((2, 3), np.complex128),
+                    np.ones(2, np.complex128), 1j, 1.0, 0j, 0j, 1.0 + 1j, 10.0, 2, 1e-9)
+
+
+jit.register_warmup(__name__, _warm_up)
