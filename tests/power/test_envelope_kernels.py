@@ -63,18 +63,26 @@ def _period(published) -> int:
     return period_counts_for(47500.0, published.power.pwm.clock_hz)
 
 
+@pytest.mark.parametrize("compiled", [False, True])
 @pytest.mark.parametrize("mode", [Mode.STAT, Mode.DUAL])
 @pytest.mark.parametrize("width", [0, 7, 120, 1052])
-def test_layout_is_the_segment_by_segment_one(published, mode, width) -> None:
+def test_layout_is_the_segment_by_segment_one(published, mode, width, compiled,
+                                              monkeypatch) -> None:
+    monkeypatch.setattr(jit, "ENABLED", compiled and jit.ENABLED)
     n = _period(published)
     regs = channel_settings(mode, Direction.REV, width, 30.0, n, dead_counts=10,
                             trim_counts=(3.0, -2.0, 0.5, 11.0))
     for channel in regs.channels:
         got = BridgeLayout.build(channel, regs, published.power.bridge, BUS_V, ORDERS)
         want = _layout_by_segments(channel, regs, published.power.bridge, BUS_V, ORDERS)
-        for name in ("orders", "weight", "source_pos", "source_neg", "bus_pos", "bus_neg",
+        for name in ("orders", "source_pos", "source_neg", "bus_pos", "bus_neg",
                      "dead_pieces", "dead_theta", "length", "start"):
             assert np.array_equal(getattr(got, name), getattr(want, name)), name
+        if compiled:  # the kernel's complex division rounds its own way
+            np.testing.assert_allclose(got.weight, want.weight, rtol=RTOL,
+                                       atol=RTOL * np.abs(want.weight).max())
+        else:
+            assert np.array_equal(got.weight, want.weight)
 
 
 def _layout_and_steady(published, fraction: float):

@@ -20,7 +20,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from usmdrive import jit
 from usmdrive.params.power import BridgeParams
+from usmdrive.power.envelope_kernels import layout_pieces
 from usmdrive.power.pwm import ChannelRegisters, LegState, PwmRegisters, Segment, bridge_segments
 
 
@@ -104,6 +106,25 @@ def _spin_table(period_counts: int, orders: tuple[int, ...]) -> np.ndarray:
     table = np.exp(-1j * np.outer(edges, np.asarray(orders, dtype=int)))
     table.flags.writeable = False
     return table
+
+
+def _layout_pieces(seg_start: np.ndarray, seg_length: np.ndarray, seg_dead: np.ndarray,
+                   levels: np.ndarray, spin: np.ndarray,
+                   orders: np.ndarray) -> tuple[np.ndarray, ...]:
+    """A layout's pieces from its segments, by numpy (the reference of
+    :func:`usmdrive.power.envelope_kernels.layout_pieces`, which documents it)."""
+    pieces = np.where(seg_dead, seg_length, 1)  # pieces each segment becomes
+    owner = np.repeat(np.arange(len(seg_length)), pieces)
+    first = np.cumsum(pieces) - pieces  # index of each segment's first piece
+    within = np.arange(len(owner)) - first[owner]  # tick of a piece within its segment
+    piece_dead = seg_dead[owner]
+    start = seg_start[owner] + within
+    length = np.where(piece_dead, 1, seg_length[owner])
+    # the pieces tile the period, so each one ends where the next begins
+    edges = np.append(start, spin.shape[0] - 1)
+    weight = (spin[edges[:-1]] - spin[edges[1:]]) / (1j * np.pi * orders)
+    return (weight, levels[owner], np.flatnonzero(piece_dead), length.astype(float),
+            start.astype(float))
 
 
 def has_dead_leg(segment: Segment) -> bool:
@@ -195,8 +216,8 @@ class BridgeLayout:
               bus_v: float, orders: Sequence[int] = (1,)) -> BridgeLayout:
         """Layout of one bridge for its registers, the bus voltage (V) and harmonic orders."""
         n = regs.period_counts
-        ks = np.asarray(orders, dtype=int)
-        # One entry per segment, then numpy expands the dead ones into single ticks: a
+        ks = np.asarray(orders, dtype=np.int64)
+        # One entry per segment, then the dead ones are expanded into single ticks: a
         # period has a few segments but some 40 dead ticks.
         seg_start: list[int] = []
         seg_length: list[int] = []
@@ -209,25 +230,15 @@ class BridgeLayout:
             seg_dead.append(neg is not None)
             neg = pos if neg is None else neg
             levels.append((pos.source_v, neg.source_v, float(pos.bus_sign), float(neg.bus_sign)))
-        seg_len = np.array(seg_length)
-        dead_seg = np.array(seg_dead)
-        pieces = np.where(dead_seg, seg_len, 1)  # pieces each segment becomes
-        owner = np.repeat(np.arange(len(seg_len)), pieces)
-        first = np.cumsum(pieces) - pieces  # index of each segment's first piece
-        within = np.arange(len(owner)) - first[owner]  # tick of a piece within its segment
-        piece_dead = dead_seg[owner]
-        start = np.array(seg_start)[owner] + within
-        length = np.where(piece_dead, 1, seg_len[owner])
-        table = np.array(levels)[owner]
-        # the pieces tile the period, so each one ends where the next begins
         spin = _spin_table(n, tuple(ks.tolist()))
-        edges = np.append(start, n)
-        weight = (spin[edges[:-1]] - spin[edges[1:]]) / (1j * np.pi * ks)
-        dead_pieces = np.flatnonzero(piece_dead)
-        theta = (2.0 * np.pi / n) * start.astype(float)
+        pieces = layout_pieces if jit.enabled() else _layout_pieces
+        weight, table, dead_pieces, length, start = pieces(
+            np.array(seg_start, np.int64), np.array(seg_length, np.int64),
+            np.array(seg_dead, np.bool_), np.array(levels, float).reshape(-1, 4), spin, ks
+        )
+        theta = (2.0 * np.pi / n) * start[dead_pieces]
         return cls(ks, weight, table[:, 0].copy(), table[:, 1].copy(), table[:, 2].copy(),
-                   table[:, 3].copy(), dead_pieces, theta[dead_pieces], length.astype(float),
-                   start.astype(float))
+                   table[:, 3].copy(), dead_pieces, theta, length, start)
 
     def spectrum(self, current_at: CurrentWave) -> BridgeSpectrum:
         """The spectrum with each dead tick's diodes set by the sign of the bridge current.

@@ -34,7 +34,7 @@ from usmdrive.modes import Direction, Mode
 from usmdrive.params import Params
 from usmdrive.params.power import PowerParams
 from usmdrive.power import envelope_kernels
-from usmdrive.power.bridge import BridgeLayout, BridgeSpectrum
+from usmdrive.power.bridge import BridgeLayout, BridgeSpectrum, _spin_table
 from usmdrive.power.diode_walk import DiodeWalk
 from usmdrive.power.modal import ModalNetwork
 from usmdrive.power.network import IL, IM, VC, Bvd, MatchingNetwork
@@ -381,7 +381,10 @@ class EnvelopeChain:
         if hit is None or hit[0] is not layout:
             if len(self._dead_turns) >= LAYOUT_CACHE:
                 self._dead_turns.clear()
-            hit = (layout, np.exp(1j * np.outer(layout.dead_theta, ORDERS)))
+            # the period's Fourier table holds them: e^{j k θ} = conj(e^{-j k 2π s / N})
+            period = round(float(layout.length.sum()))
+            tau = layout.start[layout.dead_pieces].astype(int)
+            hit = (layout, _spin_table(period, ORDERS)[tau].conj())
             self._dead_turns[id(layout)] = hit
         return hit[1]
 

@@ -8,7 +8,9 @@ instead with ``USMDRIVE_JIT=0``:
 - :func:`periodic_response` of ``SteadyDiodes._prepared`` (the fixed-level currents and
   the Green's-function gather at the dead ticks),
 - :func:`harmonic_diodes` of ``EnvelopeChain._harmonic_diodes`` (the harmonic rule's
-  fixed-point passes).
+  fixed-point passes),
+- :func:`layout_pieces` of :func:`usmdrive.power.bridge._layout_pieces` (a bridge
+  layout's pieces and Fourier weights from its segments).
 
 The loops sum in another order than numpy's, so results agree with the references to
 rounding (tests/power/test_envelope_kernels.py), not bit for bit.
@@ -269,6 +271,75 @@ def harmonic_diodes(
     return decided, current_at
 
 
+@jit.njit
+def layout_pieces(
+    seg_start: np.ndarray,
+    seg_length: np.ndarray,
+    seg_dead: np.ndarray,
+    levels: np.ndarray,
+    spin: np.ndarray,
+    orders: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A bridge layout's pieces: whole segments where no leg is dead, single ticks where
+    one is, and their Fourier weights.
+
+    Parameters
+    ----------
+    seg_start, seg_length : ndarray of int
+        Each segment's first count and length, counts (they tile the period).
+    seg_dead : ndarray of bool
+        The segments whose topology follows the current sign.
+    levels : ndarray of float, shape (segments, 4)
+        Each segment's level with the current positive / negative (V) and its bus sign
+        with the current positive / negative.
+    spin : ndarray of complex, shape (N + 1, orders)
+        ``e^{-j k 2π s / N}`` for every count s of the period.
+    orders : ndarray of int
+        Harmonic orders k.
+
+    Returns
+    -------
+    (weight, levels, dead_pieces, length, start)
+        Fourier weights (pieces, orders); the four levels of each piece (pieces, 4);
+        the pieces that are dead ticks; each piece's length and first count (float),
+        as :class:`usmdrive.power.bridge.BridgeLayout` holds them.
+    """
+    segments = seg_start.shape[0]
+    count = 0
+    dead_count = 0
+    for i in range(segments):
+        if seg_dead[i]:
+            count += seg_length[i]
+            dead_count += seg_length[i]
+        else:
+            count += 1
+    start = np.empty(count, np.int64)
+    length = np.empty(count)
+    table = np.empty((count, 4))
+    dead = np.empty(dead_count, np.int64)
+    p = 0
+    d = 0
+    for i in range(segments):
+        ticks = seg_length[i] if seg_dead[i] else 1
+        for j in range(ticks):
+            start[p] = seg_start[i] + j
+            length[p] = 1.0 if seg_dead[i] else seg_length[i]
+            table[p, :] = levels[i, :]
+            if seg_dead[i]:
+                dead[d] = p
+                d += 1
+            p += 1
+    period = spin.shape[0] - 1
+    n_orders = orders.shape[0]
+    weight = np.empty((count, n_orders), np.complex128)
+    for p in range(count):
+        # the pieces tile the period, so each one ends where the next begins
+        end = start[p + 1] if p + 1 < count else period
+        for k in range(n_orders):
+            weight[p, k] = (spin[start[p], k] - spin[end, k]) / (1j * np.pi * orders[k])
+    return weight, table, dead, length, start.astype(np.float64)
+
+
 def _warm_up() -> None:
     """Run each kernel once on a two-tick problem (compiles, or loads numba's cache)."""
     a = np.array([[0.1, -0.1], [1.0, -1.0]])
@@ -281,6 +352,9 @@ def _warm_up() -> None:
     periodic_response(rho, cumulative, tau, tau + 1, np.array([1, 2]), low, low, high)
     weight = np.ones((4, 3), np.complex128)
     levels = np.array([12.0, 0.0, -0.7, 0.0])
+    spin = np.exp(-1j * np.outer(np.arange(9.0), np.arange(1, 4)))
+    layout_pieces(np.array([0, 3]), np.array([3, 5]), np.array([False, True]),
+                  np.ones((2, 4)), spin, np.arange(1, 4))
     harmonic_diodes(weight, levels, levels, tau - 2, np.ones((2, 3), np.complex128),
                     np.ones(2, np.complex128), 1j, 1.0, 0j, 0j, 1.0 + 1j, 10.0, 2, 1e-9)
 
