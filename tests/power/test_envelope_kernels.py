@@ -65,10 +65,10 @@ def _period(published) -> int:
 
 @pytest.mark.parametrize("compiled", [False, True])
 @pytest.mark.parametrize("mode", [Mode.STAT, Mode.DUAL])
-@pytest.mark.parametrize("width", [0, 7, 120, 1052])
+@pytest.mark.parametrize("width", [0, 7, 10, 120, 1052])
 def test_layout_is_the_segment_by_segment_one(published, mode, width, compiled,
                                               monkeypatch) -> None:
-    monkeypatch.setattr(jit, "ENABLED", compiled and jit.ENABLED)
+    monkeypatch.setattr(jit, "ENABLED", compiled)
     n = _period(published)
     regs = channel_settings(mode, Direction.REV, width, 30.0, n, dead_counts=10,
                             trim_counts=(3.0, -2.0, 0.5, 11.0))

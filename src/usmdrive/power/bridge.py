@@ -22,7 +22,7 @@ import numpy as np
 
 from usmdrive import jit
 from usmdrive.params.power import BridgeParams
-from usmdrive.power.envelope_kernels import layout_pieces
+from usmdrive.power.envelope_kernels import bridge_pieces
 from usmdrive.power.pwm import ChannelRegisters, LegState, PwmRegisters, Segment, bridge_segments
 
 
@@ -108,11 +108,34 @@ def _spin_table(period_counts: int, orders: tuple[int, ...]) -> np.ndarray:
     return table
 
 
+def _pieces_by_segments(channel: ChannelRegisters, regs: PwmRegisters, bus_v: float,
+                        diode_v: float, spin: np.ndarray,
+                        orders: np.ndarray) -> tuple[np.ndarray, ...]:
+    """A layout's pieces from the bridge's segments (the reference of
+    :func:`usmdrive.power.envelope_kernels.bridge_pieces`, which documents it)."""
+    # one entry per segment, then the dead ones are expanded into single ticks: a
+    # period has a few segments but some 40 dead ticks
+    seg_start: list[int] = []
+    seg_length: list[int] = []
+    seg_dead: list[bool] = []
+    levels: list[tuple[float, float, float, float]] = []
+    for seg in bridge_segments(channel, regs):
+        pos, neg = _topologies(seg.leg_a, seg.leg_b, bus_v, diode_v)
+        seg_start.append(seg.start)
+        seg_length.append(seg.length)
+        seg_dead.append(neg is not None)
+        neg = pos if neg is None else neg
+        levels.append((pos.source_v, neg.source_v, float(pos.bus_sign), float(neg.bus_sign)))
+    return _layout_pieces(np.array(seg_start, np.int64), np.array(seg_length, np.int64),
+                          np.array(seg_dead, np.bool_), np.array(levels, float).reshape(-1, 4),
+                          spin, orders)
+
+
 def _layout_pieces(seg_start: np.ndarray, seg_length: np.ndarray, seg_dead: np.ndarray,
                    levels: np.ndarray, spin: np.ndarray,
                    orders: np.ndarray) -> tuple[np.ndarray, ...]:
     """A layout's pieces from its segments, by numpy (the reference of
-    :func:`usmdrive.power.envelope_kernels.layout_pieces`, which documents it)."""
+    :func:`usmdrive.power.envelope_kernels.layout_pieces`, which documents them)."""
     pieces = np.where(seg_dead, seg_length, 1)  # pieces each segment becomes
     owner = np.repeat(np.arange(len(seg_length)), pieces)
     first = np.cumsum(pieces) - pieces  # index of each segment's first piece
@@ -217,25 +240,16 @@ class BridgeLayout:
         """Layout of one bridge for its registers, the bus voltage (V) and harmonic orders."""
         n = regs.period_counts
         ks = np.asarray(orders, dtype=np.int64)
-        # One entry per segment, then the dead ones are expanded into single ticks: a
-        # period has a few segments but some 40 dead ticks.
-        seg_start: list[int] = []
-        seg_length: list[int] = []
-        seg_dead: list[bool] = []
-        levels: list[tuple[float, float, float, float]] = []
-        for seg in bridge_segments(channel, regs):
-            pos, neg = _topologies(seg.leg_a, seg.leg_b, bus_v, bridge.diode_drop_v)
-            seg_start.append(seg.start)
-            seg_length.append(seg.length)
-            seg_dead.append(neg is not None)
-            neg = pos if neg is None else neg
-            levels.append((pos.source_v, neg.source_v, float(pos.bus_sign), float(neg.bus_sign)))
         spin = _spin_table(n, tuple(ks.tolist()))
-        pieces = layout_pieces if jit.enabled() else _layout_pieces
-        weight, table, dead_pieces, length, start = pieces(
-            np.array(seg_start, np.int64), np.array(seg_length, np.int64),
-            np.array(seg_dead, np.bool_), np.array(levels, float).reshape(-1, 4), spin, ks
-        )
+        if jit.enabled():
+            weight, table, dead_pieces, length, start = bridge_pieces(
+                channel.enabled, channel.rise_a, channel.rise_b, n, regs.dead_counts, bus_v,
+                bridge.diode_drop_v, spin, ks
+            )
+        else:
+            weight, table, dead_pieces, length, start = _pieces_by_segments(
+                channel, regs, bus_v, bridge.diode_drop_v, spin, ks
+            )
         theta = (2.0 * np.pi / n) * start[dead_pieces]
         return cls(ks, weight, table[:, 0].copy(), table[:, 1].copy(), table[:, 2].copy(),
                    table[:, 3].copy(), dead_pieces, theta, length, start)

@@ -9,8 +9,9 @@ instead with ``USMDRIVE_JIT=0``:
   the Green's-function gather at the dead ticks),
 - :func:`harmonic_diodes` of ``EnvelopeChain._harmonic_diodes`` (the harmonic rule's
   fixed-point passes),
-- :func:`layout_pieces` of :func:`usmdrive.power.bridge._layout_pieces` (a bridge
-  layout's pieces and Fourier weights from its segments).
+- :func:`bridge_pieces` of ``usmdrive.power.bridge._pieces_by_segments`` (a bridge
+  layout's pieces and Fourier weights from its registers), with :func:`layout_pieces`
+  of :func:`usmdrive.power.bridge._layout_pieces`.
 
 The loops sum in another order than numpy's, so results agree with the references to
 rounding (tests/power/test_envelope_kernels.py), not bit for bit.
@@ -340,6 +341,94 @@ def layout_pieces(
     return weight, table, dead, length, start.astype(np.float64)
 
 
+#: leg states in :func:`bridge_pieces` (``usmdrive.power.pwm.LegState``)
+_HIGH, _LOW, _DEAD = 0, 1, 2
+
+
+@jit.njit
+def _leg_state(rise: int, count: int, period: int, dead: int) -> int:
+    """A leg's gate state at ``count`` (``usmdrive.power.pwm.leg_state``): high over
+    ``[rise + d, rise + N/2)``, low over ``[rise + N/2 + d, rise + N)``, dead between."""
+    fall = (rise + period // 2) % period
+    start = (rise + dead) % period
+    if (count - start) % period < (fall - start) % period:
+        return _HIGH
+    start = (fall + dead) % period
+    if (count - start) % period < (rise - start) % period:
+        return _LOW
+    return _DEAD
+
+
+@jit.njit
+def _leg_level(state: int, current_out: bool, bus_v: float, diode_v: float) -> tuple[float, int]:
+    """A leg's level (V) and bus connection (``usmdrive.power.bridge._leg``)."""
+    if state == _HIGH:
+        return bus_v, 1
+    if state == _LOW:
+        return 0.0, 0
+    if current_out:  # the low-side diode carries the current out of the node
+        return -diode_v, 0
+    return bus_v + diode_v, 1  # the high-side diode returns it to the bus
+
+
+@jit.njit
+def bridge_pieces(
+    enabled: bool,
+    rise_a: int,
+    rise_b: int,
+    period: int,
+    dead: int,
+    bus_v: float,
+    diode_v: float,
+    spin: np.ndarray,
+    orders: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A bridge layout's pieces from its registers: the segments of constant gate state
+    (``usmdrive.power.pwm.bridge_segments``), their levels either way the current flows
+    (``usmdrive.power.bridge.topology``), then :func:`layout_pieces`.
+
+    Parameters
+    ----------
+    enabled : bool
+        The channel switches (else both low sides stay on).
+    rise_a, rise_b : int
+        Counts at which legs a and b turn high.
+    period, dead : int
+        Period and dead time, counts.
+    bus_v, diode_v : float
+        Bus voltage and body-diode drop, V.
+    spin, orders
+        As for :func:`layout_pieces`, which gives the result.
+    """
+    if not enabled:
+        return layout_pieces(np.zeros(1, np.int64), np.full(1, period, np.int64),
+                             np.zeros(1, np.bool_), np.zeros((1, 4)), spin, orders)
+    half = period // 2
+    cuts = np.empty(9, np.int64)
+    cuts[0] = 0
+    for i, rise in enumerate((rise_a, rise_b)):
+        for j, offset in enumerate((0, dead, half, half + dead)):
+            cuts[1 + 4 * i + j] = (rise + offset) % period
+    cuts = np.unique(cuts)
+    segments = cuts.shape[0]
+    seg_length = np.empty(segments, np.int64)
+    seg_dead = np.empty(segments, np.bool_)
+    levels = np.empty((segments, 4))
+    for i in range(segments):
+        stop = cuts[i + 1] if i + 1 < segments else period
+        seg_length[i] = stop - cuts[i]
+        leg_a = _leg_state(rise_a, cuts[i], period, dead)
+        leg_b = _leg_state(rise_b, cuts[i], period, dead)
+        seg_dead[i] = leg_a == _DEAD or leg_b == _DEAD
+        # current out of leg a positive (columns 0, 2), then negative (1, 3)
+        for column, positive in ((0, True), (1, False)):
+            level_a, bus_a = _leg_level(leg_a, positive, bus_v, diode_v)
+            level_b, bus_b = _leg_level(leg_b, not positive, bus_v, diode_v)
+            levels[i, column] = level_a - level_b
+            levels[i, column + 2] = bus_a - bus_b
+    return layout_pieces(cuts, seg_length, seg_dead, levels, spin, orders)
+
+
 def _warm_up() -> None:
     """Run each kernel once on a two-tick problem (compiles, or loads numba's cache)."""
     a = np.array([[0.1, -0.1], [1.0, -1.0]])
@@ -353,8 +442,8 @@ def _warm_up() -> None:
     weight = np.ones((4, 3), np.complex128)
     levels = np.array([12.0, 0.0, -0.7, 0.0])
     spin = np.exp(-1j * np.outer(np.arange(9.0), np.arange(1, 4)))
-    layout_pieces(np.array([0, 3]), np.array([3, 5]), np.array([False, True]),
-                  np.ones((2, 4)), spin, np.arange(1, 4))
+    bridge_pieces(True, 1, 3, 8, 1, 12.0, 0.7, spin, np.arange(1, 4))
+    bridge_pieces(False, 1, 3, 8, 1, 12.0, 0.7, spin, np.arange(1, 4))
     harmonic_diodes(weight, levels, levels, tau - 2, np.ones((2, 3), np.complex128),
                     np.ones(2, np.complex128), 1j, 1.0, 0j, 0j, 1.0 + 1j, 10.0, 2, 1e-9)
 
