@@ -128,6 +128,20 @@ def test_periodic_response_kernel_is_the_reference(published, fraction) -> None:
         np.testing.assert_allclose(g, w, rtol=RTOL, atol=RTOL * np.abs(w).max())
 
 
+@pytest.mark.parametrize("fraction", [0.05, 0.4, 1.0])
+@pytest.mark.parametrize("linear", [False, True])
+def test_shares_problem_kernel_is_the_reference(published, fraction, linear,
+                                                monkeypatch) -> None:
+    _, layout, steady, omega, per_volt = _layout_and_steady(published, fraction)
+    gain = per_volt if linear else 0j
+    monkeypatch.setattr(jit, "ENABLED", False)
+    want = steady.problem(layout, 0.02 - 0.05j, omega, gain)
+    monkeypatch.setattr(jit, "ENABLED", True)
+    got = steady.problem(layout, 0.02 - 0.05j, omega, gain)
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_allclose(g, w, rtol=RTOL, atol=RTOL * np.abs(w).max())
+
+
 @pytest.mark.parametrize(("fraction", "free"), [(0.05, True), (0.2, False), (0.4, True)])
 @pytest.mark.parametrize("start", ["zeros", "half"])
 def test_fixed_point_kernel_is_the_reference(published, fraction, free, start) -> None:

@@ -7,6 +7,8 @@ instead with ``USMDRIVE_JIT=0``:
   of the periodic steady state, semismooth Newton),
 - :func:`periodic_response` of ``SteadyDiodes._prepared`` (the fixed-level currents and
   the Green's-function gather at the dead ticks),
+- :func:`shares_problem` of ``SteadyDiodes.problem`` (that problem for a motional
+  current and a linear motional branch),
 - :func:`harmonic_diodes` of ``EnvelopeChain._harmonic_diodes`` (the harmonic rule's
   fixed-point passes),
 - :func:`bridge_pieces` of ``usmdrive.power.bridge._pieces_by_segments`` (a bridge
@@ -429,18 +431,78 @@ def bridge_pieces(
     return layout_pieces(cuts, seg_length, seg_dead, levels, spin, orders)
 
 
+@jit.njit
+def shares_problem(
+    a_pos: np.ndarray,
+    g_pos: np.ndarray,
+    turn: np.ndarray,
+    primary: np.ndarray,
+    motional: complex,
+    per_volt: complex,
+    source_pos: np.ndarray,
+    source_neg: np.ndarray,
+    dead: np.ndarray,
+    fundamental: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The shares' fixed-point problem ``(a, G)`` of ``SteadyDiodes.problem``.
+
+    ``a = a_pos + Re(P I_m e^{jθ})`` with the motional current
+    ``I_m = motional + per_volt V_1`` at every share 0, and ``G = G_pos +
+    Re(P per_volt e^{jθ}) ΔV_1``: the motional current follows the fundamental, which
+    is linear in the shares (``ΔV_1`` per unit share of each dead tick).
+
+    Parameters
+    ----------
+    a_pos, g_pos : ndarray of float, shapes (2, ticks) and (2, ticks, ticks)
+        ``SteadyDiodes._prepared``'s responses to the levels (A, V) and per share.
+    turn : ndarray of complex, shape (ticks,)
+        ``e^{jθ}`` at each dead tick's start.
+    primary : ndarray of complex, shape (2,)
+        Primary current (A) and voltage (V) phasors per ampere of motional current.
+    motional, per_volt : complex
+        The motional current (A) and what it adds per volt of fundamental (A/V).
+    source_pos, source_neg : ndarray of float
+        Each piece's level with the current positive / negative, V.
+    dead : ndarray of int
+        The dead ticks' pieces.
+    fundamental : ndarray of complex
+        Each piece's Fourier weight of order 1.
+    """
+    pieces = source_pos.shape[0]
+    ticks = dead.shape[0]
+    base = 0j  # the fundamental with every share 0, V
+    for p in range(pieces):
+        base += source_pos[p] * fundamental[p]
+    current = motional + per_volt * base
+    step = np.empty(ticks, np.complex128)
+    for s in range(ticks):
+        p = dead[s]
+        step[s] = (source_neg[p] - source_pos[p]) * fundamental[p]
+    a = np.empty((2, ticks))
+    g = np.empty((2, ticks, ticks))
+    for r in range(2):
+        for t in range(ticks):
+            a[r, t] = a_pos[r, t] + (primary[r] * current * turn[t]).real
+            linear = primary[r] * per_volt * turn[t]
+            for s in range(ticks):
+                g[r, t, s] = g_pos[r, t, s] + (linear * step[s]).real
+    return a, g
+
+
 def _warm_up() -> None:
     """Run each kernel once on a two-tick problem (compiles, or loads numba's cache)."""
     a = np.array([[0.1, -0.1], [1.0, -1.0]])
     g = np.full((2, 2, 2), 0.01)
     low, high = np.array([-0.7, -0.7]), np.array([12.7, 12.7])
     fixed_point(a, g, low, high, 1e-3, np.zeros(2), 4, 1e-9, 1e-3)
+    weight = np.ones((4, 3), np.complex128)
+    levels = np.array([12.0, 0.0, -0.7, 0.0])
+    shares_problem(a, g, np.ones(2, np.complex128), np.ones(2, np.complex128), 0.1j, 0.01 + 0j,
+                   levels, levels, np.array([0, 2]), weight[:, 0])
     rho = np.ones((2, 8))
     cumulative = np.cumsum(np.ones((2, 9)), axis=1)
     tau = np.array([2, 5])
     periodic_response(rho, cumulative, tau, tau + 1, np.array([1, 2]), low, low, high)
-    weight = np.ones((4, 3), np.complex128)
-    levels = np.array([12.0, 0.0, -0.7, 0.0])
     spin = np.exp(-1j * np.outer(np.arange(9.0), np.arange(1, 4)))
     bridge_pieces(True, 1, 3, 8, 1, 12.0, 0.7, spin, np.arange(1, 4))
     bridge_pieces(False, 1, 3, 8, 1, 12.0, 0.7, spin, np.arange(1, 4))

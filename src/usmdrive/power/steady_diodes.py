@@ -227,6 +227,12 @@ class SteadyDiodes:
         dead = layout.dead_pieces
         a_pos, g, turn = self._prepared(layout)
         primary = self._motional_current(omega)
+        if jit.enabled():
+            a, g = envelope_kernels.shares_problem(
+                a_pos, g, turn, primary, complex(motional), complex(per_volt),
+                layout.source_pos, layout.source_neg, dead, layout.weight[:, 0],
+            )
+            return a, g, layout.source_pos[dead], layout.source_neg[dead]
         if per_volt != 0j:
             # the fundamental is linear in the shares, and so is the current it draws
             fundamental = layout.weight[:, 0]
