@@ -75,14 +75,10 @@ def test_layout_is_the_segment_by_segment_one(published, mode, width, compiled,
     for channel in regs.channels:
         got = BridgeLayout.build(channel, regs, published.power.bridge, BUS_V, ORDERS)
         want = _layout_by_segments(channel, regs, published.power.bridge, BUS_V, ORDERS)
-        for name in ("orders", "source_pos", "source_neg", "bus_pos", "bus_neg",
+        # the kernel divides by j π k as numpy does: equal to the last bit
+        for name in ("orders", "weight", "source_pos", "source_neg", "bus_pos", "bus_neg",
                      "dead_pieces", "dead_theta", "length", "start"):
             assert np.array_equal(getattr(got, name), getattr(want, name)), name
-        if compiled:  # the kernel's complex division rounds its own way
-            np.testing.assert_allclose(got.weight, want.weight, rtol=RTOL,
-                                       atol=RTOL * np.abs(want.weight).max())
-        else:
-            assert np.array_equal(got.weight, want.weight)
 
 
 def _layout_and_steady(published, fraction: float):
@@ -126,6 +122,23 @@ def test_periodic_response_kernel_is_the_reference(published, fraction) -> None:
     )
     for g, w in zip(got, want, strict=True):
         np.testing.assert_allclose(g, w, rtol=RTOL, atol=RTOL * np.abs(w).max())
+
+
+def test_clear_of_zero_kernel_is_the_reference(published, monkeypatch) -> None:
+    verdicts = []
+    for fraction in (0.05, 0.2, 0.4, 0.7, 1.0):
+        env, layout, _, omega, _ = _layout_and_steady(published, fraction)
+        k = 2  # the channel _layout_and_steady's layout is of
+        spec = layout.spectrum_by_sign(np.zeros(len(layout.dead_pieces)))
+        for amplitude, primary_v in ((0.3, 0.0), (3.0, 5.0), (30.0, 5.0)):
+            current = env._dead_current(layout, amplitude * np.exp(0.4j),
+                                        np.zeros(len(ORDERS) - 1))
+            monkeypatch.setattr(jit, "ENABLED", False)
+            want = env._clear_of_zero(k, spec, current, omega, primary_v)
+            monkeypatch.setattr(jit, "ENABLED", True)
+            assert env._clear_of_zero(k, spec, current, omega, primary_v) is want
+            verdicts.append(want)
+    assert set(verdicts) == {True, False}  # both answers are exercised
 
 
 @pytest.mark.parametrize("fraction", [0.05, 0.4, 1.0])

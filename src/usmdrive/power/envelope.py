@@ -409,6 +409,13 @@ class EnvelopeChain:
         assert layout is not None and spec.levels is not None
         if not len(layout.dead_pieces):
             return True
+        if jit.enabled():
+            return bool(envelope_kernels.clear_of_zero(
+                spec.levels, layout.length, layout.dead_pieces, layout.source_pos,
+                layout.source_neg, current,
+                TAIL_MARGIN * TAIL_SUM / (math.pi * omega * self.networks[k].inductance_h),
+                self.loop_resistance, self._steady[k].kappa, primary_v,
+            ))
         levels = spec.levels
         variation = float(np.abs(np.diff(levels, append=levels[:1])).sum())
         inductance = self.networks[k].inductance_h

@@ -7,6 +7,8 @@ instead with ``USMDRIVE_JIT=0``:
   of the periodic steady state, semismooth Newton),
 - :func:`periodic_response` of ``SteadyDiodes._prepared`` (the fixed-level currents and
   the Green's-function gather at the dead ticks),
+- :func:`clear_of_zero` of ``EnvelopeChain._clear_of_zero`` (whether the harmonic
+  rule's diodes are the periodic decision),
 - :func:`shares_problem` of ``SteadyDiodes.problem`` (that problem for a motional
   current and a linear motional branch),
 - :func:`harmonic_diodes` of ``EnvelopeChain._harmonic_diodes`` (the harmonic rule's
@@ -335,11 +337,15 @@ def layout_pieces(
     period = spin.shape[0] - 1
     n_orders = orders.shape[0]
     weight = np.empty((count, n_orders), np.complex128)
-    for p in range(count):
-        # the pieces tile the period, so each one ends where the next begins
-        end = start[p + 1] if p + 1 < count else period
-        for k in range(n_orders):
-            weight[p, k] = (spin[start[p], k] - spin[end, k]) / (1j * np.pi * orders[k])
+    for k in range(n_orders):
+        # dividing by j π k the way numpy does (Smith's rule with a zero real part), so
+        # the weights are the reference's to the last bit
+        scale = 1.0 / (np.pi * orders[k])
+        for p in range(count):
+            # the pieces tile the period, so each one ends where the next begins
+            end = start[p + 1] if p + 1 < count else period
+            change = spin[start[p], k] - spin[end, k]
+            weight[p, k] = complex(change.imag * scale, -change.real * scale)
     return weight, table, dead, length, start.astype(np.float64)
 
 
@@ -489,6 +495,59 @@ def shares_problem(
     return a, g
 
 
+@jit.njit
+def clear_of_zero(
+    levels: np.ndarray,
+    length: np.ndarray,
+    dead: np.ndarray,
+    source_pos: np.ndarray,
+    source_neg: np.ndarray,
+    current: np.ndarray,
+    per_variation: float,
+    loop_resistance: float,
+    kappa: float,
+    primary_v: float,
+) -> bool:
+    """``EnvelopeChain._clear_of_zero``: the harmonic current at every dead tick clears
+    the bound on what the left-out orders and the mean add, and a tick's change.
+
+    Parameters
+    ----------
+    levels, length : ndarray of float
+        Each piece's level (V) and length (ticks).
+    dead : ndarray of int
+        The dead ticks' pieces.
+    source_pos, source_neg : ndarray of float
+        Each piece's level with the current positive / negative, V.
+    current : ndarray of float
+        The harmonic current at each dead tick's start, A.
+    per_variation : float
+        The left-out orders' current per volt of the waveform's total variation, A/V.
+    loop_resistance : float
+        What the mean drives its current through, ohm.
+    kappa : float
+        A tick over the loop inductance, A/V.
+    primary_v : float
+        A bound on the primary voltage, V.
+    """
+    pieces = levels.shape[0]
+    variation = abs(levels[0] - levels[pieces - 1])
+    area = 0.0
+    period = 0.0
+    for p in range(pieces):
+        if p + 1 < pieces:
+            variation += abs(levels[p + 1] - levels[p])
+        area += levels[p] * length[p]
+        period += length[p]
+    level = 0.0
+    least = np.inf
+    for t in range(dead.shape[0]):
+        level = max(level, abs(source_neg[dead[t]]), abs(source_pos[dead[t]]))
+        least = min(least, abs(current[t]))
+    tail = per_variation * variation + abs(area) / period / loop_resistance
+    return least > tail + kappa * (level + primary_v)
+
+
 def _warm_up() -> None:
     """Run each kernel once on a two-tick problem (compiles, or loads numba's cache)."""
     a = np.array([[0.1, -0.1], [1.0, -1.0]])
@@ -506,6 +565,7 @@ def _warm_up() -> None:
     spin = np.exp(-1j * np.outer(np.arange(9.0), np.arange(1, 4)))
     bridge_pieces(True, 1, 3, 8, 1, 12.0, 0.7, spin, np.arange(1, 4))
     bridge_pieces(False, 1, 3, 8, 1, 12.0, 0.7, spin, np.arange(1, 4))
+    clear_of_zero(levels, np.ones(4), tau - 2, levels, levels, low, 1e-3, 0.5, 1e-3, 10.0)
     harmonic_diodes(weight, levels, levels, tau - 2, np.ones((2, 3), np.complex128),
                     np.ones(2, np.complex128), 1j, 1.0, 0j, 0j, 1.0 + 1j, 10.0, 2, 1e-9)
 
