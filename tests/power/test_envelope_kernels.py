@@ -109,16 +109,10 @@ def _layout_and_steady(published, fraction: float):
 def test_periodic_response_kernel_is_the_reference(published, fraction) -> None:
     _, layout, steady, _, _ = _layout_and_steady(published, fraction)
     rho, cum = steady._scaled_kernel(round(float(layout.length.sum())))
-    dead = layout.dead_pieces
-    fixed = np.ones(len(layout.start), bool)
-    fixed[dead] = False
-    tau = layout.start[dead].astype(int)
-    start = layout.start[fixed].astype(int)
-    length = layout.length[fixed].astype(int)
-    want = _periodic_response(rho, cum, tau, start, length, layout)
+    want = _periodic_response(rho, cum, layout)
     got = envelope_kernels.periodic_response(
-        rho, cum, tau, start, length, layout.source_pos[fixed], layout.source_pos[dead],
-        layout.source_neg[dead],
+        rho, cum, layout.start, layout.length, layout.source_pos, layout.source_neg,
+        layout.dead_pieces,
     )
     for g, w in zip(got, want, strict=True):
         np.testing.assert_allclose(g, w, rtol=RTOL, atol=RTOL * np.abs(w).max())

@@ -242,9 +242,10 @@ class BridgeLayout:
         ks = np.asarray(orders, dtype=np.int64)
         spin = _spin_table(n, tuple(ks.tolist()))
         if jit.enabled():
+            # plain bool, int and float: one compiled signature
             weight, table, dead_pieces, length, start = bridge_pieces(
-                channel.enabled, channel.rise_a, channel.rise_b, n, regs.dead_counts, bus_v,
-                bridge.diode_drop_v, spin, ks
+                bool(channel.enabled), int(channel.rise_a), int(channel.rise_b), int(n),
+                int(regs.dead_counts), float(bus_v), float(bridge.diode_drop_v), spin, ks
             )
         else:
             weight, table, dead_pieces, length, start = _pieces_by_segments(

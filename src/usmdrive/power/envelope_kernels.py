@@ -139,12 +139,11 @@ def fixed_point(
 def periodic_response(
     rho: np.ndarray,
     cumulative: np.ndarray,
-    tau: np.ndarray,
     start: np.ndarray,
     length: np.ndarray,
-    fixed_level: np.ndarray,
-    low: np.ndarray,
-    high: np.ndarray,
+    source_pos: np.ndarray,
+    source_neg: np.ndarray,
+    dead: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Periodic current and primary voltage at the dead ticks with every dead tick on its
     positive-current level, and their change per dead tick moved across.
@@ -153,14 +152,12 @@ def periodic_response(
     ----------
     rho, cumulative : ndarray of float, shape (2, N) and (2, N + 1)
         The periodic response ``d`` ticks after a 1 V tick, and its running sums.
-    tau : ndarray of int
-        Each dead tick's first count.
-    start, length : ndarray of int
-        First count and length of each piece that is not a dead tick.
-    fixed_level : ndarray of float
-        Those pieces' levels, V.
-    low, high : ndarray of float
-        Each dead tick's level with a positive / negative current, V.
+    start, length : ndarray of float
+        First count and length (counts) of each piece of a layout.
+    source_pos, source_neg : ndarray of float
+        Each piece's level with the current positive / negative, V.
+    dead : ndarray of int
+        The dead ticks' pieces.
 
     Returns
     -------
@@ -168,20 +165,29 @@ def periodic_response(
         Shapes (2, ticks) and (2, ticks, ticks), as ``SteadyDiodes._prepared`` gives.
     """
     n = rho.shape[1]
-    ticks = tau.shape[0]
+    ticks = dead.shape[0]
+    is_dead = np.zeros(start.shape[0], np.bool_)
+    tau = np.empty(ticks, np.int64)  # each dead tick's first count
+    for t in range(ticks):
+        is_dead[dead[t]] = True
+        tau[t] = int(start[dead[t]])
     a_pos = np.zeros((2, ticks))
     g = np.empty((2, ticks, ticks))
     for r in range(2):
         for t in range(ticks):
             total = 0.0
             for p in range(start.shape[0]):
-                hi = (tau[t] - start[p] - 1) % n
-                piece = cumulative[r, hi + 1] - cumulative[r, hi + 1 - length[p]]
-                total += piece * fixed_level[p]
+                if is_dead[p]:
+                    continue
+                # lags (tau - u - 1) mod N for u in the piece [s, s + l), consecutive
+                hi = (tau[t] - int(start[p]) - 1) % n
+                piece = cumulative[r, hi + 1] - cumulative[r, hi + 1 - int(length[p])]
+                total += piece * source_pos[p]
             for s in range(ticks):
                 response = rho[r, (tau[t] - tau[s] - 1) % n]
-                total += response * low[s]
-                g[r, t, s] = response * (high[s] - low[s])
+                low = source_pos[dead[s]]
+                total += response * low
+                g[r, t, s] = response * (source_neg[dead[s]] - low)
             a_pos[r, t] = total
     return a_pos, g
 
@@ -561,13 +567,15 @@ def _warm_up() -> None:
     rho = np.ones((2, 8))
     cumulative = np.cumsum(np.ones((2, 9)), axis=1)
     tau = np.array([2, 5])
-    periodic_response(rho, cumulative, tau, tau + 1, np.array([1, 2]), low, low, high)
+    starts, lengths = np.array([0.0, 2.0, 3.0, 5.0]), np.array([2.0, 1.0, 2.0, 1.0])
+    periodic_response(rho, cumulative, starts, lengths, levels, levels, np.array([1, 3]))
     spin = np.exp(-1j * np.outer(np.arange(9.0), np.arange(1, 4)))
+    spin.flags.writeable = False  # as the bridge's cached tables are
     bridge_pieces(True, 1, 3, 8, 1, 12.0, 0.7, spin, np.arange(1, 4))
     bridge_pieces(False, 1, 3, 8, 1, 12.0, 0.7, spin, np.arange(1, 4))
     clear_of_zero(levels, np.ones(4), tau - 2, levels, levels, low, 1e-3, 0.5, 1e-3, 10.0)
     harmonic_diodes(weight, levels, levels, tau - 2, np.ones((2, 3), np.complex128),
-                    np.ones(2, np.complex128), 1j, 1.0, 0j, 0j, 1.0 + 1j, 10.0, 2, 1e-9)
+                    np.ones(2, np.complex128), 1j, 1.0 + 0j, 0j, 0j, 1.0 + 1j, 10.0, 2, 1e-9)
 
 
 jit.register_warmup(__name__, _warm_up)

@@ -126,19 +126,14 @@ class SteadyDiodes:
             return hit[1], hit[2], hit[3]
         ticks = round(float(layout.length.sum()))
         rho, cum = self._scaled_kernel(ticks)
-        dead = layout.dead_pieces
-        tau = layout.start[dead].astype(int)  # dead tick starts
-        fixed = np.ones(len(layout.start), bool)
-        fixed[dead] = False
-        start = layout.start[fixed].astype(int)
-        length = layout.length[fixed].astype(int)
+        tau = layout.start[layout.dead_pieces]  # dead tick starts
         if jit.enabled():
             a_pos, g = envelope_kernels.periodic_response(
-                rho, cum, tau, start, length, layout.source_pos[fixed],
-                layout.source_pos[dead], layout.source_neg[dead],
+                rho, cum, layout.start, layout.length, layout.source_pos, layout.source_neg,
+                layout.dead_pieces,
             )
         else:
-            a_pos, g = _periodic_response(rho, cum, tau, start, length, layout)
+            a_pos, g = _periodic_response(rho, cum, layout)
         turn = np.exp((2j * math.pi / ticks) * tau)
         if len(self._layouts) >= LAYOUT_CACHE:
             self._layouts.clear()
@@ -299,19 +294,17 @@ class SteadyDiodes:
 
 
 def _periodic_response(
-    rho: np.ndarray,
-    cum: np.ndarray,
-    tau: np.ndarray,
-    start: np.ndarray,
-    length: np.ndarray,
-    layout: BridgeLayout,
+    rho: np.ndarray, cum: np.ndarray, layout: BridgeLayout
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(a_pos, G)`` of ``SteadyDiodes._prepared`` by numpy gathers (the reference of
     :func:`usmdrive.power.envelope_kernels.periodic_response`)."""
     ticks = rho.shape[1]
     dead = layout.dead_pieces
+    tau = layout.start[dead].astype(int)  # dead tick starts
     fixed = np.ones(len(layout.start), bool)
     fixed[dead] = False
+    start = layout.start[fixed].astype(int)
+    length = layout.length[fixed].astype(int)
     # response at tau to each fixed piece [s, s + l): lags (tau - u - 1) mod N for u
     # in the piece, consecutive lags (they would wrap past 0 only for a tau inside it)
     hi = (tau[:, None] - start[None, :] - 1) % ticks
