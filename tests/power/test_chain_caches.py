@@ -85,10 +85,11 @@ def test_fourier_table_is_the_period_s(period_counts) -> None:
     assert not table.flags.writeable  # layouts share it
 
 
-def test_ripple_admittance_is_the_frequency_s(published) -> None:
+def test_network_responses_are_the_frequency_s(published) -> None:
     chain = EnvelopeChain.from_params(published)
     for frequency_hz in (47500.0, 46800.0, 47500.0):
         w = 2.0 * np.pi * frequency_hz
         for k, net in enumerate(chain.networks):
             want = [1.0 / net.input_impedance(m * w, chain.loop_resistance) for m in ORDERS[1:]]
             np.testing.assert_array_equal(chain._ripple_admittance(k, w), want)
+            assert chain._thevenin(k, w) == net.thevenin(w, chain.loop_resistance)

@@ -206,6 +206,7 @@ class EnvelopeChain:
         self.phase = 0.0
         self._step_cache: dict[tuple[int, float, float], tuple[np.ndarray, ...]] = {}
         self._admittance_cache: dict[tuple[int, float], np.ndarray] = {}
+        self._thevenin_cache: dict[tuple[int, float], tuple[complex, complex]] = {}
         #: bridge layouts of the register sets in use (a solve asks several currents of one)
         self._layouts: dict[tuple[ChannelRegisters, int, int, float], BridgeLayout] = {}
         #: e^{j k θ} at the dead ticks of a layout, for the harmonic current there
@@ -262,7 +263,7 @@ class EnvelopeChain:
         i_bus = np.zeros(N_CHANNELS)
         specs = []
         for k, net in enumerate(self.networks):
-            h, z_out = net.thevenin(w, self.loop_resistance)
+            h, z_out = self._thevenin(k, w)
             i_mot = complex(motional[k])
             gain = 0j if per_volt is None else complex(per_volt[k])
             spec = self._channel_spectrum(k, registers, bus_voltage, w, i_mot, gain)
@@ -288,7 +289,7 @@ class EnvelopeChain:
         The motional current is ``i_mot + gain V_bridge`` (A; ``gain`` in A/V: a load
         whose current follows the voltage these registers give).
         """
-        h, z_out = self.networks[k].thevenin(w, self.loop_resistance)
+        h, z_out = self._thevenin(k, w)
         layout = self._layout(k, registers, bus_voltage)
         steady = self._steady[k]
         if steady.has_shares(layout):
@@ -458,6 +459,18 @@ class EnvelopeChain:
             self._layouts[key] = layout
         return layout
 
+    def _thevenin(self, k: int, omega: float) -> tuple[complex, complex]:
+        """Bridge k's network's Thevenin equivalent ``(H, Z_out)`` at ``omega`` (cached):
+        a solve asks it three times a channel."""
+        key = (k, omega)
+        hit = self._thevenin_cache.get(key)
+        if hit is None:
+            hit = self.networks[k].thevenin(omega, self.loop_resistance)
+            if len(self._thevenin_cache) > 256:
+                self._thevenin_cache.clear()
+            self._thevenin_cache[key] = hit
+        return hit
+
     def _ripple(self, k: int, omega: float, spec: BridgeSpectrum) -> np.ndarray:
         """Harmonic currents ``V_k / Z_in(k w)`` of bridge k (orders 2 and up), A."""
         return spec.voltage[1:] * self._ripple_admittance(k, omega)
@@ -624,7 +637,7 @@ class EnvelopeChain:
     def _per_volt(self, k: int, w: float, admittance: complex) -> complex:
         """Motional current per volt of bridge k's fundamental with a motional admittance
         (S) as its load: ``Y H / (1 + Z_out Y)``, A/V."""
-        h, z_out = self.networks[k].thevenin(w, self.loop_resistance)
+        h, z_out = self._thevenin(k, w)
         return admittance * h / (1.0 + z_out * admittance)
 
     def solve_linear(self, registers: PwmRegisters, bus_voltage: float) -> EnvelopeState:
@@ -681,7 +694,7 @@ class EnvelopeChain:
         for k, net in enumerate(self.networks):
             if not nominal.channels[k].enabled or targets[k] == 0:
                 continue
-            h, z_out = net.thevenin(w, self.loop_resistance)
+            h, z_out = self._thevenin(k, w)
             wanted = (targets[k] + z_out * motional[k]) / h
             aims[k] = cmath.phase(wanted)
             per_volt = self._per_volt(k, w, complex(motional[k]) / complex(targets[k]))
