@@ -1,10 +1,10 @@
-"""Compiled kernels of the envelope chain's dead-time decisions.
+"""Compiled kernels of the envelope chain: bridge layouts and dead-time decisions.
 
 Each kernel is the loop form of a numpy reference that stays in its own module and runs
 instead with ``USMDRIVE_JIT=0``:
 
-- :func:`fixed_point` of :func:`usmdrive.power.steady_diodes._fixed_point` (the shares
-  of the periodic steady state, semismooth Newton),
+- :func:`fixed_point` of :func:`usmdrive.power.steady_diodes._fixed_point_reference`
+  (the shares of the periodic steady state, semismooth Newton),
 - :func:`periodic_response` of ``SteadyDiodes._prepared`` (the fixed-level currents and
   the Green's-function gather at the dead ticks),
 - :func:`clear_of_zero` of ``EnvelopeChain._clear_of_zero`` (whether the harmonic
@@ -18,7 +18,8 @@ instead with ``USMDRIVE_JIT=0``:
   of :func:`usmdrive.power.bridge._layout_pieces`.
 
 The loops sum in another order than numpy's, so results agree with the references to
-rounding (tests/power/test_envelope_kernels.py), not bit for bit.
+rounding (tests/power/test_envelope_kernels.py), not bit for bit; the layouts' pieces
+and weights are equal to the last bit.
 """
 
 from __future__ import annotations
