@@ -20,7 +20,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from usmdrive import jit
 from usmdrive.params.power import BridgeParams
+from usmdrive.power.envelope_kernels import bridge_pieces
 from usmdrive.power.pwm import ChannelRegisters, LegState, PwmRegisters, Segment, bridge_segments
 
 
@@ -86,6 +88,66 @@ def _topologies(leg_a: LegState, leg_b: LegState, bus_v: float,
     seg = Segment(0, 1, leg_a, leg_b)
     pos = topology(seg, True, bus_v, diode_v)
     return pos, (topology(seg, False, bus_v, diode_v) if has_dead_leg(seg) else None)
+
+
+#: period lengths whose Fourier tables are kept (a frequency sweep visits many)
+SPIN_CACHE = 32
+
+
+@functools.lru_cache(maxsize=SPIN_CACHE)
+def _spin_table(period_counts: int, orders: tuple[int, ...]) -> np.ndarray:
+    """``e^{-j k 2π s / N}`` for every count ``s = 0 .. N`` (rows) and order k (columns).
+
+    A layout's Fourier weights are differences of its rows at the pieces' edges; the
+    table depends on the period only, so a ramp through many widths builds it once.
+    Read-only: layouts share it.
+    """
+    edges = (2.0 * np.pi / period_counts) * np.arange(period_counts + 1, dtype=float)
+    table = np.exp(-1j * np.outer(edges, np.asarray(orders, dtype=int)))
+    table.flags.writeable = False
+    return table
+
+
+def _pieces_by_segments(channel: ChannelRegisters, regs: PwmRegisters, bus_v: float,
+                        diode_v: float, spin: np.ndarray,
+                        orders: np.ndarray) -> tuple[np.ndarray, ...]:
+    """A layout's pieces from the bridge's segments (the reference of
+    :func:`usmdrive.power.envelope_kernels.bridge_pieces`, which documents it)."""
+    # one entry per segment, then the dead ones are expanded into single ticks: a
+    # period has a few segments but some 40 dead ticks
+    seg_start: list[int] = []
+    seg_length: list[int] = []
+    seg_dead: list[bool] = []
+    levels: list[tuple[float, float, float, float]] = []
+    for seg in bridge_segments(channel, regs):
+        pos, neg = _topologies(seg.leg_a, seg.leg_b, bus_v, diode_v)
+        seg_start.append(seg.start)
+        seg_length.append(seg.length)
+        seg_dead.append(neg is not None)
+        neg = pos if neg is None else neg
+        levels.append((pos.source_v, neg.source_v, float(pos.bus_sign), float(neg.bus_sign)))
+    return _layout_pieces(np.array(seg_start, np.int64), np.array(seg_length, np.int64),
+                          np.array(seg_dead, np.bool_), np.array(levels, float).reshape(-1, 4),
+                          spin, orders)
+
+
+def _layout_pieces(seg_start: np.ndarray, seg_length: np.ndarray, seg_dead: np.ndarray,
+                   levels: np.ndarray, spin: np.ndarray,
+                   orders: np.ndarray) -> tuple[np.ndarray, ...]:
+    """A layout's pieces from its segments, by numpy (the reference of
+    :func:`usmdrive.power.envelope_kernels.layout_pieces`, which documents them)."""
+    pieces = np.where(seg_dead, seg_length, 1)  # pieces each segment becomes
+    owner = np.repeat(np.arange(len(seg_length)), pieces)
+    first = np.cumsum(pieces) - pieces  # index of each segment's first piece
+    within = np.arange(len(owner)) - first[owner]  # tick of a piece within its segment
+    piece_dead = seg_dead[owner]
+    start = seg_start[owner] + within
+    length = np.where(piece_dead, 1, seg_length[owner])
+    # the pieces tile the period, so each one ends where the next begins
+    edges = np.append(start, spin.shape[0] - 1)
+    weight = (spin[edges[:-1]] - spin[edges[1:]]) / (1j * np.pi * orders)
+    return (weight, levels[owner], np.flatnonzero(piece_dead), length.astype(float),
+            start.astype(float))
 
 
 def has_dead_leg(segment: Segment) -> bool:
@@ -177,41 +239,21 @@ class BridgeLayout:
               bus_v: float, orders: Sequence[int] = (1,)) -> BridgeLayout:
         """Layout of one bridge for its registers, the bus voltage (V) and harmonic orders."""
         n = regs.period_counts
-        ks = np.asarray(orders, dtype=int)
-        # Plain lists while walking the segments: a few dozen pieces with long dead runs,
-        # where per-segment numpy calls would cost more than the arithmetic.
-        start: list[int] = []
-        length: list[int] = []
-        source_pos: list[float] = []
-        source_neg: list[float] = []
-        bus_pos: list[float] = []
-        bus_neg: list[float] = []
-        dead: list[int] = []
-        for seg in bridge_segments(channel, regs):
-            pos, neg = _topologies(seg.leg_a, seg.leg_b, bus_v, bridge.diode_drop_v)
-            if neg is not None:
-                pieces = seg.length
-                dead.extend(range(len(start), len(start) + pieces))
-                start.extend(range(seg.start, seg.start + pieces))
-                length.extend([1] * pieces)
-            else:
-                neg = pos
-                pieces = 1
-                start.append(seg.start)
-                length.append(seg.length)
-            source_pos.extend([pos.source_v] * pieces)
-            source_neg.extend([neg.source_v] * pieces)
-            bus_pos.extend([float(pos.bus_sign)] * pieces)
-            bus_neg.extend([float(neg.bus_sign)] * pieces)
-        # the pieces tile the period, so each one ends where the next begins
-        edges = (2.0 * np.pi / n) * np.append(np.array(start, float), float(n))
-        spin = np.exp(-1j * np.outer(edges, ks))
-        weight = (spin[:-1] - spin[1:]) / (1j * np.pi * ks)
-        a = edges[:-1]
-        dead_pieces = np.array(dead, int)
-        return cls(ks, weight, np.array(source_pos), np.array(source_neg), np.array(bus_pos),
-                   np.array(bus_neg), dead_pieces, a[dead_pieces], np.array(length, float),
-                   np.array(start, float))
+        ks = np.asarray(orders, dtype=np.int64)
+        spin = _spin_table(n, tuple(ks.tolist()))
+        if jit.enabled():
+            # plain bool, int and float: one compiled signature
+            weight, table, dead_pieces, length, start = bridge_pieces(
+                bool(channel.enabled), int(channel.rise_a), int(channel.rise_b), int(n),
+                int(regs.dead_counts), float(bus_v), float(bridge.diode_drop_v), spin, ks
+            )
+        else:
+            weight, table, dead_pieces, length, start = _pieces_by_segments(
+                channel, regs, bus_v, bridge.diode_drop_v, spin, ks
+            )
+        theta = (2.0 * np.pi / n) * start[dead_pieces]
+        return cls(ks, weight, table[:, 0].copy(), table[:, 1].copy(), table[:, 2].copy(),
+                   table[:, 3].copy(), dead_pieces, theta, length, start)
 
     def spectrum(self, current_at: CurrentWave) -> BridgeSpectrum:
         """The spectrum with each dead tick's diodes set by the sign of the bridge current.
