@@ -38,6 +38,7 @@ ENABLED: bool = _read_switch()
 KERNEL_MODULES = (
     "usmdrive.plant.kernel",
     "usmdrive.plant.kernel_batch",
+    "usmdrive.power.envelope_kernels",
     "usmdrive.power.switch_kernel",
 )
 
