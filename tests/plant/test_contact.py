@@ -7,10 +7,11 @@ import pytest
 from numpy.testing import assert_allclose
 
 from usmdrive import params
-from usmdrive.plant.contact import Contact, contact_half_angle
+from usmdrive.plant.contact import Contact, contact_half_angle, series_stiffening
 
 
-def _quadrature(contact: Contact, speed: float, xi: float, v_r: float, omega: float):
+def _quadrature(contact: Contact, speed: float, xi: float, v_r: float, omega: float,
+                fraction: float = 1.0):
     cp = contact.params
     p1, p0, a = contact.pressure(xi)
     s = np.linspace(0.0, a, 200001)
@@ -20,7 +21,9 @@ def _quadrature(contact: Contact, speed: float, xi: float, v_r: float, omega: fl
     # rate-strengthening coefficient at the zone's mean sliding speed
     slip = np.trapezoid(np.abs(speed * c - v_r), s) / a if a > 0 else abs(speed - v_r)
     mu = cp.friction_coefficient * (1.0 + slip / cp.friction_rate_speed_m_per_s)
-    g *= 1.0 + slip / cp.layer_rate_speed_m_per_s  # rate-stiffening layer
+    # rate-stiffening layer, the two vibrators' parts of its shear in series
+    rate = slip / cp.layer_rate_speed_m_per_s
+    g /= sum(rho / (1.0 + abs(rho) * rate) for rho in (fraction, 1.0 - fraction))
     tau = np.clip(g * (speed * c - v_r), -mu * p, mu * p)
     ring = 2.0 * cp.radius_m * cp.width_m
     force = ring * np.trapezoid(tau, s)
@@ -30,12 +33,13 @@ def _quadrature(contact: Contact, speed: float, xi: float, v_r: float, omega: fl
 
 @pytest.mark.parametrize("v_r", [-0.05, 0.0, 0.02, 0.05, 0.08, 0.12, 0.2])
 @pytest.mark.parametrize("xi", [0.0, 2e-8, 3e-7, 1e-6])
-def test_distributed_contact_matches_quadrature(v_r: float, xi: float) -> None:
+@pytest.mark.parametrize("fraction", [1.0, 0.6, 1.8])
+def test_distributed_contact_matches_quadrature(v_r: float, xi: float, fraction: float) -> None:
     contact = Contact(params.load().plant.contact)
     omega = 2 * math.pi * 47500
     speed = 0.1
-    st = contact.evaluate(speed, xi, v_r, omega)
-    force, power = _quadrature(contact, speed, xi, v_r, omega)
+    st = contact.evaluate(speed, xi, v_r, omega, fraction)
+    force, power = _quadrature(contact, speed, xi, v_r, omega, fraction)
     assert_allclose(st.force_n, force, rtol=1e-6, atol=1e-6)
     assert_allclose(st.power_w, power, rtol=1e-6, atol=1e-7)
 
@@ -57,16 +61,17 @@ def test_half_angle_inverts_its_equation() -> None:
     assert contact_half_angle(4.0) == math.pi
 
 
-def test_force_slope_matches_finite_difference() -> None:
+@pytest.mark.parametrize("fraction", [1.0, 0.0, 0.6, 1.8])
+def test_force_slope_matches_finite_difference(fraction: float) -> None:
     contact = Contact(params.load().plant.contact)
     omega = 2 * math.pi * 47500
     for v_r in (0.01, 0.04, 0.07):
-        st = contact.evaluate(0.1, 5e-7, v_r, omega)
+        st = contact.evaluate(0.1, 5e-7, v_r, omega, fraction)
         h = 1e-7
-        fd = (contact.evaluate(0.1, 5e-7, v_r + h, omega).force_n
-              - contact.evaluate(0.1, 5e-7, v_r - h, omega).force_n) / (2 * h)
-        pd = (contact.evaluate(0.1, 5e-7, v_r + h, omega).power_w
-              - contact.evaluate(0.1, 5e-7, v_r - h, omega).power_w) / (2 * h)
+        up = contact.evaluate(0.1, 5e-7, v_r + h, omega, fraction)
+        down = contact.evaluate(0.1, 5e-7, v_r - h, omega, fraction)
+        fd = (up.force_n - down.force_n) / (2 * h)
+        pd = (up.power_w - down.power_w) / (2 * h)
         assert_allclose(st.dforce_dv, fd, rtol=1e-4)
         assert_allclose(st.dpower_dv, pd, rtol=1e-4)
 
@@ -122,3 +127,29 @@ def test_balanced_counter_running_waves_at_standstill_exert_no_force() -> None:
     assert st.force_n == 0.0
     assert math.isfinite(st.dforce_dv) and st.dforce_dv <= 0.0
     assert st.power_w >= 0.0
+
+
+def test_one_vibrator_driven_stiffens_the_layer_as_one() -> None:
+    for rate in (0.0, 0.5, 3.0):
+        for fraction in (1.0, 0.0):
+            stiffening, slope = series_stiffening(rate, fraction)
+            assert_allclose(stiffening, 1.0 + rate, rtol=1e-12)
+            assert_allclose(slope, 1.0, rtol=1e-12)
+
+
+def test_two_vibrators_in_series_shear_the_layer_softer_in_the_same_direction() -> None:
+    # Same direction: each side stiffens at its own, smaller rate and the compliances
+    # add, so the layer is softer than one sheared at the whole rate; equal shares give
+    # 1 + rate/2. Counter-running waves: the rotor's share is negative (its wave is
+    # pumped), the layer is stiffer than one at the net rate, and still positive.
+    rate = 3.0
+    assert_allclose(series_stiffening(rate, 0.5)[0], 1.0 + rate / 2, rtol=1e-12)
+    for fraction in (0.3, 0.7):
+        assert 1.0 + rate / 2 <= series_stiffening(rate, fraction)[0] < 1.0 + rate
+    for fraction in (1.5, 3.0, -0.5):
+        assert series_stiffening(rate, fraction)[0] > 1.0 + rate
+    for fraction in (0.3, 0.7, 1.5, 3.0, -0.5):
+        h = 1e-6
+        fd = (series_stiffening(rate + h, fraction)[0]
+              - series_stiffening(rate - h, fraction)[0]) / (2 * h)
+        assert_allclose(series_stiffening(rate, fraction)[1], fd, rtol=1e-6)

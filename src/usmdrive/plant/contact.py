@@ -140,6 +140,44 @@ def _mean_slip(speed: float, v_rotor: float, a: float) -> tuple[float, float]:
     return mean, (2.0 * st - a) / a
 
 
+def series_stiffening(rate: float, fraction: float) -> tuple[float, float]:
+    """Stiffening of the friction layer sheared by two vibrators in series (1) and its
+    slope in ``rate`` (1).
+
+    The zone's slip is the sum of the two vibrators' surface motions: each contributes
+    its share ``rho_i = V_i / V`` of it (``V_i`` its signed projection on the net crest
+    speed ``V``, the shares that split the contact power; ``rho_S + rho_R = 1``). Each
+    vibrator's side of the layer is sheared at its own rate ``|rho_i| v_slip`` and
+    stiffens at that rate; the two sides carry the same stress, so their compliances add
+    with the shares as weights:
+    ``1 / k = sum_i rho_i / (k_t (1 + |rho_i| v_slip / v_g))``. One vibrator driven
+    (``fraction`` 1 or 0) gives the single layer ``k_t (1 + v_slip / v_g)`` exactly.
+    Waves in the same direction (``0 < rho < 1``) give a softer layer than one sheared
+    at the whole rate, softest for equal shares (``1 + rate / 2``): the droops add.
+    Counter-running waves (``rho_S > 1``, ``rho_R < 0``: the stress pumps the rotor's
+    wave) give a stiffer one, still positive since ``rho_S = 1 + |rho_R|``.
+
+    Parameters
+    ----------
+    rate : float
+        Zone-mean sliding speed over ``v_g`` (1, ≥ 0).
+    fraction : float
+        The stator's share ``rho_S = V_S / V`` (1): in [0, 1] for waves in the same
+        direction, above 1 for counter-running ones
+        (:meth:`usmdrive.plant.motor.Motor.waves`).
+    """
+    if fraction == 1.0 or fraction == 0.0:
+        return 1.0 + rate, 1.0
+    compliance = 0.0
+    dcompliance = 0.0
+    for rho in (fraction, 1.0 - fraction):
+        part = 1.0 + abs(rho) * rate
+        compliance += rho / part
+        dcompliance -= rho * abs(rho) / (part * part)
+    stiffening = 1.0 / compliance
+    return stiffening, -dcompliance * stiffening * stiffening
+
+
 def _primitive(s: float) -> tuple[float, float, float]:
     """∫ds, ∫cos s ds, ∫cos² s ds from 0 to s."""
     return s, math.sin(s), 0.5 * s + 0.25 * math.sin(2.0 * s)
@@ -195,12 +233,16 @@ class Contact:
             return p1, self._p_mean, math.pi
         return p1, -p1 * math.cos(a), a
 
-    def evaluate(self, speed: float, xi: float, v_rotor: float, omega: float) -> ContactState:
+    def evaluate(self, speed: float, xi: float, v_rotor: float, omega: float,
+                 fraction: float = 1.0) -> ContactState:
         """Force, power and slope for crest speed ``speed`` (m/s, signed), amplitude ``xi``
         (m), rotor surface speed ``v_rotor`` (m/s) and drive angular frequency ``omega``
-        (rad/s)."""
+        (rad/s); ``fraction`` (1) is the stator's share ``V_S / V`` of the net crest
+        speed (1 or 0 for one vibrator driven; see :func:`series_stiffening`). The point
+        contact's layer has one stiffness, which two parts in series keep: it ignores
+        ``fraction``."""
         if speed < 0.0:
-            st = self.evaluate(-speed, xi, -v_rotor, omega)
+            st = self.evaluate(-speed, xi, -v_rotor, omega, fraction)
             return ContactState(
                 -st.force_n, st.power_w, st.dforce_dv, st.half_angle_rad, -st.dpower_dv
             )
@@ -208,7 +250,7 @@ class Contact:
         p1, p0, a = self.pressure(xi)
         if self.model is ContactModel.POINT:
             return self._point(speed, v_rotor, g, a)
-        return self._distributed(speed, v_rotor, g, p1, p0, a)
+        return self._distributed(speed, v_rotor, g, p1, p0, a, fraction)
 
     def _point(self, speed: float, v_rotor: float, g: float, a: float) -> ContactState:
         # Mashimo & Terashima: the preload acts at the crests, where the surface moves at
@@ -233,14 +275,16 @@ class Contact:
         return mu, -math.copysign(dmu, slip) if slip != 0.0 else 0.0
 
     def _distributed(
-        self, speed: float, v_rotor: float, g: float, p1: float, p0: float, a: float
+        self, speed: float, v_rotor: float, g: float, p1: float, p0: float, a: float,
+        fraction: float = 1.0,
     ) -> ContactState:
         slip, dslip_dv = _mean_slip(speed, v_rotor, a)
         mu, dmu_dv = self._coefficient(slip)
         dmu_dv *= dslip_dv
-        # rate-stiffening layer: shear stiffness grows with the zone's mean sliding speed
-        stiffening = 1.0 + slip / self._v_g
-        dg_dv = -g / self._v_g * dslip_dv
+        # rate-stiffening layer: shear stiffness grows with the zone's mean sliding speed,
+        # each vibrator's part at its own rate, the parts in series
+        stiffening, dstiff = series_stiffening(slip / self._v_g, fraction)
+        dg_dv = -g / self._v_g * dstiff * dslip_dv
         g *= stiffening
         ca = math.cos(a)
         # Regime boundaries in c = cos s, where the elastic stress meets ±mu p.

@@ -261,7 +261,8 @@ class Motor:
 
     def _contact(self, q, angle: float, omega_rotor: float, omega: float):
         w = self.waves(q, angle, omega)
-        st = self.contact.evaluate(w.speed, w.amplitude, omega_rotor * self.radius, omega)
+        st = self.contact.evaluate(w.speed, w.amplitude, omega_rotor * self.radius, omega,
+                                   w.stator_share)
         c_s, c_r = self._damping_of(q, w, st.power_w, omega)
         return w, st, c_s, c_r
 
@@ -344,7 +345,7 @@ class Motor:
         """
         waves = self.waves(q, angle, omega)
         st = self.contact.evaluate(waves.speed, waves.amplitude, omega_rotor * self.radius,
-                                   omega)
+                                   omega, waves.stator_share)
         r = self.radius
         torque = r * st.force_n
         slope = r * r * st.dforce_dv
