@@ -37,6 +37,10 @@ STEADY_TOL = 1e-4
 MAX_SETTLE_S = 5.0
 #: speed samples per ripple period in the ripple measurement
 RIPPLE_SAMPLES = 40
+#: the plant's longest integration step in the ripple measurement, per ripple period: its
+#: adaptive step (tolerance on each step's change) smooths a sharp ripple (the
+#: differential drive's 7.3 % at 0.1 N*m read 6.3 % with steps of a fortieth of a period)
+RIPPLE_STEPS = 200
 #: longest ripple measurement, s (a rotor turning less than one ripple period in it is
 #: measured over this span instead)
 RIPPLE_MAX_S = 5.0
@@ -240,11 +244,18 @@ class Sweep:
             # A differential drive ripples with the rotor angle: average over longer windows.
             window = 0.5 if s.mode is Mode.DIFF else WINDOW_S
             speed, torque, power, p_in, t = _settle_plant(self.motor, drive, window)
-            # measured on a copy: the sweep goes on from the point as it settled
-            ripple_pct = _ripple_pct(_plant_advance(copy.deepcopy(self.motor), drive),
-                                     speed, self.motor.wave_number, window) if ripple else math.nan
+            ripple_pct = self._ripple_pct(drive, speed, window) if ripple else math.nan
             points.append(Point(s, speed * RPM_PER_RAD_S, torque, power, t, p_in, ripple_pct))
         return points
+
+    def _ripple_pct(self, drive: Drive, speed_rad_s: float, window: float) -> float:
+        # measured on a copy: the sweep goes on from the point as it settled
+        probe = copy.deepcopy(self.motor)
+        if speed_rad_s != 0.0:
+            period = ripple_period_s(speed_rad_s, probe.wave_number)
+            probe.max_step = min(probe.max_step, period / RIPPLE_STEPS)
+        return _ripple_pct(_plant_advance(probe, drive), speed_rad_s, probe.wave_number,
+                           window)
 
 
 def differential_speeds(plant: PlantParams, torque_nm: float, freq_hz: float = 47500.0,
