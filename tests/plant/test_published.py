@@ -41,9 +41,9 @@ DIFF_NO_LOAD_BAND = 0.15
 #: dual curve's loaded end and the differential no-load speed, which one set cannot hold
 #: together (docs/plant.md, "Two targets that one parameter set cannot hold")
 MISSES: dict[object, str] = {
-    ("dual", 3): "38.87 rpm against 35.1 (+10.7 %, band 6 %; outside 8 %, held at +7.6 % before)",
-    ("dual", 4): "34.47 rpm against 32.1 (+7.4 %, band 6 %)",
-    "differential-no-load": "15.1 rpm against the single modes' difference 12.0 (+26 %)",
+    ("dual", 3): "37.74 rpm against 35.1 (+7.5 %, band 6 %)",
+    ("dual", 4): "34.60 rpm against 32.1 (+7.8 %, band 6 %)",
+    "differential-no-load": "14.58 rpm against the single modes' difference 12.19 (+20 %)",
 }
 
 

@@ -80,13 +80,13 @@ def test_currents_are_the_periodic_solution(published, width) -> None:
 
 @pytest.mark.parametrize(
     ("fraction", "free"),
-    [(0.05, True), (0.2, False), (0.4, True), (0.5, True), (0.6, False), (1.0, False)],
+    [(0.04, True), (0.2, False), (0.4, False), (0.55, True), (0.6, True), (1.0, False)],
 )
 def test_shares_are_a_fixed_point_of_the_rule(published, fraction, free) -> None:
     # A' in DUAL at a fraction of the full-amplitude widths, its linear motional branch
-    # drawing on it; with the shipped network the current reaches zero inside dead ticks
-    # at 5 % and at 35-50 % (and stays there where the primary lies between the diode
-    # levels): those shares are free (docs/power.md)
+    # drawing on it; with the shipped network and rotor the current reaches zero inside
+    # dead ticks at 3-4 % and at 55-60 % (and stays there where the primary lies between
+    # the diode levels): those shares are free (docs/power.md)
     env = EnvelopeChain.from_params(published)
     n = period_counts_for(47500.0, published.power.pwm.clock_hz)
     ff = env.linear_feed_forward(Mode.DUAL, Direction.FWD, 150.0, 30.0, n, 12.0)
