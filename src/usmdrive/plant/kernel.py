@@ -179,6 +179,7 @@ def vibrator_motional_current(p: np.ndarray, o: int, omega: float, amplitude: co
 contact_half_angle = jit.njit(contact.contact_half_angle)
 contact_mean_slip = jit.njit(contact._mean_slip)
 contact_primitive = jit.njit(contact._primitive)
+contact_series_stiffening = jit.njit(contact.series_stiffening)
 
 
 @jit.njit
@@ -229,13 +230,14 @@ def contact_point(p: np.ndarray, speed: float, v_rotor: float, g: float, a: floa
 
 @jit.njit
 def contact_distributed(p: np.ndarray, speed: float, v_rotor: float, g: float, p1: float,
-                        p0: float, a: float) -> tuple[float, float, float, float, float]:
+                        p0: float, a: float, fraction: float
+                        ) -> tuple[float, float, float, float, float]:
     """Distributed contact of Dong & Xu (``Contact._distributed``)."""
     slip, dslip_dv = contact_mean_slip(speed, v_rotor, a)
     mu, dmu_dv = contact_coefficient(p, slip)
     dmu_dv *= dslip_dv
-    stiffening = 1.0 + slip / p[C_V_G]
-    dg_dv = -g / p[C_V_G] * dslip_dv
+    stiffening, dstiff = contact_series_stiffening(slip / p[C_V_G], fraction)
+    dg_dv = -g / p[C_V_G] * dstiff * dslip_dv
     g *= stiffening
     ca = math.cos(a)
     alpha = g * speed - mu * p1
@@ -306,25 +308,26 @@ def contact_distributed(p: np.ndarray, speed: float, v_rotor: float, g: float, p
 
 @jit.njit
 def contact_evaluate_forward(p: np.ndarray, k: np.ndarray, speed: float, xi: float,
-                             v_rotor: float, omega: float
+                             v_rotor: float, omega: float, fraction: float
                              ) -> tuple[float, float, float, float, float]:
     """``Contact.evaluate`` for ``speed ≥ 0`` (its non-recursive part)."""
     g = p[C_KT] / omega
     p1, p0, a = contact_pressure(p, k, xi)
     if p[C_POINT] != 0.0:
         return contact_point(p, speed, v_rotor, g, a)
-    return contact_distributed(p, speed, v_rotor, g, p1, p0, a)
+    return contact_distributed(p, speed, v_rotor, g, p1, p0, a, fraction)
 
 
 @jit.njit
 def contact_evaluate(p: np.ndarray, k: np.ndarray, speed: float, xi: float, v_rotor: float,
-                     omega: float) -> tuple[float, float, float, float, float]:
+                     omega: float, fraction: float
+                     ) -> tuple[float, float, float, float, float]:
     """(force N, power W, dforce_dv N·s/m, half angle rad, dpower_dv W·s/m) of the
-    contact (``Contact.evaluate``)."""
+    contact; ``fraction`` is the stator's share of the crest speed (``Contact.evaluate``)."""
     if speed < 0.0:
-        st = contact_evaluate_forward(p, k, -speed, xi, -v_rotor, omega)
+        st = contact_evaluate_forward(p, k, -speed, xi, -v_rotor, omega, fraction)
         return -st[0], st[1], st[2], st[3], -st[4]
-    return contact_evaluate_forward(p, k, speed, xi, v_rotor, omega)
+    return contact_evaluate_forward(p, k, speed, xi, v_rotor, omega, fraction)
 
 
 # ------------------------------------------------------------------------- motor
@@ -397,7 +400,7 @@ def motor_contact(p: np.ndarray, k: np.ndarray, sa: complex, sb: complex, ra: co
                   rb: complex, angle: float, omega_rotor: float, omega: float):
     """(waves, contact, c_s, c_r) at one state (``Motor._contact``)."""
     w = motor_waves(p, sa, sb, ra, rb, angle, omega)
-    st = contact_evaluate(p, k, w[0], w[1], omega_rotor * p[M_RADIUS], omega)
+    st = contact_evaluate(p, k, w[0], w[1], omega_rotor * p[M_RADIUS], omega, w[2])
     c_s, c_r = motor_damping_of(p, sa, sb, ra, rb, w[2], st[1], omega)
     return w, st, c_s, c_r
 
@@ -408,7 +411,8 @@ def motor_rotor_update(p: np.ndarray, k: np.ndarray, h: float, sa: complex, sb: 
                        omega: float, load_torque: float):
     """Implicit rotor step: (Ω_new, angle, contact, waves) (``Motor._rotor_update``)."""
     waves = motor_waves(p, sa, sb, ra, rb, angle, omega)
-    st = contact_evaluate(p, k, waves[0], waves[1], omega_rotor * p[M_RADIUS], omega)
+    st = contact_evaluate(p, k, waves[0], waves[1], omega_rotor * p[M_RADIUS], omega,
+                          waves[2])
     r = p[M_RADIUS]
     torque = r * st[0]
     slope = r * r * st[2]
