@@ -611,6 +611,11 @@ def run_child(args: argparse.Namespace) -> None:
     """The atheris process: instrument the package, hand the harness to libFuzzer."""
     import atheris
 
+    from usmdrive import jit
+
+    # The numeric kernels load before instrumenting: numba cannot compile the bytecode
+    # atheris rewrites (the process exits), and their branches are arithmetic, not input.
+    jit.compile_kernels(every=True)
     with atheris.instrument_imports(include=["usmdrive"]):
         import usmdrive.bench.can.attach
         import usmdrive.faults.control

@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import sys
 
-from usmdrive import params
+from usmdrive import jit, params
 from usmdrive.protocol import Interpreter
 from usmdrive.protocol.arguments import BooleanParam, ChoiceParam, NumericParam, ParamSpec
 from usmdrive.protocol.commands import COMMAND_TABLE
@@ -66,6 +66,9 @@ def lines() -> list[str]:
 
 def main() -> int:
     engine = Engine(params.load(), ClockKind.VIRTUAL)
+    # as ``usmdrive serve`` does before it announces the port: numba's first call scans
+    # package metadata and loads its cache from disk, which no command may do
+    jit.compile_kernels()
     interpreter = Interpreter(engine.firmware)
     events: list[dict[str, object]] = []
     state = {"active": False, "inside": False, "pass": 0}
