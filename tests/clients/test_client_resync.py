@@ -15,20 +15,26 @@ from collections.abc import Iterator
 import pytest
 import serial
 
+from tests.busy_load import write_busy_scenario
 from usmdrive.commands import host_cmd
 from usmdrive.host import DriveClient, DriveTimeout
 
-#: simulated seconds of one slow line: several times the reply timeout of wall time
-SLOW_STEP_S = 10
+#: simulated seconds of one slow line: with the busy load, several times the reply
+#: timeout of wall time (a quiet engine runs it in milliseconds)
+SLOW_STEP_S = 20
 #: reply timeout that a SLOW_STEP_S step always overruns, s
 SHORT_TIMEOUT_S = 0.05
 
 
 @pytest.fixture(scope="module")
-def served() -> Iterator[str]:
-    """The pty of a live virtual-clock emulator, shared by the module's tests."""
+def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    """The pty of a live virtual-clock emulator under a busy load, shared by the module's
+    tests."""
+    scenario = write_busy_scenario(tmp_path_factory.mktemp("busy") / "busy.toml",
+                                   4 * SLOW_STEP_S)
     proc = subprocess.Popen(
-        [sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual"],
+        [sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual", "--scenario",
+         str(scenario)],
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
         text=True,
@@ -66,7 +72,7 @@ def test_after_a_timeout_the_next_query_gets_its_own_reply(port: str) -> None:
         with pytest.raises(DriveTimeout):
             drive.query(f"SYST:STEP {SLOW_STEP_S};:SYST:TIME?")
         assert not drive.in_step or drive.time() == SLOW_STEP_S
-        # The late "10.0" is never the identity's answer.
+        # The late "20.0" is never the identity's answer.
         identity = _first_answer(drive, "*IDN?")
         assert identity.startswith("usmdrive,USM-DV emulator,"), identity
         assert drive.in_step
@@ -82,7 +88,7 @@ def test_a_late_step_and_query_reply_is_never_the_next_ones(port: str, check: bo
         with pytest.raises(DriveTimeout):
             drive.step_and_query(SLOW_STEP_S, "SYST:TIME?", first="FREQ 50000")
         drive.serial.timeout = 60.0  # from here on every reply comes in time
-        # SLOW_STEP_S alone would be the late message's time (10.0)
+        # SLOW_STEP_S alone would be the late message's time (20.0)
         assert drive.step_and_query(0.5, "SYST:TIME?;:FREQ?") == f"{SLOW_STEP_S + 0.5};50000.0"
         assert drive.in_step
 

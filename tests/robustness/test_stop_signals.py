@@ -13,6 +13,7 @@ import time
 import pytest
 import serial
 
+from tests.busy_load import write_busy_scenario
 from tests.robustness.serve_process import query, serve_once
 from tests.robustness.test_telemetry_log import _rows
 
@@ -56,16 +57,19 @@ def _reader(host: serial.Serial, into: list[bytes]) -> threading.Thread:
     return thread
 
 
-def test_a_step_cut_short_by_a_stop_pushes_an_error_before_later_replies(start_server) -> None:
-    server = start_server("--clock", "virtual")
+def test_a_step_cut_short_by_a_stop_pushes_an_error_before_later_replies(
+    start_server, tmp_path
+) -> None:
+    scenario = write_busy_scenario(tmp_path / "busy.toml", 60.0)
+    server = start_server("--clock", "virtual", "--scenario", str(scenario))
     received: list[bytes] = []
     with server.host(timeout=0.05) as host:
         host.write(b"*IDN?\n")
         reader = _reader(host, received)
         while not received:
             time.sleep(0.01)
-        host.write(b"SYST:STEP 60;:SYST:TIME?;:SYST:ERR?\n")  # about 3 s of work
-        time.sleep(0.5)
+        host.write(b"SYST:STEP 60;:SYST:TIME?;:SYST:ERR?\n")  # about 2 s of work
+        time.sleep(0.2)
         server.proc.send_signal(signal.SIGTERM)
         assert server.proc.wait(timeout=20) == 0
         reader.join(timeout=5)
