@@ -4,7 +4,7 @@ Tests of what a host sees while a ``SYST:STEP`` runs (timeouts, late replies, a 
 cutting it short) need a step that outlasts their timeouts. In a quiet stretch the
 engine runs minutes of simulated time in milliseconds; a load that changes every
 ``EVERY_S`` is a breakpoint the engine must stop at, so a step costs at least one tick
-per breakpoint (about 30 µs of wall time each, on 2 cores, output off).
+per breakpoint.
 """
 
 from __future__ import annotations

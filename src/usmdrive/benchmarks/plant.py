@@ -10,10 +10,8 @@ kernels are loaded (:func:`usmdrive.jit.compile_kernels`).
 
 Radau rather than LSODA: the right-hand side is only piecewise smooth (the contact's
 regimes, the set-valued bearing friction), and multistep methods carry their history
-across those corners. With the shipped set the fast integrator is 0.07 % from Radau,
-0.14 % from LSODA and 0.82 % from BDF; with a trial set of the fit, 0.03 % from Radau
-and 0.64 % from LSODA. Radau (one-step, implicit, L-stable, order 5) is the reference
-that stays put.
+across those corners; Radau (one-step, implicit, L-stable, order 5) is the reference
+that stays put. The figures are in docs/performance.md.
 """
 
 from __future__ import annotations
