@@ -93,8 +93,10 @@ def test_a_pool_run_outlasts_the_workers_parent_check(tmp_path, published) -> No
     from usmdrive.grid.spec import DriveKind
     from usmdrive.modes import Mode
 
-    spec = build(published, Mode.STAT, drive=DriveKind.IDEAL,
-                 settings={"freq": "46800:48200:20", "torque": "0,0.1,0.2"})
+    # DIFF points through the power chain, each averaged over a 0.5 s window (ideal-drive
+    # points run a thousand a second)
+    spec = build(published, Mode.DIFF, drive=DriveKind.CHAIN,
+                 settings={"freq": "47400,47600", "torque": "0:0.35:0.05"})
     import time
 
     start = time.perf_counter()

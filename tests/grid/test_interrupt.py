@@ -18,8 +18,10 @@ from usmdrive.grid import build, run_grid
 from usmdrive.modes import Mode
 from usmdrive.sweep import DriveKind
 
-#: DIFF points average over 0.5 s windows: slow enough to stop a run midway
-GRID = ["sweep", "grid", "--mode", "DIFF", "--drive", "ideal", "--freq", "47400,47600",
+#: DIFF points through the power chain, one at a time (about 0.6 s each on 2 cores):
+#: slow enough to stop a run midway (ideal-drive points run in lockstep batches, a
+#: thousand a second)
+GRID = ["sweep", "grid", "--mode", "DIFF", "--drive", "chain", "--freq", "47400,47600",
         "--torque", "0:0.35:0.05", "--quiet"]
 POINTS = 2 * 8
 
@@ -84,7 +86,7 @@ def test_interrupted_and_resumed_grid_equals_an_uninterrupted_one(tmp_path, publ
     assert sorted(computed) == list(range(POINTS)), "a point computed twice or never"
     assert set(_logged(logs[2])).isdisjoint(int(r.split(",")[0]) for r in after_kill)
 
-    spec = build(published, Mode.DIFF, drive=DriveKind.IDEAL,
+    spec = build(published, Mode.DIFF, drive=DriveKind.CHAIN,
                  settings={"freq": "47400,47600", "torque": "0:0.35:0.05"})
     reference = tmp_path / "reference.csv"
     run_grid(spec, reference)
