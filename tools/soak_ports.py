@@ -82,7 +82,18 @@ def _footprint(pid: int) -> tuple[int, int]:
 
 def _drain(port: serial.Serial) -> int:
     waiting = port.in_waiting
-    return len(port.read(waiting)) if waiting else 0
+    if not waiting:
+        return 0
+    try:
+        return len(port.read(waiting))
+    except serial.SerialException as exc:
+        # Bytes counted waiting and gone at the read: replies to this client's previous
+        # session, which the server discards once it sees that session's hang-up
+        # (PROTOCOL.md section 1); under load it may see it after the reopen. pyserial
+        # reports that as an error of its own; the port is fine.
+        if "returned no data" in str(exc):
+            return 0
+        raise
 
 
 def _host(path: str, stop: threading.Event, run: PortRun) -> None:
