@@ -421,3 +421,27 @@ def test_parse_errors_carry_a_detail_but_standard_text() -> None:
     assert err.text == "Data out of range"
     assert "70000" in err.detail
     assert "70000" in str(err)
+
+
+def test_a_line_parsed_again_gives_the_same_commands() -> None:
+    first = parse_line("SOUR:FREQ 47000;PHAS 10;:MEAS:SPE?")
+    again = parse_line("SOUR:FREQ 47000;PHAS 10;:MEAS:SPE?")
+    assert again == first
+    assert [c.id for c in again] == [CommandId.FREQ, CommandId.PHAS, CommandId.MEAS_SPE]
+
+
+def test_a_line_with_an_error_gives_a_fresh_error_each_time() -> None:
+    first = parse_line("FREQ 1;NOPE?")
+    again = parse_line("FREQ 1;NOPE?")
+    assert isinstance(first[0], ScpiError) and isinstance(again[0], ScpiError)
+    assert first[0] is not again[0]
+    assert [type(item) for item in again] == [ScpiError, ScpiError]
+
+
+def test_the_parsed_lines_kept_stay_bounded() -> None:
+    from usmdrive.protocol import parser
+
+    for n in range(3 * parser.PARSED_LINES_KEPT):
+        assert parse_line(f"FREQ {40000 + n}")[0] == Command(CommandId.FREQ, False, (40000.0 + n,))
+    assert len(parser._PARSED) <= parser.PARSED_LINES_KEPT
+    assert parse_line("FREQ 40000") == (Command(CommandId.FREQ, False, (40000.0,)),)

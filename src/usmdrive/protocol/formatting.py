@@ -57,7 +57,8 @@ def format_reply(value: object) -> str:
     if isinstance(value, numbers.Real):
         return format_float(float(value))
     if isinstance(value, str):
-        if not all(" " <= c <= "~" for c in value):
+        # isprintable() on ASCII text is exactly " " to "~" (TAB is not printable)
+        if not (value.isascii() and value.isprintable()):
             raise ValueError(f"reply is not printable ASCII: {value!r}")
         if any(UNIT_SEPARATOR in part for part in value.replace('""', "").split('"')[::2]):
             # outside quoted strings a ';' would split the unit in two

@@ -10,9 +10,16 @@ path. A unit that fails leaves the path as it was, unless its header was valid.
 
 from __future__ import annotations
 
+from itertools import islice
+
 from usmdrive.protocol.commands import Command, CommandSpec, find_spec
 from usmdrive.protocol.errors import ErrorCode, ScpiError
 from usmdrive.protocol.lexer import ProgramUnit, Token, lex_line
+
+#: lines parsed lately that parsed without an error, and their commands
+_PARSED: dict[str, tuple[Command, ...]] = {}
+#: lines kept in :data:`_PARSED`: a host repeats a handful of query lines
+PARSED_LINES_KEPT = 256
 
 
 def parse_line(text: str) -> tuple[Command | ScpiError, ...]:
@@ -20,7 +27,25 @@ def parse_line(text: str) -> tuple[Command | ScpiError, ...]:
 
     Errors are returned, not raised, in the place of the unit they concern, so the
     caller can push them onto the error queue in stream order.
+
+    A line depends only on its text and commands are immutable, so the commands of
+    the lines parsed lately are kept and given again (a line with an error is parsed
+    afresh each time: its errors are exception objects raised and caught anew).
     """
+    parsed = _PARSED.get(text)
+    if parsed is not None:
+        return parsed
+    items = _parse(text)
+    if not any(isinstance(item, ScpiError) for item in items):
+        if len(_PARSED) >= PARSED_LINES_KEPT:
+            # the oldest quarter goes (dicts keep insertion order)
+            for stale in list(islice(_PARSED, PARSED_LINES_KEPT // 4)):
+                del _PARSED[stale]
+        _PARSED[text] = items  # type: ignore[assignment]
+    return items
+
+
+def _parse(text: str) -> tuple[Command | ScpiError, ...]:
     path: tuple[str, ...] = ()
     items: list[Command | ScpiError] = []
     for unit in lex_line(text):
