@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import os
+
+import pytest
 import serial
 
 from usmdrive.host import DriveClient
-from usmdrive.host.lines import LineReader
+from usmdrive.host.errors import DriveConnectionError
+from usmdrive.host.lines import LineReader, port_descriptor
 
 
 class _CountingPort:
@@ -105,3 +109,26 @@ def test_a_line_held_in_the_buffer_is_never_the_next_querys_reply() -> None:
     assert drive.serial.in_waiting == 0 and drive.lines.buffered == b"nobody's\n"
     assert drive.query("FAST?") == "1"  # the client resynchronised first
     assert drive.in_step
+
+
+def test_a_pty_port_is_read_through_its_descriptor_in_chunks() -> None:
+    master, slave = os.openpty()
+    try:
+        with serial.Serial(os.ttyname(slave), timeout=0.05) as link:
+            assert port_descriptor(link) == link.fd
+            lines = LineReader(link)
+            os.write(master, b"47505.9;1\nFW")
+            assert lines.readline(1.0) == b"47505.9;1"
+            assert lines.buffered == b"FW"  # the whole chunk was taken in one read
+            assert lines.readline(0.05) is None and lines.buffered == b"FW"
+            os.write(master, b"D\n")
+            assert lines.readline(1.0) == b"FWD"
+            os.close(master)
+            master = -1
+            with pytest.raises(DriveConnectionError):
+                lines.readline(1.0)  # the other side is gone
+        assert port_descriptor(link) is None  # closed
+    finally:
+        os.close(slave)
+        if master >= 0:
+            os.close(master)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import select
 import time
 
 import serial
@@ -10,6 +12,22 @@ from usmdrive.host.errors import DriveConnectionError
 
 #: the line end of every response message (PROTOCOL.md section 2)
 LF = b"\n"
+#: bytes asked of a port's descriptor per read, at most
+READ_CHUNK = 4096
+
+
+def port_descriptor(link: serial.SerialBase) -> int | None:
+    """The open descriptor of a pyserial POSIX port (non-blocking), or None for any
+    other port (a URL such as ``loop://``, a double) or a closed one.
+
+    Reading and writing it directly costs one system call for what pyserial's
+    ``read``/``write`` do in three to six (a ``select`` before every read and after
+    every write, a one-byte first read).
+    """
+    if not isinstance(link, serial.Serial) or not hasattr(link, "pipe_abort_read_r"):
+        return None
+    fd = getattr(link, "fd", None)
+    return fd if isinstance(fd, int) and fd >= 0 and link.is_open else None
 
 
 class LineReader:
@@ -29,6 +47,8 @@ class LineReader:
     def __init__(self, link: serial.SerialBase) -> None:
         self.link = link
         self._buffer = bytearray()
+        #: a poll of the port's descriptor (POSIX ports), kept with the descriptor's number
+        self._poll: tuple[int, select.poll] | None = None
 
     @property
     def buffered(self) -> bytes:
@@ -90,7 +110,10 @@ class LineReader:
         return line
 
     def _read_some(self) -> bytes:
-        """What the port holds, or the first byte to arrive within its timeout."""
+        """What the port holds, or the first bytes to arrive within its timeout."""
+        fd = port_descriptor(self.link)
+        if fd is not None:
+            return self._read_descriptor(fd)
         try:
             try:
                 waiting = self.link.in_waiting
@@ -99,3 +122,27 @@ class LineReader:
             return self.link.read(waiting or 1)
         except (serial.SerialException, OSError) as exc:
             raise DriveConnectionError(f"reading from the port failed: {exc}") from exc
+
+    def _read_descriptor(self, fd: int) -> bytes:
+        """What a POSIX port's descriptor holds, once readable within the port's timeout
+        (b"" if it is not): one ``poll`` and one ``read``."""
+        if self._poll is None or self._poll[0] != fd:
+            poller = select.poll()
+            poller.register(fd, select.POLLIN)
+            self._poll = (fd, poller)
+        timeout = self.link.timeout
+        try:
+            if not self._poll[1].poll(None if timeout is None else timeout * 1e3):
+                return b""
+            chunk = os.read(fd, READ_CHUNK)
+        except BlockingIOError:
+            return b""  # taken by another reader of the port in between
+        except OSError as exc:
+            raise DriveConnectionError(f"reading from the port failed: {exc}") from exc
+        if not chunk:
+            # as pyserial: a device that is gone polls readable and reads nothing
+            raise DriveConnectionError(
+                "reading from the port failed: it reports readiness to read but returned "
+                "no data (device disconnected?)"
+            )
+        return chunk
