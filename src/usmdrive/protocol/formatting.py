@@ -48,6 +48,8 @@ def format_reply(value: object) -> str:
         For a string that is not printable ASCII (it would break the line framing), or
         with a ``;`` outside a quoted string (it would split the response unit).
     """
+    if type(value) is float:  # the common reply, ahead of the abstract-class checks
+        return format_float(value)
     if isinstance(value, enum.Enum):
         return str(value.value).upper()
     if isinstance(value, bool | np.bool_):
