@@ -177,6 +177,8 @@ class PtyServer:
             self._selector.close()
             raise
         self._vacancy: select.epoll | None = None
+        #: a poll of the master that does not wait, for hang-up probes
+        self._probe: select.poll | None = None
         self._presence: HostPresence | None = None
         self._departures_seen = 0
         self._cut_seen = 0  # stream position where the last host that left ended
@@ -520,9 +522,11 @@ class PtyServer:
         """Whether no one has the port open (checked once, without waiting)."""
         if self._presence is None:
             return False  # the port holds its own slave descriptor
-        probe = select.poll()
-        probe.register(self.port.master_fd, select.POLLIN)
-        return any(mask & select.POLLHUP for _, mask in probe.poll(0))
+        if self._probe is None:
+            # made once: the master's number never changes while the server lives
+            self._probe = select.poll()
+            self._probe.register(self.port.master_fd, select.POLLIN)
+        return any(mask & select.POLLHUP for _, mask in self._probe.poll(0))
 
     def _vacate(self) -> None:
         assert self._vacancy is not None
