@@ -10,8 +10,6 @@ path. A unit that fails leaves the path as it was, unless its header was valid.
 
 from __future__ import annotations
 
-from itertools import islice
-
 from usmdrive.protocol.commands import Command, CommandSpec, find_spec
 from usmdrive.protocol.errors import ErrorCode, ScpiError
 from usmdrive.protocol.lexer import ProgramUnit, Token, lex_line
@@ -38,9 +36,9 @@ def parse_line(text: str) -> tuple[Command | ScpiError, ...]:
     items = _parse(text)
     if not any(isinstance(item, ScpiError) for item in items):
         if len(_PARSED) >= PARSED_LINES_KEPT:
-            # the oldest quarter goes (dicts keep insertion order)
-            for stale in list(islice(_PARSED, PARSED_LINES_KEPT // 4)):
-                del _PARSED[stale]
+            # all go at once: one call, safe with interpreters on other threads, and
+            # a host's few lines are back after one parse each
+            _PARSED.clear()
         _PARSED[text] = items  # type: ignore[assignment]
     return items
 
