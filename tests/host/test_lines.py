@@ -9,7 +9,7 @@ import serial
 
 from usmdrive.host import DriveClient
 from usmdrive.host.errors import DriveConnectionError
-from usmdrive.host.lines import LineReader, port_descriptor
+from usmdrive.host.lines import LineReader, port_descriptor, write_port
 
 
 class _CountingPort:
@@ -132,3 +132,17 @@ def test_a_pty_port_is_read_through_its_descriptor_in_chunks() -> None:
         os.close(slave)
         if master >= 0:
             os.close(master)
+
+
+def test_write_port_writes_a_pty_through_its_descriptor_and_a_url_through_pyserial() -> None:
+    master, slave = os.openpty()
+    try:
+        with serial.Serial(os.ttyname(slave), timeout=0.05) as link:
+            write_port(link, b"MEAS:SPE?\n" * 8)
+            assert os.read(master, 200) == b"MEAS:SPE?\n" * 8
+    finally:
+        os.close(slave)
+        os.close(master)
+    with serial.serial_for_url("loop://", timeout=0.05) as loop:
+        write_port(loop, b"*IDN?\n")
+        assert loop.read(6) == b"*IDN?\n"

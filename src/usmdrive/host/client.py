@@ -6,7 +6,6 @@ import contextlib
 import enum
 import itertools
 import math
-import os
 import random
 import time
 from collections.abc import Iterator
@@ -24,7 +23,7 @@ from usmdrive.host.errors import (
     DriveProtocolError,
     DriveTimeout,
 )
-from usmdrive.host.lines import LineReader, port_descriptor
+from usmdrive.host.lines import LineReader, write_port
 from usmdrive.host.replies import (
     Identity,
     parse_bool,
@@ -86,15 +85,6 @@ class Exchange:
     message: str | None = None
     replies: list[str] = field(default_factory=list)
     errors: list[tuple[int, str]] = field(default_factory=list)
-
-
-def _write_some(fd: int, data: bytes) -> int:
-    """Bytes of ``data`` a port's non-blocking descriptor took in one ``write`` (0 if it
-    had no room; pyserial then writes the rest, waiting up to its write timeout)."""
-    try:
-        return os.write(fd, data)
-    except BlockingIOError:
-        return 0
 
 
 def _number(value: float) -> str:
@@ -311,11 +301,7 @@ class DriveClient:
         except UnicodeEncodeError as exc:
             raise UsageError(f"commands are ASCII only: {lines!r}") from exc
         try:
-            fd = port_descriptor(self._serial)
-            if fd is not None:
-                data = data[_write_some(fd, data) :]
-            if data:  # not a POSIX port, or it did not take everything at once
-                self._serial.write(data)
+            write_port(self._serial, data)
             self._serial.flush()
         except serial.SerialTimeoutException as exc:
             raise DriveTimeout(f"could not send {lines!r} within {self.timeout} s") from exc

@@ -8,6 +8,7 @@ import time
 from usmdrive.errors import UsageError
 from usmdrive.host.client import DriveClient
 from usmdrive.host.errors import DriveTimeout
+from usmdrive.host.lines import write_port
 
 #: queries kept in flight when measuring sustained throughput (well under 256-byte lines)
 PIPELINE_WINDOW = 8
@@ -48,7 +49,7 @@ def _pipelined_rate(drive: DriveClient, command: str, count: int, window: int) -
     while received < count:
         burst = min(window - (sent - received), count - sent)
         if burst > 0:
-            link.write(line * burst)
+            write_port(link, line * burst)  # as the client writes a command
             sent += burst
         if replies.readline(drive.timeout) is None:
             raise DriveTimeout(f"no reply to {command!r} after {received} of {count}")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import select
 import time
@@ -28,6 +29,21 @@ def port_descriptor(link: serial.SerialBase) -> int | None:
         return None
     fd = getattr(link, "fd", None)
     return fd if isinstance(fd, int) and fd >= 0 and link.is_open else None
+
+
+def write_port(link: serial.SerialBase, data: bytes) -> None:
+    """Write ``data`` to ``link``: a POSIX port's descriptor takes what it has room for
+    in one ``write``, pyserial's ``write`` the rest (waiting up to the port's write
+    timeout) and everything for any other port.
+
+    Raises what pyserial's ``write`` raises, and ``OSError`` from the descriptor.
+    """
+    fd = port_descriptor(link)
+    if fd is not None:
+        with contextlib.suppress(BlockingIOError):  # no room now: pyserial waits for it
+            data = data[os.write(fd, data) :]
+    if data:
+        link.write(data)
 
 
 class LineReader:
