@@ -524,9 +524,17 @@ class PtyServer:
             return False  # the port holds its own slave descriptor
         if self._probe is None:
             # made once: the master's number never changes while the server lives
-            self._probe = select.poll()
-            self._probe.register(self.port.master_fd, select.POLLIN)
-        return any(mask & select.POLLHUP for _, mask in self._probe.poll(0))
+            self._probe = self._master_poll()
+        try:
+            events = self._probe.poll(0)
+        except RuntimeError:  # another thread is in it (only the contract forbids that)
+            events = self._master_poll().poll(0)
+        return any(mask & select.POLLHUP for _, mask in events)
+
+    def _master_poll(self) -> select.poll:
+        probe = select.poll()
+        probe.register(self.port.master_fd, select.POLLIN)
+        return probe
 
     def _vacate(self) -> None:
         assert self._vacancy is not None
