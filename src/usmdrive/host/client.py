@@ -23,7 +23,7 @@ from usmdrive.host.errors import (
     DriveProtocolError,
     DriveTimeout,
 )
-from usmdrive.host.lines import LineReader
+from usmdrive.host.lines import LineReader, write_port
 from usmdrive.host.replies import (
     Identity,
     parse_bool,
@@ -301,7 +301,7 @@ class DriveClient:
         except UnicodeEncodeError as exc:
             raise UsageError(f"commands are ASCII only: {lines!r}") from exc
         try:
-            self._serial.write(data)
+            write_port(self._serial, data)
             self._serial.flush()
         except serial.SerialTimeoutException as exc:
             raise DriveTimeout(f"could not send {lines!r} within {self.timeout} s") from exc
