@@ -80,10 +80,11 @@ class PwmRegisters:
             raise UsageError(f"dead_counts must be in 0..N/4, got {self.dead_counts}")
         if len(self.channels) != N_CHANNELS:
             raise UsageError(f"expected {N_CHANNELS} channels, got {len(self.channels)}")
+        n = self.period_counts
         for ch in self.channels:
-            for count in (ch.rise_a, ch.rise_b):
-                if not 0 <= count < self.period_counts:
-                    raise UsageError(f"register count {count} outside 0..{self.period_counts - 1}")
+            if not (0 <= ch.rise_a < n and 0 <= ch.rise_b < n):
+                count = ch.rise_a if not 0 <= ch.rise_a < n else ch.rise_b
+                raise UsageError(f"register count {count} outside 0..{n - 1}")
 
     @property
     def half_counts(self) -> int:
@@ -162,10 +163,16 @@ def channel_settings(
     PwmRegisters
     """
     n = period_counts
-    pulses = list(pulse) if isinstance(pulse, Sequence) else [pulse] * N_CHANNELS
+    # a list or tuple first: the Sequence check is an ABC lookup, and the feed-forward
+    # builds registers many times a pass
+    if type(pulse) is list or type(pulse) is tuple or isinstance(pulse, Sequence):
+        pulses = list(pulse)
+    else:
+        pulses = [pulse] * N_CHANNELS
     if len(pulses) != N_CHANNELS or len(trim_counts) != N_CHANNELS:
         raise UsageError("pulse and trim_counts need one value per channel (A, B, A', B')")
-    enabled = (mode.drives_stator, mode.drives_stator, mode.drives_rotor, mode.drives_rotor)
+    stator, rotor = mode.drives_stator, mode.drives_rotor
+    enabled = (stator, stator, rotor, rotor)
     channels = []
     for k, centre in enumerate(channel_centres(mode, direction, phase_deg, n)):
         value = pulses[k]
@@ -175,8 +182,26 @@ def channel_settings(
         if not 0 <= width <= n // 2:
             raise UsageError(f"pulse width {width} counts outside 0..{n // 2}")
         rise_a = round(centre + trim_counts[k] - width / 2.0) % n
-        channels.append(ChannelRegisters(enabled[k], rise_a, (rise_a + width) % n))
+        channels.append(_channel(enabled[k], rise_a, (rise_a + width) % n))
     return PwmRegisters(n, dead_counts, tuple(channels))
+
+
+#: channel registers already made, by (enabled, rise_a, rise_b): they are immutable
+#: values, and the feed-forward asks for the same few counts again and again
+_CHANNELS: dict[tuple[bool, int, int], ChannelRegisters] = {}
+#: entries past which :data:`_CHANNELS` starts afresh
+_CHANNEL_CACHE = 4096
+
+
+def _channel(enabled: bool, rise_a: int, rise_b: int) -> ChannelRegisters:
+    """``ChannelRegisters(enabled, rise_a, rise_b)``, shared with earlier equal ones."""
+    key = (enabled, rise_a, rise_b)
+    channel = _CHANNELS.get(key)
+    if channel is None:
+        if len(_CHANNELS) >= _CHANNEL_CACHE:
+            _CHANNELS.clear()
+        channel = _CHANNELS[key] = ChannelRegisters(enabled, rise_a, rise_b)
+    return channel
 
 
 @dataclass(frozen=True)
