@@ -19,6 +19,13 @@ OVERTEMP_C = 80.0
 #: how long after reaching full amplitude the drive counts as settling, s (the
 #: firmware's amplitude control starts trimming after 20 ms, PROTOCOL.md 6.4)
 SETTLE_S = 0.02
+# the bits as plain ints: or-ing an int with an IntFlag builds a flag each time, and
+# the conditions are judged every control period
+_CURRENT, _POWER = int(QuestionableBit.CURRENT), int(QuestionableBit.POWER)
+_TEMPERATURE, _SENSOR = int(QuestionableBit.TEMPERATURE), int(QuestionableBit.SENSOR)
+_PULLED_OUT = int(QuestionableBit.PULLED_OUT)
+_RAMPING, _SETTLING = int(OperationBit.RAMPING), int(OperationBit.SETTLING)
+_TRACKING_READY = int(OperationBit.TRACKING_READY)
 
 
 class SelfTestBit(enum.IntFlag):
@@ -67,34 +74,34 @@ def questionable_condition(state: DriveState) -> int:
     """The questionable condition register's bits for ``state``."""
     bits = 0
     if state.tripped:
-        bits |= QuestionableBit.CURRENT
+        bits |= _CURRENT
     if state.bus_low:
-        bits |= QuestionableBit.POWER
+        bits |= _POWER
     if state.hottest_c > OVERTEMP_C:
-        bits |= QuestionableBit.TEMPERATURE
+        bits |= _TEMPERATURE
     if state.sensor_fault:
-        bits |= QuestionableBit.SENSOR
+        bits |= _SENSOR
     if state.pulled_out:
-        bits |= QuestionableBit.PULLED_OUT
-    return int(bits)
+        bits |= _PULLED_OUT
+    return bits
 
 
 def operation_condition(state: DriveState) -> int:
     """The operation condition register's bits for ``state``."""
     bits = 0
     if state.ramping:
-        bits |= OperationBit.RAMPING
+        bits |= _RAMPING
     full = state.full_for_s > 0.0
     if full and state.full_for_s < SETTLE_S:
-        bits |= OperationBit.SETTLING
+        bits |= _SETTLING
     if (
         full
         and state.full_for_s >= SETTLE_S
         and state.turning
         and not questionable_condition(state)
     ):
-        bits |= OperationBit.TRACKING_READY
-    return int(bits)
+        bits |= _TRACKING_READY
+    return bits
 
 
 def self_test(

@@ -102,6 +102,9 @@ class Ina226:
     _cycle_running: bool = True
     _pending: int = 0
     _latched: int = 0
+    #: (config, mode, averages, cycle) of the configuration last asked (the feed and
+    #: every conversion ask them; the register changes rarely)
+    _timing: tuple[int, int, int, float] = (-1, 0, 1, 0.0)
 
     def __post_init__(self) -> None:
         self.reset()
@@ -143,12 +146,23 @@ class Ina226:
     @property
     def cycle_s(self) -> float:
         """Time from one result update to the next in the current mode, s (inf if idle)."""
-        mode = self.mode & 3
-        if mode == 0:
-            return float("inf")
-        t = (self.shunt_conversion_s if mode & 1 else 0.0) + \
-            (self.bus_conversion_s if mode & 2 else 0.0)
-        return self.averages * t
+        return self._config_timing()[3]
+
+    def _config_timing(self) -> tuple[int, int, int, float]:
+        """(config, mode, averages, cycle_s) of the configuration register now."""
+        config = self.registers[CONFIG]
+        timing = self._timing
+        if timing[0] != config:
+            mode = config & 7
+            averages = AVERAGES[(config >> 9) & 7]
+            if mode & 3 == 0:
+                cycle = float("inf")
+            else:
+                t = (CONVERSION_S[(config >> 3) & 7] if mode & 1 else 0.0) + \
+                    (CONVERSION_S[(config >> 6) & 7] if mode & 2 else 0.0)
+                cycle = averages * t
+            timing = self._timing = (config, mode, averages, cycle)
+        return timing
 
     def _restart_cycle(self) -> None:
         self._cycle_start = self.time_s
@@ -200,7 +214,7 @@ class Ina226:
         if duration_s < 0:
             raise UsageError("cannot feed the sensor a negative duration")
         end = self.time_s + duration_s
-        cycle = self.cycle_s  # the configuration cannot change during one feed
+        _, mode, _, cycle = self._config_timing()  # the configuration cannot change here
         first = True
         while self._cycle_running:
             cycle_end = self._cycle_start + cycle
@@ -213,7 +227,6 @@ class Ina226:
                 # cycles' noise (so the random stream is the same) and move on.
                 skip = int((end - self._cycle_start) / cycle) - 1
                 if skip > 0:
-                    mode = self.mode & 3
                     draws = skip * ((mode & 1) + ((mode >> 1) & 1))
                     self.rng.standard_normal(draws)
                     self.registers[MASK] |= CVRF
@@ -239,9 +252,8 @@ class Ina226:
             self._charge = 0.0
             self._volt_seconds = 0.0
             return
-        cycle = self.cycle_s
-        n = self.averages
-        mode = self.mode & 3
+        _, full_mode, n, cycle = self._config_timing()
+        mode = full_mode & 3
         if mode & 1:
             shunt_v = self._charge / cycle * self.shunt_ohm
             shunt_v += self.rng.normal(0.0, self.noise_shunt_v / math.sqrt(n))
@@ -254,7 +266,7 @@ class Ina226:
         self._derive()
         self.registers[MASK] |= CVRF
         self._check_alert()
-        triggered = self.mode < 4
+        triggered = full_mode < 4
         self._cycle_start = self.time_s
         self._charge = 0.0
         self._volt_seconds = 0.0
@@ -270,6 +282,8 @@ class Ina226:
 
     def _check_alert(self) -> None:
         mask = self.registers[MASK]
+        if not mask & ALERT_BITS:
+            return  # no limit enabled (the usual case): nothing can trip
         limit = self.registers[ALERT]
         shunt = _s16(self.registers[SHUNT])
         tripped = ((mask & SOL and shunt > _s16(limit)) or (mask & SUL and shunt < _s16(limit))

@@ -254,8 +254,8 @@ class Engine:
             sensor.feed(dt, current, bus_v)
         group = np.array(out.group_currents) * connected  # an open lead carries nothing
         return ChainReadings(
-            piezo_voltages=tuple(complex(v) for v in sensed),  # type: ignore[arg-type]
-            group_currents=tuple(complex(i) for i in group),  # type: ignore[arg-type]
+            piezo_voltages=tuple(sensed.tolist()),  # type: ignore[arg-type]
+            group_currents=tuple(group.tolist()),  # type: ignore[arg-type]
             supply_currents=supply,
             bus_voltage_v=bus_v,
         )

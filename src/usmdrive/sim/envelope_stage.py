@@ -101,14 +101,8 @@ class EnvelopeStage:
             self._full_solve(hardware, registers, bus_v, omega, motional, admittance)
         sensed = self._v_open / (1.0 + self._z_out * admittance)
         v_piezo = sensed * connected
-        drive = Drive(
-            omega,
-            complex(v_piezo[0]),
-            complex(v_piezo[1]),
-            complex(v_piezo[2]),
-            complex(v_piezo[3]),
-            brake_nm,
-        )
+        va, vb, vap, vbp = v_piezo.tolist()
+        drive = Drive(omega, va, vb, vap, vbp, brake_nm)
         self.motor.advance(dt, start._replace(omega=omega, load_torque=brake_nm), drive)
         # A group whose voltage moved by more than SETTLED_STEP per period has a mode
         # still settling at the tick's end (its lag is a fixed 0.2-0.3 ms: over a tick
