@@ -471,6 +471,11 @@ class EnvelopeChain:
             self._thevenin_cache[key] = hit
         return hit
 
+    def output_impedances(self, omega: float) -> np.ndarray:
+        """``Z_out`` of every channel's network at ``omega`` (see
+        :meth:`MatchingNetwork.thevenin`), ohm; from the cached Thevenin equivalents."""
+        return np.array([self._thevenin(k, omega)[1] for k in range(N_CHANNELS)])
+
     def _ripple(self, k: int, omega: float, spec: BridgeSpectrum) -> np.ndarray:
         """Harmonic currents ``V_k / Z_in(k w)`` of bridge k (orders 2 and up), A."""
         return spec.voltage[1:] * self._ripple_admittance(k, omega)

@@ -79,6 +79,8 @@ class SteadyDiodes:
         # keyed by the layout's id, which stays unique while the entry holds the layout
         self._layouts: dict[int, tuple[BridgeLayout, np.ndarray, np.ndarray, np.ndarray]] = {}
         self._last: dict[int, tuple[BridgeLayout, np.ndarray]] = {}
+        #: per layout (by id, as above): its dead ticks' levels and bus signs
+        self._dead: dict[int, tuple[BridgeLayout, tuple[np.ndarray, ...]]] = {}
 
     def kernel(self, ticks: int) -> tuple[np.ndarray, np.ndarray]:
         """Periodic primary current and piezo voltage after one tick of 1 V, and their
@@ -139,6 +141,22 @@ class SteadyDiodes:
             self._layouts.clear()
         self._layouts[id(layout)] = (layout, a_pos, g, turn)
         return a_pos, g, turn
+
+    def _dead_levels(self, layout: BridgeLayout) -> tuple[np.ndarray, ...]:
+        """``(low, high, level_step, bus_step)`` of a layout's dead ticks (cached): the
+        levels (V) with a positive / negative current, and what the negative-current
+        diodes add to the level and the bus sign. The solves of one register set ask
+        them every time; they are read only."""
+        hit = self._dead.get(id(layout))
+        if hit is not None:
+            return hit[1]
+        dead = layout.dead_pieces
+        low, high = layout.source_pos[dead], layout.source_neg[dead]
+        out = (low, high, high - low, layout.bus_neg[dead] - layout.bus_pos[dead])
+        if len(self._dead) >= LAYOUT_CACHE:
+            self._dead.clear()
+        self._dead[id(layout)] = (layout, out)
+        return out
 
     def _scaled_kernel(self, ticks: int) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`kernel` in the rule's rows (current A, primary voltage V), cached."""
@@ -227,7 +245,8 @@ class SteadyDiodes:
                 a_pos, g, turn, primary, complex(motional), complex(per_volt),
                 layout.source_pos, layout.source_neg, dead, layout.weight[:, 0],
             )
-            return a, g, layout.source_pos[dead], layout.source_neg[dead]
+            low, high = self._dead_levels(layout)[:2]
+            return a, g, low, high
         if per_volt != 0j:
             # the fundamental is linear in the shares, and so is the current it draws
             fundamental = layout.weight[:, 0]
@@ -267,8 +286,9 @@ class SteadyDiodes:
         dead = layout.dead_pieces
         if len(dead):
             f = self.shares(layout, motional, omega, guess, per_volt)
-            levels[dead] += f * (layout.source_neg[dead] - layout.source_pos[dead])
-            bus[dead] += f * (layout.bus_neg[dead] - layout.bus_pos[dead])
+            _, _, level_step, bus_step = self._dead_levels(layout)
+            levels[dead] += f * level_step
+            bus[dead] += f * bus_step
         return levels, bus
 
     def currents(

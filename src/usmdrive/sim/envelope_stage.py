@@ -91,8 +91,9 @@ class EnvelopeStage:
             connection), V.
         """
         volts = np.array(start[1:5], complex)
+        before = np.abs(volts)
         motional = np.array(outputs.motional_currents) * connected
-        admittance = self._load_admittance(motional, volts, omega, connected, outputs)
+        admittance = self._load_admittance(motional, volts, before, omega, connected, outputs)
         if not (
             registers is self._solved_registers
             and bus_v == self._solved_bus
@@ -107,7 +108,7 @@ class EnvelopeStage:
         # A group whose voltage moved by more than SETTLED_STEP per period has a mode
         # still settling at the tick's end (its lag is a fixed 0.2-0.3 ms: over a tick
         # of several periods the same move leaves it as settled as a slow ramp).
-        before, after = np.abs(volts), np.abs(v_piezo)
+        after = np.abs(v_piezo)
         self._settled = np.abs(after - before) <= SETTLED_STEP * periods * np.maximum(after, before)
         return drive, self._solved_supply, sensed
 
@@ -115,6 +116,7 @@ class EnvelopeStage:
         self,
         motional: np.ndarray,
         volts: np.ndarray,
+        magnitude: np.ndarray,
         omega: float,
         connected: np.ndarray,
         outputs: Outputs,
@@ -127,7 +129,7 @@ class EnvelopeStage:
         time constant), the mode settles within a fraction of this period: its steady
         admittance, the contact's damping included, is the load.
         """
-        reliable = (np.abs(volts) > 1e-9) & self._settled
+        reliable = (magnitude > 1e-9) & self._settled  # magnitude: |volts|, V
         if reliable.all():
             return motional / volts
         contact = outputs.contact_damping
@@ -149,9 +151,7 @@ class EnvelopeStage:
         # admittance), not on last period's current: they make most of a narrow
         # pulse's fundamental.
         state = chain.solve_admittance(registers, bus_v, admittance)
-        self._z_out = np.array(
-            [net.thevenin(omega, chain.loop_resistance)[1] for net in chain.networks]
-        )
+        self._z_out = chain.output_impedances(omega)
         self._solved_registers = registers
         self._solved_bus = bus_v
         self._solved_motional = motional.copy()
