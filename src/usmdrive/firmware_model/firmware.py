@@ -152,6 +152,9 @@ class Firmware:
         #: SCPI-99 operation and questionable registers; their conditions are set here
         self.operation = ConditionRegister()
         self.questionable = ConditionRegister()
+        #: what the conditions were last judged on, and the (operation, questionable)
+        #: bits they gave: judged again on the same state they give the same bits
+        self._judged: tuple[tuple[object, ...], int, int] | None = None
 
     def condition_registers(self) -> tuple[ConditionRegister, ConditionRegister]:
         """The operation and the questionable status register (for the protocol layer)."""
@@ -284,19 +287,30 @@ class Firmware:
         s = self.settings
         target = 1.0 if (s.output and not self.tripped) else 0.0
         seq = self.sequencer
-        state = DriveState(
-            ramping=(seq.level != target and not self.tripped and not self.undervoltage)
+        fields = (
+            (seq.level != target and not self.tripped and not self.undervoltage)
             or (seq.mode, seq.direction) != (s.mode, s.direction),
-            full_for_s=self._full_s,
-            tripped=self.tripped,
-            bus_low=self.undervoltage,
-            hottest_c=max(self.bench.stator_temp_c, self.bench.rotor_temp_c),
-            sensor_fault=self.sensors.faulty,
-            pulled_out=self._stall_reported,
-            turning=abs(self.bench.speed_rpm) >= STALL_RPM,
+            self._full_s,
+            self.tripped,
+            self.undervoltage,
+            max(self.bench.stator_temp_c, self.bench.rotor_temp_c),
+            self.sensors.faulty,
+            self._stall_reported,
+            abs(self.bench.speed_rpm) >= STALL_RPM,
         )
-        self.operation.update(operation_condition(state))
-        self.questionable.update(questionable_condition(state))
+        judged = self._judged
+        if (
+            judged is not None
+            and judged[0] == fields
+            and self.operation.condition == judged[1]
+            and self.questionable.condition == judged[2]
+        ):
+            return  # the control period judges the tick's end again: nothing moved
+        state = DriveState(*fields)
+        operation, questionable = operation_condition(state), questionable_condition(state)
+        self.operation.update(operation)
+        self.questionable.update(questionable)
+        self._judged = (fields, self.operation.condition, self.questionable.condition)
 
     def groups_reading_open(self) -> tuple[bool, bool, bool, bool]:
         """Per group A, B, A′, B′: its current detection reads it open at the latest

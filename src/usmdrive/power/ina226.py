@@ -61,10 +61,6 @@ def _s16(value: int) -> int:
     return value - 0x10000 if value & 0x8000 else value
 
 
-def _u16(value: int) -> int:
-    return value & 0xFFFF
-
-
 @dataclass
 class Ina226:
     """One INA226 on a shunt in a 12 V feed.
@@ -254,18 +250,20 @@ class Ina226:
             return
         _, full_mode, n, cycle = self._config_timing()
         mode = full_mode & 3
+        registers = self.registers
         if mode & 1:
             shunt_v = self._charge / cycle * self.shunt_ohm
             shunt_v += self.rng.normal(0.0, self.noise_shunt_v / math.sqrt(n))
             code = _clamp(round(shunt_v / SHUNT_LSB_V), -32768, 32767)
-            self.registers[SHUNT] = _u16(code)
+            registers[SHUNT] = code & 0xFFFF
         if mode & 2:
             bus_v = self._volt_seconds / cycle
             bus_v += self.rng.normal(0.0, self.noise_bus_v / math.sqrt(n))
-            self.registers[BUS] = _clamp(round(bus_v / BUS_LSB_V), 0, 0x7FFF)
+            registers[BUS] = _clamp(round(bus_v / BUS_LSB_V), 0, 0x7FFF)
         self._derive()
-        self.registers[MASK] |= CVRF
-        self._check_alert()
+        registers[MASK] |= CVRF
+        if registers[MASK] & ALERT_BITS:
+            self._check_alert()
         triggered = full_mode < 4
         self._cycle_start = self.time_s
         self._charge = 0.0
@@ -273,12 +271,14 @@ class Ina226:
         self._cycle_running = not triggered
 
     def _derive(self) -> None:
-        cal = self.registers[CALIBRATION]
-        current = int(_s16(self.registers[SHUNT]) * cal / 2048)
-        current = _clamp(current, -32768, 32767)
-        self.registers[CURRENT] = _u16(current)
-        power = abs(current) * self.registers[BUS] // 20000
-        self.registers[POWER] = min(power, 0xFFFF)
+        registers = self.registers
+        shunt = registers[SHUNT]
+        current = int((shunt - 0x10000 if shunt & 0x8000 else shunt)
+                      * registers[CALIBRATION] / 2048)
+        current = -32768 if current < -32768 else 32767 if current > 32767 else current
+        registers[CURRENT] = current & 0xFFFF
+        power = abs(current) * registers[BUS] // 20000
+        registers[POWER] = power if power < 0xFFFF else 0xFFFF
 
     def _check_alert(self) -> None:
         mask = self.registers[MASK]
