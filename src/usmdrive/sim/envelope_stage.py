@@ -104,7 +104,9 @@ class EnvelopeStage:
         v_piezo = sensed * connected
         va, vb, vap, vbp = v_piezo.tolist()
         drive = Drive(omega, va, vb, vap, vbp, brake_nm)
-        self.motor.advance(dt, start._replace(omega=omega, load_torque=brake_nm), drive)
+        # the tick's start at its frequency and brake (a NamedTuple's _replace is slow)
+        begin = Drive(omega, start.va, start.vb, start.vap, start.vbp, brake_nm)
+        self.motor.advance(dt, begin, drive)
         # A group whose voltage moved by more than SETTLED_STEP per period has a mode
         # still settling at the tick's end (its lag is a fixed 0.2-0.3 ms: over a tick
         # of several periods the same move leaves it as settled as a slow ramp).
@@ -130,7 +132,7 @@ class EnvelopeStage:
         admittance, the contact's damping included, is the load.
         """
         reliable = (magnitude > 1e-9) & self._settled  # magnitude: |volts|, V
-        if reliable.all():
+        if all(reliable.tolist()):  # four flags: cheaper than ndarray.all
             return motional / volts
         contact = outputs.contact_damping
         stator = self.motor.stator.motional_admittance(omega, contact[0])
