@@ -91,8 +91,9 @@ class EnvelopeStage:
             connection), V.
         """
         volts = np.array(start[1:5], complex)
+        before = np.abs(volts)
         motional = np.array(outputs.motional_currents) * connected
-        admittance = self._load_admittance(motional, volts, omega, connected, outputs)
+        admittance = self._load_admittance(motional, volts, before, omega, connected, outputs)
         if not (
             registers is self._solved_registers
             and bus_v == self._solved_bus
@@ -101,19 +102,15 @@ class EnvelopeStage:
             self._full_solve(hardware, registers, bus_v, omega, motional, admittance)
         sensed = self._v_open / (1.0 + self._z_out * admittance)
         v_piezo = sensed * connected
-        drive = Drive(
-            omega,
-            complex(v_piezo[0]),
-            complex(v_piezo[1]),
-            complex(v_piezo[2]),
-            complex(v_piezo[3]),
-            brake_nm,
-        )
-        self.motor.advance(dt, start._replace(omega=omega, load_torque=brake_nm), drive)
+        va, vb, vap, vbp = v_piezo.tolist()
+        drive = Drive(omega, va, vb, vap, vbp, brake_nm)
+        # the tick's start at its frequency and brake (a NamedTuple's _replace is slow)
+        begin = Drive(omega, start.va, start.vb, start.vap, start.vbp, brake_nm)
+        self.motor.advance(dt, begin, drive)
         # A group whose voltage moved by more than SETTLED_STEP per period has a mode
         # still settling at the tick's end (its lag is a fixed 0.2-0.3 ms: over a tick
         # of several periods the same move leaves it as settled as a slow ramp).
-        before, after = np.abs(volts), np.abs(v_piezo)
+        after = np.abs(v_piezo)
         self._settled = np.abs(after - before) <= SETTLED_STEP * periods * np.maximum(after, before)
         return drive, self._solved_supply, sensed
 
@@ -121,6 +118,7 @@ class EnvelopeStage:
         self,
         motional: np.ndarray,
         volts: np.ndarray,
+        magnitude: np.ndarray,
         omega: float,
         connected: np.ndarray,
         outputs: Outputs,
@@ -133,8 +131,8 @@ class EnvelopeStage:
         time constant), the mode settles within a fraction of this period: its steady
         admittance, the contact's damping included, is the load.
         """
-        reliable = (np.abs(volts) > 1e-9) & self._settled
-        if reliable.all():
+        reliable = (magnitude > 1e-9) & self._settled  # magnitude: |volts|, V
+        if all(reliable.tolist()):  # four flags: cheaper than ndarray.all
             return motional / volts
         contact = outputs.contact_damping
         stator = self.motor.stator.motional_admittance(omega, contact[0])
@@ -155,9 +153,7 @@ class EnvelopeStage:
         # admittance), not on last period's current: they make most of a narrow
         # pulse's fundamental.
         state = chain.solve_admittance(registers, bus_v, admittance)
-        self._z_out = np.array(
-            [net.thevenin(omega, chain.loop_resistance)[1] for net in chain.networks]
-        )
+        self._z_out = chain.output_impedances(omega)
         self._solved_registers = registers
         self._solved_bus = bus_v
         self._solved_motional = motional.copy()
