@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import sys
 import threading
+import time
 from collections.abc import Callable
 
 from usmdrive.sim.shared import SharedEngine
@@ -23,6 +24,8 @@ __all__ = ["SWITCH_INTERVAL_S", "EngineThread"]
 #: trade it so often on a loaded machine that the command rate fell and the engine once
 #: lost 15 % against the wall clock
 SWITCH_INTERVAL_S = 2e-5
+#: longest the engine thread sleeps before it looks whether it must stop, s
+STOP_POLL_S = 0.05
 #: longest the engine thread waits for a holder it yields to, s
 YIELD_WAIT_S = 5e-3
 
@@ -90,7 +93,8 @@ class EngineThread:
                     # is released sets it after this, so its hand-over is never missed.
                     shared.handed.clear()
                 if delay > 0.0:
-                    self._stopping.wait(delay)
+                    # a plain sleep: an Event's timed wait builds a waiter lock each time
+                    time.sleep(min(delay, STOP_POLL_S))
                 elif shared.waiting:
                     # Behind the wall clock: a lock released and taken straight back
                     # would starve the serving thread, so let it in first.
