@@ -413,7 +413,7 @@ class EnvelopeChain:
         if jit.enabled():
             return bool(envelope_kernels.clear_of_zero(
                 spec.levels, layout.length, layout.dead_pieces, layout.source_pos,
-                layout.source_neg, current,
+                layout.source_neg, np.ascontiguousarray(current),
                 TAIL_MARGIN * TAIL_SUM / (math.pi * omega * self.networks[k].inductance_h),
                 self.loop_resistance, self._steady[k].kappa, primary_v,
             ))

@@ -241,8 +241,10 @@ class SteadyDiodes:
         a_pos, g, turn = self._prepared(layout)
         primary = self._motional_current(omega)
         if jit.enabled():
+            # C-ordered as the warm-up compiles them: another layout is another signature
             a, g = envelope_kernels.shares_problem(
-                a_pos, g, turn, primary, complex(motional), complex(per_volt),
+                np.ascontiguousarray(a_pos), np.ascontiguousarray(g), turn, primary,
+                complex(motional), complex(per_volt),
                 layout.source_pos, layout.source_neg, dead, layout.weight[:, 0],
             )
             low, high = self._dead_levels(layout)[:2]
