@@ -267,7 +267,7 @@ def _printable_lines(replies: bytes, end: bytes) -> None:
 
 def _commands_of_line(line: bytes) -> int:
     """How many commands the control port makes of one line (a trailing ``;`` ends none)."""
-    units = line.rstrip(b"\n").rstrip(b"\r").split(b";")
+    units = line.rstrip(b"\r\n").split(b";")
     if not units[-1].strip():
         units.pop()
     return len(units)
@@ -310,7 +310,8 @@ def _control_run(params: Params, pieces: list[bytes], *, per_line: bool) -> tupl
 
 def fuzz_control_port(params: Params, data: bytes, pieces: list[bytes]) -> bytes:
     """The ``control`` target: whole (line by line) against ``pieces``; returns the replies."""
-    lines = re.findall(rb"[^\n]*\n|[^\n]+$", data)
+    # A line ends at LF, CR LF or a lone CR (the framer's rule, PROTOCOL.md 1).
+    lines = re.findall(rb"[^\r\n]*(?:\r\n|\r|\n)|[^\r\n]+$", data)
     whole = _control_run(params, lines, per_line=True)
     if whole != _control_run(params, pieces, per_line=False):
         raise BrokenPropertyError("the control port's result depends on the chunking")

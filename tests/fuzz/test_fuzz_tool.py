@@ -36,6 +36,20 @@ def test_each_target_runs_what_its_selector_byte_names() -> None:
     assert harness.runs == 3 and harness.findings == 0
 
 
+def test_the_control_target_counts_a_lone_cr_as_a_line_end() -> None:
+    # Found by atheris: one command per line, the first accepted and the second
+    # refused, was taken for one refused line that changed the faults.
+    tool = _load_tool()
+    harness = tool.Harness(None)
+    control = tool.TARGETS.index("control")
+    for line in (
+        b"FAULT:INJ RES:JUMP,-10000.0\rFAULT:INJ RES:JUMP,1E+999999999\n",
+        b"FAULT:INJ RES:JUMP,-10000.0\r\nFAULT:INJ RES:JUMP,1E+999999999\r",
+    ):
+        harness(bytes([control, 7]) + line)
+    assert harness.runs == 2 and harness.findings == 0
+
+
 def _run(tmp_path: Path, *args: str) -> dict:
     proc = subprocess.run(
         [
