@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import serial
@@ -51,9 +52,11 @@ class LiveDrive:
     def _open(self) -> serial.Serial:
         return serial.Serial(self.port, 115200, timeout=REPLY_TIMEOUT_S)
 
-    def reconnect(self) -> None:
-        """Close the port and open it again, as a host restarting would."""
+    def reconnect(self, gap_s: float = 0.0) -> None:
+        """Close the port and open it again ``gap_s`` seconds later, as a host
+        restarting would."""
         self.serial.close()
+        time.sleep(gap_s)
         self.serial = self._open()
 
     def send(self, data: bytes) -> None:

@@ -39,8 +39,6 @@ from usmdrive.modes import Direction, Mode
 ERROR_QUERY = "SYST:ERR?"
 #: the query that replies the marker it is given (resynchronisation, PROTOCOL.md 6.2)
 ECHO_QUERY = ":SYST:ECHO?"
-#: pause after opening the port before the first command, s (see __init__)
-SETTLE_AFTER_OPEN_S = 0.005
 #: the drive's clock kinds as ``SYST:CLOC?`` names them
 CLOCK_REAL, CLOCK_VIRTUAL = "REAL", "VIRT"
 
@@ -228,10 +226,6 @@ class DriveClient:
             )
         except (serial.SerialException, ValueError, OSError) as exc:
             raise DriveConnectionError(f"cannot open serial port {port}: {exc}") from exc
-        # The emulator discards the half line of a host that left when it sees the
-        # close; a host that writes within a millisecond of reopening could still be
-        # glued to it (PROTOCOL.md section 1): give it that moment.
-        time.sleep(SETTLE_AFTER_OPEN_S)
         self._attach(link, check, resync_timeout)
 
     @classmethod
