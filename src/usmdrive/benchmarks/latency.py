@@ -6,6 +6,12 @@ motor runs, the engine steps every control period), and measures ``*IDN?`` and
 reads the server's overrun count and how far simulated time drifted from wall time.
 ``serve_start_s`` is the wall time from starting the server to its port line (warm:
 the bench has loaded the kernels into numba's cache before any section runs).
+
+The same client then measures, in the same run and with nothing else running, the
+emulator with the virtual clock (no engine thread: ``latency_virtual_*``) and the
+machine's floor, a server that answers every line at once
+(:mod:`usmdrive.benchmarks.pty_echo`, ``latency_floor_*``): virtual minus floor is the
+reply path's own cost, real minus virtual the engine thread's.
 """
 
 from __future__ import annotations
@@ -22,8 +28,8 @@ TRACKING_S = 10.0
 
 
 def run(params_file: str | None, n: int = 2000) -> dict[str, float]:
-    """``latency_p50_ms``, ``latency_p99_ms``, ``commands_per_s``, ``serve_start_s`` and
-    clock figures."""
+    """``latency_p50_ms``, ``latency_p99_ms``, ``commands_per_s``, ``serve_start_s``,
+    clock figures, and the same round trips with the virtual clock and the floor."""
     cmd = [sys.executable, "-m", "usmdrive", "serve", "--clock", "real"]
     if params_file:
         cmd += ["--params", params_file]
@@ -46,7 +52,7 @@ def run(params_file: str | None, n: int = 2000) -> dict[str, float]:
             overruns = drive.overruns()
             drive.write("OUTP OFF")
         merged = figures["idn_p99_ms"], figures["speed_p99_ms"]
-        return {
+        result = {
             "latency_p50_ms": max(float(figures["idn_p50_ms"]), float(figures["speed_p50_ms"])),
             "latency_p99_ms": max(float(v) for v in merged),
             "idn_p99_ms": float(figures["idn_p99_ms"]),
@@ -61,3 +67,32 @@ def run(params_file: str | None, n: int = 2000) -> dict[str, float]:
     finally:
         proc.terminate()
         proc.wait(timeout=20)
+    # measured once the emulator has stopped: its engine would load the machine
+    for name, server in (
+        ("virtual", ["-m", "usmdrive", "serve", "--clock", "virtual"]),
+        ("floor", ["-m", "usmdrive.benchmarks.pty_echo"]),
+    ):
+        figures = _served([sys.executable, *server], n)
+        result[f"latency_{name}_p50_ms"] = figures["p50"]
+        result[f"latency_{name}_p99_ms"] = figures["p99"]
+        result[f"commands_per_s_{name}"] = figures["commands_per_s"]
+    return result
+
+
+def _served(cmd: list[str], n: int) -> dict[str, float]:
+    """Round trips of the same client against the server ``cmd`` starts (it prints its
+    port on stdout), with no engine thread beside it."""
+    proc = subprocess.Popen(
+        cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
+    )
+    try:
+        assert proc.stdout is not None
+        figures = bench_latency(proc.stdout.readline().strip(), n)
+    finally:
+        proc.kill()
+        proc.wait(timeout=20)
+    return {
+        "p50": max(float(figures["idn_p50_ms"]), float(figures["speed_p50_ms"])),
+        "p99": max(float(figures["idn_p99_ms"]), float(figures["speed_p99_ms"])),
+        "commands_per_s": float(figures["commands_per_s"]),
+    }
