@@ -59,7 +59,8 @@ class Fidelity(enum.Enum):
 
 
 class Engine:
-    """Firmware + power chain + plant + bench, advanced one control period at a time.
+    """Firmware + power chain + plant + bench, advanced one control tick at a time
+    (one control period, or several in quiet stretches).
 
     Parameters
     ----------
@@ -121,7 +122,8 @@ class Engine:
         self.firmware = Firmware(self, poller, params.firmware, self.modulator)
         self._clk_hz = params.power.pwm.clock_hz
         self._ticks = TickLengths(self.dt, self._clk_hz)
-        #: called with the engine after every control period (telemetry, tests)
+        #: called with the engine after every tick, which spans ``periods`` control
+        #: periods (1, or more in quiet stretches): telemetry, tests
         self.observers: list[Callable[[Engine], None]] = []
         #: polled between ticks of a SYST:STEP; True cuts the step short (a serve loop
         #: that was asked to stop must not wait for minutes of simulation first)
