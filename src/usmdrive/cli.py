@@ -8,7 +8,7 @@ import re
 import sys
 from collections.abc import Sequence
 
-from usmdrive import __version__
+from usmdrive import __version__, interrupts
 from usmdrive.errors import UsmdriveError
 
 #: subcommand name -> module in usmdrive.commands providing ``HELP``, ``add_arguments``, ``run``
@@ -73,6 +73,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stderr.write("usmdrive: error: a command is required ('usmdrive -h' lists them)\n")
         return 2
     args = parser.parse_args(argv)
+    interrupts.install()  # Ctrl-C is KeyboardInterrupt, never inside a kernel's callback
     try:
         return int(args._run(args) or 0)
     except UsmdriveError as exc:

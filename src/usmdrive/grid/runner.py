@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from usmdrive import jit
+from usmdrive import interrupts, jit
 from usmdrive.grid.executors import (
     ExecutorKind,
     auto_batch,
@@ -55,9 +55,10 @@ def stop_on_signals(flag: StopFlag) -> Iterator[StopFlag]:
         yield flag
         return
 
-    def handler(signum: int, _frame: Any) -> None:
+    def handler(signum: int, frame: Any) -> None:
         if flag() and signum == signal.SIGINT:
-            raise KeyboardInterrupt  # a second Ctrl-C: stop now
+            interrupts.raise_interrupt(signum, frame)  # a second Ctrl-C: stop now
+            return
         flag.set(signum)
 
     old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}

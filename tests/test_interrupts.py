@@ -1,0 +1,79 @@
+"""Ctrl-C while a compiled kernel calls back into numba's Python code."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from usmdrive import jit
+
+pytestmark = pytest.mark.skipif(not jit.enabled(), reason="the kernels are off")
+
+#: Soft starts in which the n-th kernel callback gets a SIGINT while it runs: kernels
+#: loaded on first use (as ``usmdrive sweep`` loads them) call
+#: ``numba.core.serialize._numba_unpickle`` as they load (the first calls) and as they
+#: box the arrays they return (later ones).
+#: The spy carries numba's module name, so its frame is numba's as the real one's is.
+SCRIPT = """
+import signal, sys
+import numba.core.serialize as serialize
+from usmdrive import interrupts, params
+from usmdrive.protocol import Interpreter
+from usmdrive.sim import Engine
+
+if sys.argv[1] == "install":
+    interrupts.install()
+namespace = {"__name__": serialize.__name__, "_real": serialize._numba_unpickle,
+             "_signal": signal, "_armed": [True], "_hit": [], "_calls": [0],
+             "_at": int(sys.argv[2])}
+exec('''
+def spy(*args):
+    _calls[0] += 1
+    if _armed and _calls[0] == _at:
+        _armed.pop()
+        _hit.append(True)
+        _signal.raise_signal(_signal.SIGINT)  # handled while this frame runs
+        for _ in range(3):
+            pass
+    return _real(*args)
+''', namespace)
+serialize._numba_unpickle = namespace["spy"]
+
+def soft_start():
+    engine = Engine(params.load())
+    Interpreter(engine.firmware).feed(b"OUTP ON\\n")
+    engine.step(0.05)
+
+outcome = "none"
+try:
+    for _ in range(20):  # the interrupt may come a moment later, in a later run
+        soft_start()
+except BaseException as exc:
+    outcome = type(exc).__name__ + ("" if exc.__context__ is None else "+context")
+print(outcome, bool(namespace["_hit"]))
+"""
+
+
+def _outcome(handler: str, call: int) -> str:
+    proc = subprocess.run(
+        [sys.executable, "-c", SCRIPT, handler, str(call)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, (proc.returncode, proc.stderr[-2000:])
+    return proc.stdout.strip()
+
+
+def test_python_s_own_handler_there_turns_ctrl_c_into_a_system_error() -> None:
+    # What interrupts.install is for: numba's compiled code does not pass on the
+    # KeyboardInterrupt raised in its callback (one raised while a kernel loads
+    # crashes the process: SIGSEGV).
+    assert _outcome("default", 100) == "SystemError+context True"
+
+
+@pytest.mark.parametrize("call", [1, 100], ids=["loading", "boxing"])
+def test_ctrl_c_there_is_a_keyboard_interrupt_raised_outside_numba(call: int) -> None:
+    assert _outcome("install", call) == "KeyboardInterrupt True"
