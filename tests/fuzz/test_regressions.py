@@ -144,6 +144,27 @@ def test_a_partial_line_is_discarded_when_the_host_closes_the_port(tmp_path: Pat
         live.close()
 
 
+def test_a_host_that_reopens_at_once_and_sends_del_first_never_runs_a_stale_half(
+    tmp_path: Path,
+) -> None:
+    # PROTOCOL.md 1: whether or not the emulator saw the hang-up before the reopen, a
+    # lone DEL and LF first make the joined line (or DEL alone) one discarded line.
+    live = LiveDrive(tmp_path)
+    try:
+        for _ in range(5):
+            live.send(b"FREQ 5")
+            time.sleep(0.05)  # the bytes reach the emulator before the port closes
+            live.reconnect()
+            live.send(b"\x7f\n0000\nFREQ?;:SYST:ERR?;:SYST:ERR?;:SYST:ERR?\n")
+            frequency, *errors = live.read_units(4)
+            codes = [e.split(",")[0] for e in errors]
+            assert codes[0] == "-101" and codes[1] in ("-102", "-113"), errors
+            assert codes[2] == "0", errors
+            assert float(frequency) != 50000.0
+    finally:
+        live.close()
+
+
 def test_a_mode_switch_never_turns_the_rotor_against_the_direction(
     engine_interpreter: Callable[[], tuple[Engine, Interpreter]],
 ) -> None:
