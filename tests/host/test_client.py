@@ -7,6 +7,7 @@ import math
 import pytest
 import serial
 from host_doubles import ScriptedDrive
+from tests.fuzz.live import LiveDrive
 
 from usmdrive.errors import UsageError, UsmdriveError
 from usmdrive.host import (
@@ -299,3 +300,22 @@ def test_client_over_an_open_port(drive_on_pty) -> None:
 def test_double_answers_like_a_drive() -> None:
     double = ScriptedDrive({"A?": "1"})
     assert double.feed(b"A?;B?\r\nSYST:ERR?\n") == b'1\n-113,"Undefined header"\n'
+
+
+def test_a_reply_with_more_units_than_queries_is_refused_and_the_client_resyncs(
+    tmp_path,
+) -> None:
+    # A departed host's stale half ("MEAS:SPE?;") joined to this client's first line
+    # makes "MEAS:SPE?;FREQ?": its two units answer another line, not FREQ?.
+    live = LiveDrive(tmp_path)
+    try:
+        live.send(b"MEAS:SPE?;")
+        client = DriveClient.over(live.serial)
+        with pytest.raises(DriveProtocolError, match="1 query but was answered by 2 units"):
+            client.query("FREQ?")
+        assert client.in_step
+        frequency = float(client.query("FREQ?"))
+        assert abs(frequency - 47500.0) < 10.0  # the PWM counter's nearest, 47505.9 Hz
+        assert client.query_floats("MEAS:SPE?;FREQ?") == [0.0, frequency]
+    finally:
+        live.close()

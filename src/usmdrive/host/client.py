@@ -125,6 +125,20 @@ def _query_headers(line: str) -> list[str]:
     return headers
 
 
+def _check_unit_count(line: str, message: str | None) -> None:
+    """Refuse a response message with more units than ``line`` has queries: it answers
+    another line (one joined to the stale half of a departed host's, say), not this one.
+    Fewer is allowed: a query that errors replies nothing."""
+    if message is None:
+        return
+    units, queries = len(split_units(message)), len(_query_headers(line))
+    if units > queries:
+        raise DriveProtocolError(
+            f"{line!r} has {queries} quer{'y' if queries == 1 else 'ies'} but was answered"
+            f" by {units} units: {message!r}"
+        )
+
+
 def _runs_whole(line: str) -> bool:
     """Whether the drive runs ``line`` rather than discard it whole (too long, or a byte
     outside printable ASCII and TAB), so a sentinel appended to it always answers."""
@@ -395,14 +409,17 @@ class DriveClient:
         with self._owed():
             if not check:
                 self._send(command)
-                return self._readline(command), (0, "No error")
-            if _may_reply_like_the_error_queue(command):
-                return self._transact_marked(command)
-            self._send(command, ERROR_QUERY)
-            first = self._readline(command)
-            if parse_error_reply(first) is not None:
-                return None, self._error_reply(first, command)
-            return first, self._error_reply(self._readline(ERROR_QUERY), command)
+                message, sentinel = self._readline(command), (0, "No error")
+            elif _may_reply_like_the_error_queue(command):
+                message, sentinel = self._transact_marked(command)
+            else:
+                self._send(command, ERROR_QUERY)
+                first = self._readline(command)
+                if parse_error_reply(first) is not None:
+                    return None, self._error_reply(first, command)
+                message, sentinel = first, self._error_reply(self._readline(ERROR_QUERY), command)
+            _check_unit_count(command, message)
+            return message, sentinel
 
     def _transact_marked(self, command: str) -> tuple[str | None, tuple[int, str]]:
         """A checked line whose replies may look like the error queue's: the sentinel
