@@ -317,5 +317,10 @@ def test_a_reply_with_more_units_than_queries_is_refused_and_the_client_resyncs(
         frequency = float(client.query("FREQ?"))
         assert abs(frequency - 47500.0) < 10.0  # the PWM counter's nearest, 47505.9 Hz
         assert client.query_floats("MEAS:SPE?;FREQ?") == [0.0, frequency]
+        # the same for a step and its queries sent as one line with the sentinel
+        live.send(b"MEAS:SPE?;")
+        with pytest.raises(DriveProtocolError, match="2 queries but was answered by 3"):
+            client.step_and_query(0.01, "FREQ?")
+        assert float(client.step_and_query(0.01, "FREQ?")) == frequency
     finally:
         live.close()

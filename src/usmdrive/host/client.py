@@ -447,6 +447,7 @@ class DriveClient:
         with self._owed():
             self._send(f"{line};:{ERROR_QUERY}")
             message = self._readline(line)
+            _check_unit_count(f"{line};:{ERROR_QUERY}", message)
             units = split_units(message)
             sentinel = self._error_reply(units[-1] if units else "", line)
         self._raise_for(sentinel)
