@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
-from usmdrive import jit
+from usmdrive import interrupts, jit
 
 pytestmark = pytest.mark.skipif(not jit.enabled(), reason="the kernels are off")
 
@@ -17,14 +19,14 @@ pytestmark = pytest.mark.skipif(not jit.enabled(), reason="the kernels are off")
 #: box the arrays they return (later ones).
 #: The spy carries numba's module name, so its frame is numba's as the real one's is.
 SCRIPT = """
-import signal, sys
+import contextlib, signal, sys, time
 import numba.core.serialize as serialize
 from usmdrive import interrupts, params
 from usmdrive.protocol import Interpreter
 from usmdrive.sim import Engine
 
-if sys.argv[1] == "install":
-    interrupts.install()
+deferring = (interrupts.interrupts_deferred_from_numba() if sys.argv[1] == "install"
+             else contextlib.nullcontext())
 namespace = {"__name__": serialize.__name__, "_real": serialize._numba_unpickle,
              "_signal": signal, "_armed": [True], "_hit": [], "_calls": [0],
              "_at": int(sys.argv[2])}
@@ -48,8 +50,10 @@ def soft_start():
 
 outcome = "none"
 try:
-    for _ in range(20):  # the interrupt may come a moment later, in a later run
-        soft_start()
+    with deferring:
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline:  # the interrupt may come a moment later
+            soft_start()
 except BaseException as exc:
     outcome = type(exc).__name__ + ("" if exc.__context__ is None else "+context")
 print(outcome, bool(namespace["_hit"]))
@@ -68,12 +72,26 @@ def _outcome(handler: str, call: int) -> str:
 
 
 def test_python_s_own_handler_there_turns_ctrl_c_into_a_system_error() -> None:
-    # What interrupts.install is for: numba's compiled code does not pass on the
-    # KeyboardInterrupt raised in its callback (one raised while a kernel loads
-    # crashes the process: SIGSEGV).
+    # A canary of the numba behaviour usmdrive.interrupts exists for: compiled code does
+    # not pass on a KeyboardInterrupt raised in its callback (one raised while a kernel
+    # loads crashes the process: SIGSEGV). If numba fixes that, this test says so.
     assert _outcome("default", 100) == "SystemError+context True"
 
 
 @pytest.mark.parametrize("call", [1, 100], ids=["loading", "boxing"])
 def test_ctrl_c_there_is_a_keyboard_interrupt_raised_outside_numba(call: int) -> None:
     assert _outcome("install", call) == "KeyboardInterrupt True"
+
+
+def test_an_interrupt_still_deferred_when_the_command_ends_is_raised_then() -> None:
+    numba_frame: dict[str, object] = {"__name__": "numba.core.serialize"}
+    exec("def inside(handler):\n    handler(2, __import__('sys')._getframe())", numba_frame)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt), interrupts.interrupts_deferred_from_numba():
+            handler = signal.getsignal(signal.SIGINT)
+            assert handler is interrupts.raise_interrupt
+            numba_frame["inside"](handler)  # deferred: nothing raised in there
+        time.sleep(0.05)  # a re-delivery in flight is dropped, not a second interrupt
+    finally:
+        signal.signal(signal.SIGINT, previous)

@@ -33,6 +33,7 @@ VOLTAGE_VPP = 300.0
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Print the split of every curve of :data:`CURVES`; returns the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--params", default=None, help="parameter file (default: shipped)")
     args = parser.parse_args(argv)

@@ -73,9 +73,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stderr.write("usmdrive: error: a command is required ('usmdrive -h' lists them)\n")
         return 2
     args = parser.parse_args(argv)
-    interrupts.install()  # Ctrl-C is KeyboardInterrupt, never inside a kernel's callback
     try:
-        return int(args._run(args) or 0)
+        # Ctrl-C is a KeyboardInterrupt, never raised inside a kernel's callback
+        with interrupts.interrupts_deferred_from_numba():
+            return int(args._run(args) or 0)
     except UsmdriveError as exc:
         sys.stderr.write(f"usmdrive: error: {exc}\n")
         return 2

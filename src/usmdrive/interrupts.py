@@ -1,47 +1,67 @@
 """Ctrl-C as ``KeyboardInterrupt``, never raised inside numba's callbacks.
 
-A compiled kernel that returns arrays calls back into Python while it boxes them
-(``numba.core.serialize._numba_unpickle``). Python runs a signal's handler at the next
-bytecode of whatever Python frame is running, so a Ctrl-C can raise its
-``KeyboardInterrupt`` in that callback; numba's compiled code then sees an exception
-it does not expect and raises ``SystemError`` instead, which no ``except
-KeyboardInterrupt`` catches: a sweep interrupted there crashed with a traceback
-instead of printing the rows it had computed. :func:`raise_interrupt` raises the
-interrupt only from a stack without numba's frames; inside them it has the signal sent again a
-millisecond later, by then (or at a later try) handled outside them.
+A compiled kernel calls back into Python as it loads from numba's cache and as it boxes
+the arrays it returns (``numba.core.serialize._numba_unpickle``). Python runs a signal's
+handler at the next bytecode of whatever Python frame is running, so a Ctrl-C can
+raise its ``KeyboardInterrupt`` in that callback; numba's compiled code then raises
+``SystemError`` instead (while boxing) or crashes the process (while loading), and no
+``except KeyboardInterrupt`` runs: a sweep interrupted there lost the rows it had
+computed. Under :func:`interrupts_deferred_from_numba` the interrupt is raised only from
+a stack without numba's frames; inside them the signal is sent again a millisecond
+later, by then (or at a later try) handled outside them. A Ctrl-C still pending when the
+command ends is raised then, so none is lost.
 """
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import threading
+import time
+from collections.abc import Iterator
 from types import FrameType
 
-__all__ = ["DEFER_S", "install", "raise_interrupt"]
+__all__ = ["DEFER_S", "GIVE_UP_S", "interrupts_deferred_from_numba", "raise_interrupt"]
 
 #: how long a signal that arrived inside numba's frames waits before it is sent again, s
 DEFER_S = 1e-3
+#: how long an interrupt waits for numba's frames at most before it is raised anyway
+#: (only numba compiling a kernel runs that long), s
+GIVE_UP_S = 5.0
+
+_lock = threading.Lock()
+#: monotonic time the pending interrupt first arrived, or None
+_pending_since: float | None = None
+_timer: threading.Timer | None = None
+#: re-deliveries sent and not handled yet (one that comes after the interrupt was
+#: raised by other means is dropped, not taken for a new Ctrl-C)
+_in_flight = 0
 
 
 def _in_numba(frame: FrameType | None) -> bool:
     """Whether ``frame`` or a frame it was called from is numba's own Python code (a
-    callback of compiled code, or numba compiling)."""
+    callback of compiled code, the pickling it runs, or numba compiling)."""
     while frame is not None:
-        if str(frame.f_globals.get("__name__", "")).startswith("numba"):
+        name = str(frame.f_globals.get("__name__", ""))
+        if name == "numba" or name.startswith("numba."):
             return True
         frame = frame.f_back
     return False
 
 
-def _deliver_later(signum: int) -> None:
-    # From another thread: the signal then reaches the main thread as a new one, which
-    # Python handles at its next check. Sent from this thread (signal.raise_signal,
-    # os.kill, _thread.interrupt_main) it would be handled at once, in this very stack.
+def _send_again() -> None:
+    global _in_flight
     main = threading.main_thread().ident
-    assert main is not None
-    timer = threading.Timer(DEFER_S, signal.pthread_kill, (main, signum))
-    timer.daemon = True
-    timer.start()
+    if main is None:
+        return
+    with _lock:
+        if _pending_since is None:
+            return  # raised meanwhile
+        _in_flight += 1
+    # From this thread the signal reaches the main thread as a new one, handled at its
+    # next check; sent from the main thread itself (signal.raise_signal, os.kill,
+    # _thread.interrupt_main) it would be handled at once, in the same stack.
+    signal.pthread_kill(main, signal.SIGINT)
 
 
 def raise_interrupt(signum: int, frame: FrameType | None) -> None:
@@ -50,27 +70,65 @@ def raise_interrupt(signum: int, frame: FrameType | None) -> None:
     Parameters
     ----------
     signum : int
-        The signal being handled (sent again when deferred).
+        The signal being handled (SIGINT).
     frame : frame or None
         The frame the handler interrupted (a signal handler's second argument).
+
+    Raises
+    ------
+    KeyboardInterrupt
+        Outside numba's frames, or once the interrupt has waited :data:`GIVE_UP_S`.
     """
-    if _in_numba(frame):
-        _deliver_later(signum)
-        return
+    global _pending_since, _timer, _in_flight
+    now = time.monotonic()
+    with _lock:
+        if _in_flight:
+            _in_flight -= 1
+            if _pending_since is None:
+                return  # a re-delivery of an interrupt already raised
+        since = now if _pending_since is None else _pending_since
+        if _in_numba(frame) and now - since < GIVE_UP_S:
+            _pending_since = since
+            if _timer is None or not _timer.is_alive():
+                # one re-delivery at a time: a second Ctrl-C meanwhile is the same one
+                _timer = threading.Timer(DEFER_S, _send_again)
+                _timer.daemon = True
+                _timer.start()
+            return
+        _pending_since = None
     raise KeyboardInterrupt
 
 
-def _handler(signum: int, frame: FrameType | None) -> None:
-    raise_interrupt(signum, frame)
+def _raise_if_pending() -> None:
+    global _pending_since, _timer
+    with _lock:
+        pending, timer = _pending_since is not None, _timer
+        _pending_since, _timer = None, None
+    if timer is not None:
+        timer.cancel()
+    if pending:
+        raise KeyboardInterrupt
 
 
-def install() -> None:
-    """Make SIGINT raise ``KeyboardInterrupt`` by :func:`raise_interrupt`.
+@contextlib.contextmanager
+def interrupts_deferred_from_numba() -> Iterator[None]:
+    """SIGINT raises ``KeyboardInterrupt`` by :func:`raise_interrupt` for the duration.
 
-    Only in the main thread, and only over Python's default handler: a command that
-    installs its own (``serve``, a grid run) replaces it while it runs.
+    Only in the main thread, over Python's default handler or this one (a command that
+    installs its own, ``serve`` or a grid run, replaces it while it runs). An interrupt
+    still deferred when the block ends is raised as it ends. The handler stays
+    installed afterwards: outside numba's frames it does what Python's own does, and it
+    drops a re-delivery that comes after its interrupt was raised.
     """
-    if threading.current_thread() is not threading.main_thread():
+    current = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or current not in (
+        signal.default_int_handler,
+        raise_interrupt,
+    ):
+        yield
         return
-    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
-        signal.signal(signal.SIGINT, _handler)
+    signal.signal(signal.SIGINT, raise_interrupt)
+    try:
+        yield
+    finally:
+        _raise_if_pending()

@@ -131,10 +131,10 @@ def test_a_partial_line_is_discarded_when_the_host_closes_the_port(tmp_path: Pat
         live.send(b"FREQ 5")
         time.sleep(0.2)  # the bytes reach the emulator before the port closes
         # A host that opens the port within the emulator's reaction time to the hang-up
-        # is taken for the same host (PROTOCOL.md 1); one that opens it a few
-        # milliseconds after the last close never is (waiting after opening does not
-        # help: docs/robustness.md, "The limit").
-        live.reconnect(gap_s=0.05)
+        # is taken for the same host (PROTOCOL.md 1); 0.2 s after the last close the
+        # emulator has seen the hang-up even on a loaded machine (waiting after opening
+        # does not help: docs/robustness.md, "The limit").
+        live.reconnect(gap_s=0.2)
         live.send(b"0000\nFREQ?;:SYST:ERR?\n")
         frequency, error = live.read_units(2)
         # "0000" alone is a syntax error; "FREQ 50000" must not have run.

@@ -311,7 +311,7 @@ def test_a_reply_with_more_units_than_queries_is_refused_and_the_client_resyncs(
     try:
         live.send(b"MEAS:SPE?;")
         client = DriveClient.over(live.serial)
-        with pytest.raises(DriveProtocolError, match="1 query but was answered by 2 units"):
+        with pytest.raises(DriveProtocolError, match="asked 1 query but was answered by 2 units"):
             client.query("FREQ?")
         assert client.in_step
         frequency = float(client.query("FREQ?"))
@@ -319,7 +319,7 @@ def test_a_reply_with_more_units_than_queries_is_refused_and_the_client_resyncs(
         assert client.query_floats("MEAS:SPE?;FREQ?") == [0.0, frequency]
         # the same for a step and its queries sent as one line with the sentinel
         live.send(b"MEAS:SPE?;")
-        with pytest.raises(DriveProtocolError, match="2 queries but was answered by 3"):
+        with pytest.raises(DriveProtocolError, match="and the error query but was answered by 3"):
             client.step_and_query(0.01, "FREQ?")
         assert float(client.step_and_query(0.01, "FREQ?")) == frequency
     finally:

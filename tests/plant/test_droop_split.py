@@ -25,7 +25,7 @@ def test_the_split_adds_up_and_the_vibrations_sag_under_load(
     assert [len(r) for r in rows] == [5, 5, 5, 5]
     for curve in rows:
         for speed, crest, slip in curve:
-            assert speed + slip == pytest.approx(crest, abs=0.011)
+            assert speed + slip == pytest.approx(crest, abs=0.016)  # three 2-decimal roundings
             assert 0.0 < speed < crest
         speeds = [r[0] for r in curve]
         crests = [r[1] for r in curve]

@@ -20,6 +20,7 @@ import subprocess
 import sys
 import time
 
+from usmdrive.errors import UsmdriveError
 from usmdrive.host import DriveClient
 from usmdrive.host.latency import bench_latency
 
@@ -65,13 +66,12 @@ def run(params_file: str | None, n: int = 2000) -> dict[str, float]:
             "real_clock_overruns_in_window": overruns - overruns0,
         }
     finally:
-        proc.terminate()
-        proc.wait(timeout=20)
+        _stop(proc)
     # measured once the emulator has stopped: its engine would load the machine
-    for name, server in (
-        ("virtual", ["-m", "usmdrive", "serve", "--clock", "virtual"]),
-        ("floor", ["-m", "usmdrive.benchmarks.pty_echo"]),
-    ):
+    virtual = ["-m", "usmdrive", "serve", "--clock", "virtual"]
+    if params_file:
+        virtual += ["--params", params_file]
+    for name, server in (("virtual", virtual), ("floor", ["-m", "usmdrive.benchmarks.pty_echo"])):
         figures = _served([sys.executable, *server], n)
         result[f"latency_{name}_p50_ms"] = figures["p50"]
         result[f"latency_{name}_p99_ms"] = figures["p99"]
@@ -80,19 +80,47 @@ def run(params_file: str | None, n: int = 2000) -> dict[str, float]:
 
 
 def _served(cmd: list[str], n: int) -> dict[str, float]:
-    """Round trips of the same client against the server ``cmd`` starts (it prints its
-    port on stdout), with no engine thread beside it."""
-    proc = subprocess.Popen(
+    """Round trips of the same client against a server with no engine thread beside it.
+
+    Parameters
+    ----------
+    cmd : list of str
+        Starts the server, which prints its port on stdout and ends when stdin closes
+        (or at SIGTERM).
+    n : int
+        Round trips per measured query.
+
+    Returns
+    -------
+    dict
+        ``p50`` and ``p99`` (ms, the worse of ``*IDN?`` and ``MEAS:SPE?``) and
+        ``commands_per_s``.
+    """
+    with subprocess.Popen(
         cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
-    )
-    try:
-        assert proc.stdout is not None
-        figures = bench_latency(proc.stdout.readline().strip(), n)
-    finally:
-        proc.kill()
-        proc.wait(timeout=20)
+    ) as proc:
+        try:
+            assert proc.stdout is not None and proc.stdin is not None
+            port = proc.stdout.readline().strip()
+            if not port:
+                raise UsmdriveError(f"the latency bench's server {cmd[1:]} printed no port")
+            figures = bench_latency(port, n)
+        finally:
+            _stop(proc)
     return {
         "p50": max(float(figures["idn_p50_ms"]), float(figures["speed_p50_ms"])),
         "p99": max(float(figures["idn_p99_ms"]), float(figures["speed_p99_ms"])),
         "commands_per_s": float(figures["commands_per_s"]),
     }
+
+
+def _stop(proc: subprocess.Popen[str]) -> None:
+    """End a server: SIGTERM (and its stdin closed), SIGKILL if it is still there 20 s on."""
+    if proc.stdin is not None:
+        proc.stdin.close()
+    proc.terminate()
+    try:
+        proc.wait(timeout=20)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import select
+import stat
 import sys
 
 from usmdrive.transport.pty_port import PtyPort
@@ -21,16 +22,20 @@ REPLY = b"0\n"
 
 
 def serve() -> None:
-    """Answer lines until killed (stdin closing also ends it)."""
+    """Answer lines until killed, or until stdin closes when it is a pipe."""
     port = PtyPort()  # holds its own slave descriptor: no hang-up between hosts
     print(port.path, flush=True)
     loop = select.epoll()
     loop.register(port.master_fd, select.EPOLLIN)
-    loop.register(sys.stdin.fileno(), select.EPOLLIN | select.EPOLLHUP)
+    stdin = sys.stdin.fileno()
+    if stat.S_ISFIFO(os.fstat(stdin).st_mode):  # a pipe from the bench: its end is ours
+        loop.register(stdin, select.EPOLLIN | select.EPOLLHUP)
     while True:
         for fd, _ in loop.poll():
-            if fd != port.master_fd:
-                return
+            if fd == stdin:
+                if not os.read(stdin, 4096):
+                    return  # closed
+                continue
             try:
                 data = os.read(port.master_fd, 4096)
             except BlockingIOError:

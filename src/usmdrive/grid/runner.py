@@ -3,7 +3,8 @@
 A stop request (Ctrl-C or SIGTERM while :func:`stop_on_signals` is active) is a flag:
 no new point starts, the points running are finished and written, the file is
 fsynced and :func:`run_grid` returns with ``interrupted`` set. A second Ctrl-C raises
-KeyboardInterrupt at once; rows already written stay (each is flushed as written).
+KeyboardInterrupt at once (a millisecond later if it lands inside numba's frames:
+:mod:`usmdrive.interrupts`); rows already written stay (each is flushed as written).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from types import FrameType
 
 from usmdrive import interrupts, jit
 from usmdrive.grid.executors import (
@@ -55,7 +56,7 @@ def stop_on_signals(flag: StopFlag) -> Iterator[StopFlag]:
         yield flag
         return
 
-    def handler(signum: int, frame: Any) -> None:
+    def handler(signum: int, frame: FrameType | None) -> None:
         if flag() and signum == signal.SIGINT:
             interrupts.raise_interrupt(signum, frame)  # a second Ctrl-C: stop now
             return

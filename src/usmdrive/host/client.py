@@ -125,17 +125,21 @@ def _query_headers(line: str) -> list[str]:
     return headers
 
 
-def _check_unit_count(line: str, message: str | None) -> None:
-    """Refuse a response message with more units than ``line`` has queries: it answers
-    another line (one joined to the stale half of a departed host's, say), not this one.
-    Fewer is allowed: a query that errors replies nothing."""
+def _check_unit_count(line: str, message: str | None, *, sentinel: bool = False) -> None:
+    """Refuse a response message with more units than ``line`` has queries (plus the
+    error query appended to it, with ``sentinel``): it answers another line (one joined
+    to the stale half of a departed host's, say), not this one. Fewer is allowed: a
+    query that errors replies nothing."""
     if message is None:
         return
     units, queries = len(split_units(message)), len(_query_headers(line))
-    if units > queries:
+    if units > queries + sentinel:
+        asked = f"{queries} quer{'y' if queries == 1 else 'ies'}"
+        if sentinel:
+            asked += " and the error query"
         raise DriveProtocolError(
-            f"{line!r} has {queries} quer{'y' if queries == 1 else 'ies'} but was answered"
-            f" by {units} units: {message!r}"
+            f"{line!r} asked {asked} but was answered by {units} unit"
+            f"{'' if units == 1 else 's'}: {message!r}"
         )
 
 
@@ -447,7 +451,7 @@ class DriveClient:
         with self._owed():
             self._send(f"{line};:{ERROR_QUERY}")
             message = self._readline(line)
-            _check_unit_count(f"{line};:{ERROR_QUERY}", message)
+            _check_unit_count(line, message, sentinel=True)
             units = split_units(message)
             sentinel = self._error_reply(units[-1] if units else "", line)
         self._raise_for(sentinel)
