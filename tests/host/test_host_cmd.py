@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import io
 
+from tests.fuzz.live import LiveDrive
+
 from usmdrive.commands import host_cmd
 from usmdrive.host import DriveClient
 
@@ -157,3 +159,19 @@ def test_ctrl_c_while_waiting_cancels_that_line_and_the_session_goes_on() -> Non
     assert err.getvalue() == "cancelled\n"
     assert out.getvalue() == "1\n"
     assert drive.lines == ["SYST:STEP 60", "*OPC?"]
+
+
+def test_a_line_joined_to_a_stale_half_is_flagged(tmp_path) -> None:
+    live = LiveDrive(tmp_path)
+    try:
+        live.send(b"MEAS:SPE?;")  # a departed host's half line, as the emulator holds it
+        out, err = io.StringIO(), io.StringIO()
+        drive = DriveClient.over(live.serial)
+        host_cmd.session(drive, io.StringIO("FREQ?\n"), out, err, interactive=False)
+        assert out.getvalue().startswith("0.0;47505.9")
+        assert err.getvalue() == (
+            "warning: 2 replies to 1 queries: the line ran joined to another"
+            " (a departed host's half line, PROTOCOL.md 1)\n"
+        )
+    finally:
+        live.close()

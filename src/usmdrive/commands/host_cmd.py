@@ -125,6 +125,12 @@ def session(
                 f"warning: {missing} of {result.queries} queries got no reply "
                 "and no error was queued\n"
             )
+        elif missing < 0:
+            # more units than queries: the drive ran this line joined to another's
+            stderr.write(
+                f"warning: {len(result.replies)} replies to {result.queries} queries: the"
+                " line ran joined to another (a departed host's half line, PROTOCOL.md 1)\n"
+            )
         stdout.flush()
         stderr.flush()
     return 0
