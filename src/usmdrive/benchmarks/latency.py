@@ -52,13 +52,13 @@ def run(params_file: str | None, n: int = 2000) -> dict[str, float]:
             wall1, sim1 = time.monotonic(), drive.time()
             overruns = drive.overruns()
             drive.write("OUTP OFF")
-        merged = figures["idn_p99_ms"], figures["speed_p99_ms"]
+        headline = _headline(figures)
         result = {
-            "latency_p50_ms": max(float(figures["idn_p50_ms"]), float(figures["speed_p50_ms"])),
-            "latency_p99_ms": max(float(v) for v in merged),
+            "latency_p50_ms": headline["p50"],
+            "latency_p99_ms": headline["p99"],
             "idn_p99_ms": float(figures["idn_p99_ms"]),
             "speed_p99_ms": float(figures["speed_p99_ms"]),
-            "commands_per_s": float(figures["commands_per_s"]),
+            "commands_per_s": headline["commands_per_s"],
             "serve_start_s": serve_start_s,
             "real_clock_tracking_pct": 100.0 * ((sim1 - sim0) / (wall1 - wall0) - 1.0),
             "real_clock_tracking_window_s": wall1 - wall0,
@@ -93,8 +93,7 @@ def _served(cmd: list[str], n: int) -> dict[str, float]:
     Returns
     -------
     dict
-        ``p50`` and ``p99`` (ms, the worse of ``*IDN?`` and ``MEAS:SPE?``) and
-        ``commands_per_s``.
+        As :func:`_headline`.
     """
     with subprocess.Popen(
         cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
@@ -107,6 +106,12 @@ def _served(cmd: list[str], n: int) -> dict[str, float]:
             figures = bench_latency(port, n)
         finally:
             _stop(proc)
+    return _headline(figures)
+
+
+def _headline(figures: dict[str, float | int | str]) -> dict[str, float]:
+    """``p50`` and ``p99`` (ms, the worse of ``*IDN?`` and ``MEAS:SPE?``) and
+    ``commands_per_s`` of :func:`~usmdrive.host.latency.bench_latency`'s figures."""
     return {
         "p50": max(float(figures["idn_p50_ms"]), float(figures["speed_p50_ms"])),
         "p99": max(float(figures["idn_p99_ms"]), float(figures["speed_p99_ms"])),

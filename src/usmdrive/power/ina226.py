@@ -262,8 +262,7 @@ class Ina226:
             registers[BUS] = _clamp(round(bus_v / BUS_LSB_V), 0, 0x7FFF)
         self._derive()
         registers[MASK] |= CVRF
-        if registers[MASK] & ALERT_BITS:
-            self._check_alert()
+        self._check_alert()
         triggered = full_mode < 4
         self._cycle_start = self.time_s
         self._charge = 0.0
@@ -272,13 +271,10 @@ class Ina226:
 
     def _derive(self) -> None:
         registers = self.registers
-        shunt = registers[SHUNT]
-        current = int((shunt - 0x10000 if shunt & 0x8000 else shunt)
-                      * registers[CALIBRATION] / 2048)
-        current = -32768 if current < -32768 else 32767 if current > 32767 else current
+        current = int(_s16(registers[SHUNT]) * registers[CALIBRATION] / 2048)
+        current = _clamp(current, -32768, 32767)
         registers[CURRENT] = current & 0xFFFF
-        power = abs(current) * registers[BUS] // 20000
-        registers[POWER] = power if power < 0xFFFF else 0xFFFF
+        registers[POWER] = min(abs(current) * registers[BUS] // 20000, 0xFFFF)
 
     def _check_alert(self) -> None:
         mask = self.registers[MASK]
