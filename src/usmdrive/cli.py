@@ -8,7 +8,7 @@ import re
 import sys
 from collections.abc import Sequence
 
-from usmdrive import __version__
+from usmdrive import __version__, interrupts
 from usmdrive.errors import UsmdriveError
 
 #: subcommand name -> module in usmdrive.commands providing ``HELP``, ``add_arguments``, ``run``
@@ -74,7 +74,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     args = parser.parse_args(argv)
     try:
-        return int(args._run(args) or 0)
+        # Ctrl-C is a KeyboardInterrupt, never raised inside a kernel's callback
+        with interrupts.interrupts_deferred_from_numba():
+            return int(args._run(args) or 0)
     except UsmdriveError as exc:
         sys.stderr.write(f"usmdrive: error: {exc}\n")
         return 2

@@ -130,16 +130,37 @@ def test_a_partial_line_is_discarded_when_the_host_closes_the_port(tmp_path: Pat
     try:
         live.send(b"FREQ 5")
         time.sleep(0.2)  # the bytes reach the emulator before the port closes
-        live.reconnect()
-        # A host that writes within the emulator's reaction time to the hang-up can be
-        # taken for the same host (PROTOCOL.md 1, "Limit of the rule"); one that waits
-        # a few milliseconds after opening never is.
-        time.sleep(0.02)
+        # A host that opens the port within the emulator's reaction time to the hang-up
+        # is taken for the same host (PROTOCOL.md 1); 0.2 s after the last close the
+        # emulator has seen the hang-up even on a loaded machine (waiting after opening
+        # does not help: docs/robustness.md, "The limit").
+        live.reconnect(gap_s=0.2)
         live.send(b"0000\nFREQ?;:SYST:ERR?\n")
         frequency, error = live.read_units(2)
         # "0000" alone is a syntax error; "FREQ 50000" must not have run.
         assert error.startswith("-102,") or error.startswith("-113,"), error
         assert float(frequency) != 50000.0
+    finally:
+        live.close()
+
+
+def test_a_host_that_reopens_at_once_and_sends_del_first_never_runs_a_stale_half(
+    tmp_path: Path,
+) -> None:
+    # PROTOCOL.md 1: whether or not the emulator saw the hang-up before the reopen, a
+    # lone DEL and LF first make the joined line (or DEL alone) one discarded line.
+    live = LiveDrive(tmp_path)
+    try:
+        for _ in range(5):
+            live.send(b"FREQ 5")
+            time.sleep(0.05)  # the bytes reach the emulator before the port closes
+            live.reconnect()
+            live.send(b"\x7f\n0000\nFREQ?;:SYST:ERR?;:SYST:ERR?;:SYST:ERR?\n")
+            frequency, *errors = live.read_units(4)
+            codes = [e.split(",")[0] for e in errors]
+            assert codes[0] == "-101" and codes[1] in ("-102", "-113"), errors
+            assert codes[2] == "0", errors
+            assert float(frequency) != 50000.0
     finally:
         live.close()
 

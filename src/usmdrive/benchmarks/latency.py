@@ -6,6 +6,12 @@ motor runs, the engine steps every control period), and measures ``*IDN?`` and
 reads the server's overrun count and how far simulated time drifted from wall time.
 ``serve_start_s`` is the wall time from starting the server to its port line (warm:
 the bench has loaded the kernels into numba's cache before any section runs).
+
+The same client then measures, in the same run and with nothing else running, the
+emulator with the virtual clock (no engine thread: ``latency_virtual_*``) and the
+machine's floor, a server that answers every line at once
+(:mod:`usmdrive.benchmarks.pty_echo`, ``latency_floor_*``): virtual minus floor is the
+reply path's own cost, real minus virtual the engine thread's.
 """
 
 from __future__ import annotations
@@ -14,6 +20,7 @@ import subprocess
 import sys
 import time
 
+from usmdrive.errors import UsmdriveError
 from usmdrive.host import DriveClient
 from usmdrive.host.latency import bench_latency
 
@@ -22,8 +29,8 @@ TRACKING_S = 10.0
 
 
 def run(params_file: str | None, n: int = 2000) -> dict[str, float]:
-    """``latency_p50_ms``, ``latency_p99_ms``, ``commands_per_s``, ``serve_start_s`` and
-    clock figures."""
+    """``latency_p50_ms``, ``latency_p99_ms``, ``commands_per_s``, ``serve_start_s``,
+    clock figures, and the same round trips with the virtual clock and the floor."""
     cmd = [sys.executable, "-m", "usmdrive", "serve", "--clock", "real"]
     if params_file:
         cmd += ["--params", params_file]
@@ -45,13 +52,13 @@ def run(params_file: str | None, n: int = 2000) -> dict[str, float]:
             wall1, sim1 = time.monotonic(), drive.time()
             overruns = drive.overruns()
             drive.write("OUTP OFF")
-        merged = figures["idn_p99_ms"], figures["speed_p99_ms"]
-        return {
-            "latency_p50_ms": max(float(figures["idn_p50_ms"]), float(figures["speed_p50_ms"])),
-            "latency_p99_ms": max(float(v) for v in merged),
+        headline = _headline(figures)
+        result = {
+            "latency_p50_ms": headline["p50"],
+            "latency_p99_ms": headline["p99"],
             "idn_p99_ms": float(figures["idn_p99_ms"]),
             "speed_p99_ms": float(figures["speed_p99_ms"]),
-            "commands_per_s": float(figures["commands_per_s"]),
+            "commands_per_s": headline["commands_per_s"],
             "serve_start_s": serve_start_s,
             "real_clock_tracking_pct": 100.0 * ((sim1 - sim0) / (wall1 - wall0) - 1.0),
             "real_clock_tracking_window_s": wall1 - wall0,
@@ -59,5 +66,66 @@ def run(params_file: str | None, n: int = 2000) -> dict[str, float]:
             "real_clock_overruns_in_window": overruns - overruns0,
         }
     finally:
-        proc.terminate()
+        _stop(proc)
+    # measured once the emulator has stopped: its engine would load the machine
+    virtual = ["-m", "usmdrive", "serve", "--clock", "virtual"]
+    if params_file:
+        virtual += ["--params", params_file]
+    for name, server in (("virtual", virtual), ("floor", ["-m", "usmdrive.benchmarks.pty_echo"])):
+        figures = _served([sys.executable, *server], n)
+        result[f"latency_{name}_p50_ms"] = figures["p50"]
+        result[f"latency_{name}_p99_ms"] = figures["p99"]
+        result[f"commands_per_s_{name}"] = figures["commands_per_s"]
+    return result
+
+
+def _served(cmd: list[str], n: int) -> dict[str, float]:
+    """Round trips of the same client against a server with no engine thread beside it.
+
+    Parameters
+    ----------
+    cmd : list of str
+        Starts the server, which prints its port on stdout and ends when stdin closes
+        (or at SIGTERM).
+    n : int
+        Round trips per measured query.
+
+    Returns
+    -------
+    dict
+        As :func:`_headline`.
+    """
+    with subprocess.Popen(
+        cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
+    ) as proc:
+        try:
+            assert proc.stdout is not None and proc.stdin is not None
+            port = proc.stdout.readline().strip()
+            if not port:
+                raise UsmdriveError(f"the latency bench's server {cmd[1:]} printed no port")
+            figures = bench_latency(port, n)
+        finally:
+            _stop(proc)
+    return _headline(figures)
+
+
+def _headline(figures: dict[str, float | int | str]) -> dict[str, float]:
+    """``p50`` and ``p99`` (ms, the worse of ``*IDN?`` and ``MEAS:SPE?``) and
+    ``commands_per_s`` of :func:`~usmdrive.host.latency.bench_latency`'s figures."""
+    return {
+        "p50": max(float(figures["idn_p50_ms"]), float(figures["speed_p50_ms"])),
+        "p99": max(float(figures["idn_p99_ms"]), float(figures["speed_p99_ms"])),
+        "commands_per_s": float(figures["commands_per_s"]),
+    }
+
+
+def _stop(proc: subprocess.Popen[str]) -> None:
+    """End a server: SIGTERM (and its stdin closed), SIGKILL if it is still there 20 s on."""
+    if proc.stdin is not None:
+        proc.stdin.close()
+    proc.terminate()
+    try:
         proc.wait(timeout=20)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()

@@ -23,7 +23,7 @@ from usmdrive.host.errors import (
     DriveProtocolError,
     DriveTimeout,
 )
-from usmdrive.host.lines import LineReader
+from usmdrive.host.lines import LineReader, write_port
 from usmdrive.host.replies import (
     Identity,
     parse_bool,
@@ -39,8 +39,6 @@ from usmdrive.modes import Direction, Mode
 ERROR_QUERY = "SYST:ERR?"
 #: the query that replies the marker it is given (resynchronisation, PROTOCOL.md 6.2)
 ECHO_QUERY = ":SYST:ECHO?"
-#: pause after opening the port before the first command, s (see __init__)
-SETTLE_AFTER_OPEN_S = 0.005
 #: the drive's clock kinds as ``SYST:CLOC?`` names them
 CLOCK_REAL, CLOCK_VIRTUAL = "REAL", "VIRT"
 
@@ -125,6 +123,24 @@ def _query_headers(line: str) -> list[str]:
         if words and words[0].endswith("?"):
             headers.append(words[0])
     return headers
+
+
+def _check_unit_count(line: str, message: str | None, *, sentinel: bool = False) -> None:
+    """Refuse a response message with more units than ``line`` has queries (plus the
+    error query appended to it, with ``sentinel``): it answers another line (one joined
+    to the stale half of a departed host's, say), not this one. Fewer is allowed: a
+    query that errors replies nothing."""
+    if message is None:
+        return
+    units, queries = len(split_units(message)), len(_query_headers(line))
+    if units > queries + sentinel:
+        asked = f"{queries} quer{'y' if queries == 1 else 'ies'}"
+        if sentinel:
+            asked += " and the error query"
+        raise DriveProtocolError(
+            f"{line!r} asked {asked} but was answered by {units} unit"
+            f"{'' if units == 1 else 's'}: {message!r}"
+        )
 
 
 def _runs_whole(line: str) -> bool:
@@ -228,10 +244,6 @@ class DriveClient:
             )
         except (serial.SerialException, ValueError, OSError) as exc:
             raise DriveConnectionError(f"cannot open serial port {port}: {exc}") from exc
-        # The emulator discards the half line of a host that left when it sees the
-        # close; a host that writes within a millisecond of reopening could still be
-        # glued to it (PROTOCOL.md section 1): give it that moment.
-        time.sleep(SETTLE_AFTER_OPEN_S)
         self._attach(link, check, resync_timeout)
 
     @classmethod
@@ -301,7 +313,7 @@ class DriveClient:
         except UnicodeEncodeError as exc:
             raise UsageError(f"commands are ASCII only: {lines!r}") from exc
         try:
-            self._serial.write(data)
+            write_port(self._serial, data)
             self._serial.flush()
         except serial.SerialTimeoutException as exc:
             raise DriveTimeout(f"could not send {lines!r} within {self.timeout} s") from exc
@@ -401,14 +413,17 @@ class DriveClient:
         with self._owed():
             if not check:
                 self._send(command)
-                return self._readline(command), (0, "No error")
-            if _may_reply_like_the_error_queue(command):
-                return self._transact_marked(command)
-            self._send(command, ERROR_QUERY)
-            first = self._readline(command)
-            if parse_error_reply(first) is not None:
-                return None, self._error_reply(first, command)
-            return first, self._error_reply(self._readline(ERROR_QUERY), command)
+                message, sentinel = self._readline(command), (0, "No error")
+            elif _may_reply_like_the_error_queue(command):
+                message, sentinel = self._transact_marked(command)
+            else:
+                self._send(command, ERROR_QUERY)
+                first = self._readline(command)
+                if parse_error_reply(first) is not None:
+                    return None, self._error_reply(first, command)
+                message, sentinel = first, self._error_reply(self._readline(ERROR_QUERY), command)
+            _check_unit_count(command, message)
+            return message, sentinel
 
     def _transact_marked(self, command: str) -> tuple[str | None, tuple[int, str]]:
         """A checked line whose replies may look like the error queue's: the sentinel
@@ -436,6 +451,7 @@ class DriveClient:
         with self._owed():
             self._send(f"{line};:{ERROR_QUERY}")
             message = self._readline(line)
+            _check_unit_count(line, message, sentinel=True)
             units = split_units(message)
             sentinel = self._error_reply(units[-1] if units else "", line)
         self._raise_for(sentinel)

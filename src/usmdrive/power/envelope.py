@@ -413,7 +413,7 @@ class EnvelopeChain:
         if jit.enabled():
             return bool(envelope_kernels.clear_of_zero(
                 spec.levels, layout.length, layout.dead_pieces, layout.source_pos,
-                layout.source_neg, current,
+                layout.source_neg, np.ascontiguousarray(current),
                 TAIL_MARGIN * TAIL_SUM / (math.pi * omega * self.networks[k].inductance_h),
                 self.loop_resistance, self._steady[k].kappa, primary_v,
             ))
@@ -470,6 +470,11 @@ class EnvelopeChain:
                 self._thevenin_cache.clear()
             self._thevenin_cache[key] = hit
         return hit
+
+    def output_impedances(self, omega: float) -> np.ndarray:
+        """``Z_out`` of every channel's network at ``omega`` (see
+        :meth:`MatchingNetwork.thevenin`), ohm; from the cached Thevenin equivalents."""
+        return np.array([self._thevenin(k, omega)[1] for k in range(N_CHANNELS)])
 
     def _ripple(self, k: int, omega: float, spec: BridgeSpectrum) -> np.ndarray:
         """Harmonic currents ``V_k / Z_in(k w)`` of bridge k (orders 2 and up), A."""

@@ -48,6 +48,8 @@ def format_reply(value: object) -> str:
         For a string that is not printable ASCII (it would break the line framing), or
         with a ``;`` outside a quoted string (it would split the response unit).
     """
+    if type(value) is float:  # the common reply, ahead of the abstract-class checks
+        return format_float(value)
     if isinstance(value, enum.Enum):
         return str(value.value).upper()
     if isinstance(value, bool | np.bool_):
@@ -57,7 +59,8 @@ def format_reply(value: object) -> str:
     if isinstance(value, numbers.Real):
         return format_float(float(value))
     if isinstance(value, str):
-        if not all(" " <= c <= "~" for c in value):
+        # isprintable() on ASCII text is exactly " " to "~" (TAB is not printable)
+        if not (value.isascii() and value.isprintable()):
             raise ValueError(f"reply is not printable ASCII: {value!r}")
         if any(UNIT_SEPARATOR in part for part in value.replace('""', "").split('"')[::2]):
             # outside quoted strings a ';' would split the unit in two
