@@ -212,14 +212,15 @@ def fit(p0: params.Params, starts: int = 1, seed: int = 1, dual: str = "all",
     return _with(p0, dict(zip(names, np.exp(best.x), strict=True)))
 
 
-#: the single modes' targets (Table 1 speeds and stall torques) must hold whatever the
-#: rest: their band-scaled misfit counts this much more in the fit
+#: the published measurements (Table 1's single-mode speeds and stall torques, the dual
+#: drive's curve and stall torque) must hold whatever the rest: their band-scaled misfit
+#: counts this much more in the fit than the differential drive's kinematic targets
 REQUIRED_WEIGHT = 1.5
 
 
 def _required(name: str) -> bool:
-    """Whether the target ``name`` is one of the single modes' (stator, rotor)."""
-    return name.startswith(("stator ", "rotor "))
+    """Whether the target ``name`` is a published measurement (stator, rotor, dual)."""
+    return name.startswith(("stator ", "rotor ", "dual "))
 
 
 #: smallest relative lowering of the cost for which a fit replaces its start

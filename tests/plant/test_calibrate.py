@@ -12,9 +12,9 @@ from usmdrive import params
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
 import calibrate
 
-#: the targets the shipped set misses: the dual curve's loaded end against the
-#: differential no-load speed, which one set cannot hold together (docs/plant.md)
-KNOWN_MISSES = {"dual 0.3 N*m", "dual 0.4 N*m", "differential no load"}
+#: the targets the shipped set misses: the differential no-load speed, which one set
+#: cannot hold together with the dual curve's loaded end (docs/plant.md)
+KNOWN_MISSES = {"differential no load"}
 
 
 def test_the_shipped_set_meets_every_target_of_the_fit_but_the_known_misses() -> None:
@@ -23,7 +23,7 @@ def test_the_shipped_set_meets_every_target_of_the_fit_but_the_known_misses() ->
     # no-load speed, its five "slower than either single mode" and "turning at 0.4 N*m"
     assert len(found) == 25
     missed = {name for name, m, b in found if abs(m) > b}
-    # every single-mode target holds; a refit that meets a known miss must say so here
+    # every published target holds; a refit that meets a known miss must say so here
     assert missed == KNOWN_MISSES, sorted(missed)
 
 

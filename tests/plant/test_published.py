@@ -38,12 +38,16 @@ CASES = {
 #: the differential drive's no-load speed: within this of the single modes' difference
 DIFF_NO_LOAD_BAND = 0.15
 #: targets the model misses, with its number (time-domain sweep of the shipped set): the
-#: dual curve's loaded end and the differential no-load speed, which one set cannot hold
-#: together (docs/plant.md, "Two targets that one parameter set cannot hold")
+#: differential no-load speed, which one set cannot hold together with the dual curve's
+#: loaded end (docs/plant.md, "Two targets that one parameter set cannot hold")
 MISSES: dict[object, str] = {
-    ("dual", 3): "37.74 rpm against 35.1 (+7.5 %, band 6 %)",
-    ("dual", 4): "34.60 rpm against 32.1 (+7.8 %, band 6 %)",
-    "differential-no-load": "14.58 rpm against the single modes' difference 12.19 (+20 %)",
+    "differential-no-load": "15.44 rpm against the single modes' difference 12.19 (+27 %)",
+}
+
+#: targets missed through the power chain only (the slow test below), with its number:
+#: the chain's drive puts the dual curve's loaded end 0.1-0.3 points above the ideal's
+CHAIN_MISSES: dict[tuple[str, int], str] = {
+    ("dual", 4): "34.11 rpm against 32.1 (+6.2 %, band 6 %)",
 }
 
 
@@ -189,7 +193,11 @@ def test_every_target_holds_through_the_power_chain() -> None:
         speeds = sweeps[key]
         for i, paper in enumerate(table):
             tol = tols[0] if i == 0 else tols[1]
-            if (key, i) not in MISSES and abs(speeds[i] - paper) > tol * paper:
+            missed = abs(speeds[i] - paper) > tol * paper
+            if (key, i) in CHAIN_MISSES:
+                if not missed:  # strict, as the xfails above: a miss that holds is news
+                    failed.append(f"{key} {speeds[i]:.2f} rpm holds: drop it from CHAIN_MISSES")
+            elif (key, i) not in MISSES and missed:
                 failed.append(f"{key} {speeds[i]:.2f} rpm against {paper}")
         below, above = speeds[len(TORQUES):]
         if f"{key}-stall" not in MISSES and not (below > 0.0 and above == 0.0):

@@ -24,7 +24,7 @@ def test_the_differential_drive_ripples_once_every_pi_over_n_of_rotor_angle(plan
     settings = Settings(Mode.DIFF, 47500.0, 300.0, phase, 0.1)
     sweep = Sweep(plant)
     (point,) = sweep.run([settings])
-    assert point.ripple_pct > 5.0
+    assert point.ripple_pct > 1.0  # ten times the most a single wave shows (below)
     # the same measure by hand over two whole ripple periods, sampled finely
     motor: Motor = sweep.motor
     drive = settings.drive()

@@ -85,7 +85,7 @@ def _layout_and_steady(published, fraction: float):
     """Channel A' in DUAL at a fraction of the full-amplitude widths, with its linear
     motional branch: (chain, layout, steady diodes, omega, motional current per volt).
 
-    At 5 % and at 40 % the current reaches zero inside dead ticks (free shares, see
+    At 4 % and at 55 % the current reaches zero inside dead ticks (free shares, see
     tests/power/test_steady_diodes.py), at 20 % it does not.
     """
     env = EnvelopeChain.from_params(published)
@@ -149,7 +149,7 @@ def test_shares_problem_kernel_is_the_reference(published, fraction, linear,
         np.testing.assert_allclose(g, w, rtol=RTOL, atol=RTOL * np.abs(w).max())
 
 
-@pytest.mark.parametrize(("fraction", "free"), [(0.05, True), (0.2, False), (0.4, True)])
+@pytest.mark.parametrize(("fraction", "free"), [(0.04, True), (0.2, False), (0.55, True)])
 @pytest.mark.parametrize("start", ["zeros", "half"])
 def test_fixed_point_kernel_is_the_reference(published, fraction, free, start) -> None:
     _, layout, steady, omega, per_volt = _layout_and_steady(published, fraction)

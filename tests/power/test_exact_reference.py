@@ -118,9 +118,10 @@ def test_the_scope_reproduction(published) -> None:
 @pytest.mark.slow
 def test_the_issue_registers(published) -> None:
     # The registers that scope command wrote before the envelope's diode rule followed
-    # the exact commutation (A' and B' one count narrower): exactly 29.347 V on A' (29.666 V
-    # with the parameter set before the plant's refit, where the chain on the tick rule
-    # gave 29.963 V)
+    # the exact commutation (A' and B' one count narrower): exactly 29.170 V on A' with the
+    # shipped set (29.347 V with the set before the rotor's refit for the dual curve,
+    # 29.666 V before the plant's first refit, where the chain on the tick rule gave
+    # 29.963 V)
     n = 2105
     channels = [
         ChannelRegisters(True, a, b)
@@ -135,7 +136,7 @@ def test_the_issue_registers(published) -> None:
     )
     want = np.abs(exact_reference.fundamental(trace, n)[-window:]).mean()
     print(got, want)
-    assert want == pytest.approx(29.347, abs=5e-4)
+    assert want == pytest.approx(29.170, abs=5e-4)
     assert got == pytest.approx(want, rel=BOUND)
 
 

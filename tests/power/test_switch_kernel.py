@@ -4,7 +4,10 @@
 as cached matrix powers through ``np.einsum``) in :func:`drive_from_rest`: the piezo
 phasors of every period over the first ``SHORT_S``, and every ``LONG_STRIDE``-th period's
 with the end state over ``LONG_S``. It was written by running this module as a script
-(``python -m tests.power.test_switch_kernel write FILE``) on that version of the chain.
+(``python -m tests.power.test_switch_kernel write FILE``) on that version of the chain,
+on the parameter set of that time, ``switch_from_rest.toml`` beside it (the chain's
+networks and the groups' motional branches come from it; the shipped set has been
+refitted since): the tests run on that set.
 """
 
 from __future__ import annotations
@@ -25,6 +28,8 @@ from usmdrive.power.switch_exact import SwitchChain
 from usmdrive.power.switch_kernel import ANCHOR_G, N_MAP_ROWS, advance_mapped
 
 FIXTURE = Path(__file__).with_name("switch_from_rest.npz")
+#: the parameter set the fixture was recorded with
+RECORDED_SET = Path(__file__).with_name("switch_from_rest.toml")
 #: DUAL at 47.5 kHz, 300 Vpp: period counter, full widths, trims (counts), dead time
 PERIOD_COUNTS = 2105
 WIDTHS = (595, 595, 271, 271)
@@ -77,6 +82,13 @@ def drive_from_rest(params: Params, seconds: float) -> tuple[np.ndarray, np.ndar
     return np.concatenate(out), chain.x.copy()
 
 
+def recorded() -> Params:
+    """The parameter set the fixture was recorded with."""
+    from usmdrive import params
+
+    return params.load(RECORDED_SET)
+
+
 @pytest.fixture(scope="module")
 def before() -> dict[str, np.ndarray]:
     with np.load(FIXTURE) as data:
@@ -87,14 +99,12 @@ def before() -> dict[str, np.ndarray]:
 @pytest.mark.parametrize(
     "window", ["short", pytest.param("long", marks=pytest.mark.slow)]
 )
-def test_start_from_rest_as_before_the_kernel(
-    published, before, monkeypatch, kernel, window
-) -> None:
+def test_start_from_rest_as_before_the_kernel(before, monkeypatch, kernel, window) -> None:
     if kernel and not jit.enabled():
         pytest.skip("kernels disabled (USMDRIVE_JIT=0)")
     monkeypatch.setattr(jit, "ENABLED", kernel)
     seconds, stride = (SHORT_S, 1) if window == "short" else (LONG_S, LONG_STRIDE)
-    v_piezo, x = drive_from_rest(published, seconds)
+    v_piezo, x = drive_from_rest(recorded(), seconds)
     want = before[f"{window}_v_piezo"]
     assert v_piezo[::stride].shape == want.shape
     assert np.abs(v_piezo).max() > 100.0  # the ramp reached the drive
@@ -187,9 +197,8 @@ def test_kernel_warm_up_is_registered() -> None:
 
 
 def _write(path: str) -> None:
-    from usmdrive import params
 
-    published = params.load()
+    published = recorded()
     short, _ = drive_from_rest(published, SHORT_S)
     long, x = drive_from_rest(published, LONG_S)
     np.savez_compressed(

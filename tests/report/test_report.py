@@ -208,7 +208,7 @@ def test_the_differential_ripple_is_the_sweeps(report_dir) -> None:
     points = report.sweeps[("table", Mode.DIFF)].points
     assert [r.emulator for r in rows] == [pt.ripple_pct for pt in points]
     assert all(r.published is None for r in rows)
-    assert rows[0].emulator > 5.0  # counter-running waves ripple
+    assert rows[0].emulator > 1.0  # counter-running waves ripple; a single wave below 0.1 %
     (_, ripple) = report.figures["differential_speed_ripple.png"].axes
     (line,) = ripple.get_lines()
     curve = report.sweeps[("curve", Mode.DIFF)]

@@ -20,7 +20,7 @@ MODAL_MASS = (
     "stator assumed: 0.16 kg referred to the contact-surface amplitude (a 60 mm class steel "
     "vibrator ring with comb teeth weighs 0.2-0.3 kg; a travelling mode carries a large part "
     "of it; at resonance the load curves fix only the damping c = m w/Q, so the mass sets "
-    "Q). rotor fit: tools/calibrate.py (a local fit, started at 0.062 kg): at its own "
+    "Q). rotor fit: tools/calibrate.py (a local fit, started at 0.072 kg): at its own "
     "resonance only c matters, but its detuning impedance m (w_r^2 - w^2) sets how much of "
     "its crest speed it keeps 0.5 kHz below it, where the dual and differential drives run"
 )
