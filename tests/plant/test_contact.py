@@ -130,11 +130,12 @@ def test_balanced_counter_running_waves_at_standstill_exert_no_force() -> None:
 
 
 def test_one_vibrator_driven_stiffens_the_layer_as_one() -> None:
+    # an undriven vibrator's wave at rounding noise (shares within 1e-6 of 1 or 0) is no
+    # second side of the layer
     for rate in (0.0, 0.5, 3.0):
-        for fraction in (1.0, 0.0):
+        for fraction in (1.0, 0.0, 1.0 - 3e-7, 1.0 + 3e-7, 3e-7, -3e-7):
             stiffening, slope = series_stiffening(rate, fraction)
-            assert_allclose(stiffening, 1.0 + rate, rtol=1e-12)
-            assert_allclose(slope, 1.0, rtol=1e-12)
+            assert (stiffening, slope) == (1.0 + rate, 1.0)
 
 
 def test_two_vibrators_in_series_shear_the_layer_softer_in_the_same_direction() -> None:

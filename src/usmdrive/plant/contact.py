@@ -140,6 +140,14 @@ def _mean_slip(speed: float, v_rotor: float, a: float) -> tuple[float, float]:
     return mean, (2.0 * st - a) / a
 
 
+#: a share this close to 1 or 0 is one vibrator's alone (1): the other's wave is rounding
+#: noise (an undriven vibrator's modes at 1e-16 m) or a Jacobian's probe, and its side of
+#: the layer is not sheared. Counted as a share, it fed that noise back through the
+#: stiffness and kept it alive in an implicit integrator (Radau at rtol 1e-8 then took
+#: millions of steps over the plant benchmark's load steps)
+ONE_SIDED_SHARE = 1e-6
+
+
 def series_stiffening(rate: float, fraction: float) -> tuple[float, float]:
     """Stiffening of the friction layer sheared by two vibrators in series (1) and its
     slope in ``rate`` (1).
@@ -151,7 +159,8 @@ def series_stiffening(rate: float, fraction: float) -> tuple[float, float]:
     stiffens at that rate; the two sides carry the same stress, so their compliances add
     with the shares as weights:
     ``1 / k = sum_i rho_i / (k_t (1 + |rho_i| v_slip / v_g))``. One vibrator driven
-    (``fraction`` 1 or 0) gives the single layer ``k_t (1 + v_slip / v_g)`` exactly.
+    (``fraction`` within :data:`ONE_SIDED_SHARE` of 1 or 0) gives the single layer
+    ``k_t (1 + v_slip / v_g)`` exactly.
     Waves in the same direction (``0 < rho < 1``) give a softer layer than one sheared
     at the whole rate, softest for equal shares (``1 + rate / 2``): the droops add.
     Counter-running waves (``rho_S > 1``, ``rho_R < 0``: the stress pumps the rotor's
@@ -166,7 +175,7 @@ def series_stiffening(rate: float, fraction: float) -> tuple[float, float]:
         direction, above 1 for counter-running ones
         (:meth:`usmdrive.plant.motor.Motor.waves`).
     """
-    if fraction == 1.0 or fraction == 0.0:
+    if abs(1.0 - fraction) <= ONE_SIDED_SHARE or abs(fraction) <= ONE_SIDED_SHARE:
         return 1.0 + rate, 1.0
     compliance = 0.0
     dcompliance = 0.0

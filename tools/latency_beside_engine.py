@@ -1,0 +1,80 @@
+#!/usr/bin/env python3
+"""Round trips of a server with no engine thread, alone and beside a running engine.
+
+Answers whether an engine in a process of its own would take the real clock's tail
+off the reply path. The measured server is the emulator with the virtual clock (no
+engine thread, so nothing shares its interpreter); beside it, in another process,
+runs a real-clock emulator with its output on and a brake (its engine ticks every
+control period, as the serving emulator's own would). The two alternate ``--rounds``
+times; each line is one measurement, ms, as ``usmdrive bench --only latency`` takes it
+(the worse of ``*IDN?`` and ``MEAS:SPE?``); the real-clock emulator itself is
+measured too, after the server beside it. If the tail beside the engine is the real
+clock's (docs/performance.md), the engine's share is the machine's cores, not the
+interpreter: a separate process keeps it.
+
+Usage::
+
+    python tools/latency_beside_engine.py [--rounds 3] [--n 2000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+
+from usmdrive.benchmarks.latency import _headline, _served, _stop
+from usmdrive.host.client import DriveClient
+from usmdrive.host.latency import bench_latency
+
+#: the engine beside the measured server: output on against this brake, N*m
+BRAKE_NM = 0.1
+#: wall time the engine beside runs before the measurement, s (past its soft start)
+RUN_IN_S = 2.0
+
+
+def engine_beside() -> tuple[subprocess.Popen[str], str]:
+    """A real-clock emulator in its own process, output on, past its soft start, and
+    its port."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "usmdrive", "serve", "--clock", "real"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+    )
+    assert proc.stdout is not None
+    port = proc.stdout.readline().strip()
+    if not port:
+        _stop(proc)
+        raise SystemExit("latency_beside_engine: the real-clock emulator printed no port")
+    with DriveClient(port, timeout=5.0) as drive:
+        drive.write(f"LOAD:TORQ {BRAKE_NM};:OUTP ON")
+    time.sleep(RUN_IN_S)
+    return proc, port
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Print one line per measurement; returns the exit status."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=3, help="alternations (default 3)")
+    parser.add_argument("--n", type=int, default=2000, help="round trips per query")
+    args = parser.parse_args(argv)
+    if args.rounds < 1 or args.n < 10:
+        parser.error("--rounds must be at least 1 and --n at least 10")
+    virtual = [sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual"]
+    print("case                      p50_ms  p99_ms  commands_per_s")
+    for _ in range(args.rounds):
+        alone = _served(virtual, args.n)
+        beside, port = engine_beside()
+        try:
+            with_engine = _served(virtual, args.n)
+            real = _headline(bench_latency(port, args.n))
+        finally:
+            _stop(beside)
+        for name, fig in (("virtual alone", alone), ("virtual beside an engine", with_engine),
+                          ("real clock (the engine)", real)):
+            print(f"{name:25s} {fig['p50']:7.3f} {fig['p99']:7.3f} {fig['commands_per_s']:9.0f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
