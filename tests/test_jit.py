@@ -60,3 +60,46 @@ def test_a_bad_switch_value_stops_with_one_line() -> None:
     assert bad.stderr.strip().splitlines()[-1] == (
         "usmdrive: USMDRIVE_JIT must be 0 or 1, not 'yes'"
     )
+
+
+KERNEL = (
+    "import numba\n"
+    "from plant import helper\n"
+    "step = numba.njit(cache=True)(helper.step)\n"
+    "@numba.njit(cache=True)\n"
+    "def run(x):\n"
+    "    return step(x)\n"
+)
+
+
+def _run_kernel(root: Path, guarded: bool) -> str:
+    code = (
+        "import sys\n"
+        f"sys.path.insert(0, {str(root)!r})\n"
+        "from pathlib import Path\n"
+        "from usmdrive import jit\n"
+        + (f"jit.drop_stale_caches(Path({str(root)!r}))\n" if guarded else "")
+        + "from plant import kernel\n"
+        "print(kernel.run(1.0))\n"
+    )
+    done = _python(code, "1")
+    assert done.returncode == 0, done.stderr
+    return done.stdout.strip()
+
+
+def test_a_changed_callee_in_another_file_recompiles_its_callers(tmp_path) -> None:
+    # numba checks a cached kernel against its own file only: edit the compiled helper
+    # in another file and the caller's cache still runs the old helper
+    (tmp_path / "power").mkdir()
+    package = tmp_path / "plant"
+    package.mkdir()
+    (package / "__init__.py").write_text("")
+    (package / "kernel.py").write_text(KERNEL)
+    helper = package / "helper.py"
+    helper.write_text("def step(x):\n    return x + 1.0\n")
+    assert _run_kernel(tmp_path, guarded=True) == "2.0"
+    helper.write_text("def step(x):\n    return x + 2.0\n")
+    assert _run_kernel(tmp_path, guarded=False) == "2.0"  # numba alone: stale
+    assert _run_kernel(tmp_path, guarded=True) == "3.0"
+    assert _run_kernel(tmp_path, guarded=True) == "3.0"  # and cached again
+    assert (package / "__pycache__" / jit.SOURCE_STAMP).is_file()

@@ -11,11 +11,13 @@ stderr with the time it took.
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import os
 import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import IO, Any, TypeVar
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -47,6 +49,56 @@ _WARMUPS: dict[str, Callable[[], None]] = {}
 _compiled_once = False
 #: every dispatcher :func:`njit` made, for the cache statistics
 _KERNELS: list[Any] = []
+
+
+#: the subpackages whose sources the kernels are compiled from (kernel modules, and the
+#: plain functions of other modules they compile as they stand)
+KERNEL_PACKAGES = ("plant", "power")
+#: digest of those sources the on-disk caches were built from, in the first one's
+#: ``__pycache__``
+SOURCE_STAMP = "usmdrive-kernels.sha256"
+
+
+def drop_stale_caches(root: Path) -> bool:
+    """Delete numba's caches of the kernel packages under ``root`` if their sources
+    changed since the caches were built; True if any were deleted.
+
+    numba checks a cached kernel against its own file's timestamp only: a kernel that
+    calls a compiled function of another file (``plant/kernel.py`` compiles
+    ``contact.py``'s) keeps that function's old code when only the other file changes,
+    as an editable install does after a ``git pull``. A digest of every source of
+    :data:`KERNEL_PACKAGES` (and of this module) kept beside the caches catches it. A
+    ``__pycache__`` that cannot be written is left alone (numba then caches elsewhere,
+    and an installed package's files change only by a reinstall, which numba sees).
+    """
+    digest = hashlib.sha256(Path(__file__).read_bytes())
+    packages = [root / name for name in KERNEL_PACKAGES]
+    for package in packages:
+        for source in sorted(package.glob("*.py")):
+            digest.update(source.name.encode())
+            digest.update(source.read_bytes())
+    stamp = packages[0] / "__pycache__" / SOURCE_STAMP
+    wanted = digest.hexdigest()
+    try:
+        if stamp.read_text() == wanted:
+            return False
+    except OSError:
+        pass  # no stamp yet: caches of unknown sources
+    dropped = False
+    try:
+        for package in packages:
+            for cached in (package / "__pycache__").glob("*.nb[ic]"):
+                cached.unlink(missing_ok=True)
+                dropped = True
+        stamp.parent.mkdir(exist_ok=True)
+        stamp.write_text(wanted)
+    except OSError:
+        return dropped
+    return dropped
+
+
+if ENABLED:
+    drop_stale_caches(Path(__file__).resolve().parent)
 
 
 def enabled() -> bool:
