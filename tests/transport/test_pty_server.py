@@ -25,15 +25,16 @@ def _open_host(path: str, timeout: float = 2.0) -> serial.Serial:
     return serial.Serial(path, baudrate=115200, timeout=timeout)
 
 
-def _settled_fds(expected: list[int], timeout_s: float = 2.0) -> list[int]:
-    """This process's descriptors once they are back to ``expected`` (or after the
-    timeout): another thread of the run may hold one for a moment; a leak stays."""
+def _new_fds(before: list[int], timeout_s: float = 2.0) -> list[int]:
+    """This process's descriptors not open at ``before``, once none is left (or after
+    the timeout): another thread of the run may hold one for a moment, and one it held
+    at ``before`` may be gone since (not a leak); a leak stays."""
     deadline = time.monotonic() + timeout_s
-    now = open_fds()
-    while now != expected and time.monotonic() < deadline:
+    new = sorted(set(open_fds()) - set(before))
+    while new and time.monotonic() < deadline:
         time.sleep(0.05)
-        now = open_fds()
-    return now
+        new = sorted(set(open_fds()) - set(before))
+    return new
 
 
 def _poll_until(server: PtyServer, done, rounds: int = 10_000) -> None:
@@ -65,7 +66,7 @@ def test_reopen_100_times_keeps_state_and_descriptor_count_flat(serve) -> None:
         with _open_host(served.path) as host:
             host.write(f"cycle {cycle}\n".encode())
             assert host.readline() == f"cycle {cycle}\n".encode()
-    assert _settled_fds(before) == before
+    assert _new_fds(before) == []
     with _open_host(served.path) as host:
         host.write(b"*IDN?\n")
         assert host.readline() == IDN_REPLY
