@@ -103,3 +103,29 @@ def test_a_changed_callee_in_another_file_recompiles_its_callers(tmp_path) -> No
     assert _run_kernel(tmp_path, guarded=True) == "3.0"
     assert _run_kernel(tmp_path, guarded=True) == "3.0"  # and cached again
     assert (package / "__pycache__" / jit.SOURCE_STAMP).is_file()
+
+
+def test_every_kernel_is_compiled_from_a_package_the_cache_guard_watches() -> None:
+    import importlib
+
+    import pytest
+
+    if not jit.enabled():
+        pytest.skip("kernels disabled (USMDRIVE_JIT=0): none to place")
+    for name in jit.KERNEL_MODULES:
+        importlib.import_module(name)
+    root = Path(usmdrive.__file__).resolve().parent
+    watched = {root / name for name in jit.KERNEL_PACKAGES}
+    sources = {Path(d.py_func.__code__.co_filename).resolve().parent for d in jit._KERNELS}
+    assert sources and sources <= watched, sorted(map(str, sources - watched))
+
+
+def test_the_import_stamps_the_caches_with_the_sources_digest() -> None:
+    # usmdrive.jit ran the guard when this process imported it with the kernels on
+    root = Path(usmdrive.__file__).resolve().parent
+    stamp = root / jit.KERNEL_PACKAGES[0] / "__pycache__" / jit.SOURCE_STAMP
+    if not jit.enabled() or os.environ.get("NUMBA_CACHE_DIR"):
+        assert jit.drop_stale_caches(root) is False
+        return
+    assert stamp.read_text(encoding="ascii") == jit.source_digest(root)
+    assert jit.drop_stale_caches(root) is False  # nothing stale: every cache kept

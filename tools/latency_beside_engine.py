@@ -46,9 +46,13 @@ def engine_beside() -> tuple[subprocess.Popen[str], str]:
     if not port:
         _stop(proc)
         raise SystemExit("latency_beside_engine: the real-clock emulator printed no port")
-    with DriveClient(port, timeout=5.0) as drive:
-        drive.write(f"LOAD:TORQ {BRAKE_NM};:OUTP ON")
-    time.sleep(RUN_IN_S)
+    try:
+        with DriveClient(port, timeout=5.0) as drive:
+            drive.write(f"LOAD:TORQ {BRAKE_NM};:OUTP ON")
+        time.sleep(RUN_IN_S)
+    except BaseException:
+        _stop(proc)  # not left running behind a failed start or a Ctrl-C
+        raise
     return proc, port
 
 

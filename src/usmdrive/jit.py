@@ -59,6 +59,17 @@ KERNEL_PACKAGES = ("plant", "power")
 SOURCE_STAMP = "usmdrive-kernels.sha256"
 
 
+def source_digest(root: Path) -> str:
+    """SHA-256 (hex) of this module and every source of :data:`KERNEL_PACKAGES` under
+    ``root`` (the ``usmdrive`` package directory)."""
+    digest = hashlib.sha256(Path(__file__).read_bytes())
+    for name in KERNEL_PACKAGES:
+        for source in sorted((root / name).glob("*.py")):
+            digest.update(source.name.encode())
+            digest.update(source.read_bytes())
+    return digest.hexdigest()
+
+
 def drop_stale_caches(root: Path) -> bool:
     """Delete numba's caches of the kernel packages under ``root`` if their sources
     changed since the caches were built; True if any were deleted.
@@ -66,24 +77,22 @@ def drop_stale_caches(root: Path) -> bool:
     numba checks a cached kernel against its own file's timestamp only: a kernel that
     calls a compiled function of another file (``plant/kernel.py`` compiles
     ``contact.py``'s) keeps that function's old code when only the other file changes,
-    as an editable install does after a ``git pull``. A digest of every source of
-    :data:`KERNEL_PACKAGES` (and of this module) kept beside the caches catches it. A
-    ``__pycache__`` that cannot be written is left alone (numba then caches elsewhere,
-    and an installed package's files change only by a reinstall, which numba sees).
+    as an editable install does after a ``git pull``. A digest of the sources
+    (:func:`source_digest`) kept beside the caches catches it. A ``__pycache__`` that
+    cannot be written is left alone (numba then caches elsewhere, and an installed
+    package's files change only by a reinstall, which numba sees), and so is everything
+    when ``NUMBA_CACHE_DIR`` puts numba's caches in a directory of the user's choosing.
     """
-    digest = hashlib.sha256(Path(__file__).read_bytes())
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return False
     packages = [root / name for name in KERNEL_PACKAGES]
-    for package in packages:
-        for source in sorted(package.glob("*.py")):
-            digest.update(source.name.encode())
-            digest.update(source.read_bytes())
     stamp = packages[0] / "__pycache__" / SOURCE_STAMP
-    wanted = digest.hexdigest()
+    wanted = source_digest(root)
     try:
-        if stamp.read_text() == wanted:
+        if stamp.read_text(encoding="ascii") == wanted:
             return False
-    except OSError:
-        pass  # no stamp yet: caches of unknown sources
+    except (OSError, UnicodeDecodeError):
+        pass  # no stamp yet (or a damaged one): caches of unknown sources
     dropped = False
     try:
         for package in packages:
@@ -91,7 +100,10 @@ def drop_stale_caches(root: Path) -> bool:
                 cached.unlink(missing_ok=True)
                 dropped = True
         stamp.parent.mkdir(exist_ok=True)
-        stamp.write_text(wanted)
+        # whole or not at all: processes starting together read it
+        partial = stamp.with_name(f"{SOURCE_STAMP}.{os.getpid()}")
+        partial.write_text(wanted, encoding="ascii")
+        os.replace(partial, stamp)
     except OSError:
         return dropped
     return dropped

@@ -39,7 +39,8 @@ MAX_SETTLE_S = 5.0
 RIPPLE_SAMPLES = 40
 #: the plant's longest integration step in the ripple measurement, per ripple period: its
 #: adaptive step (tolerance on each step's change) smooths a sharp ripple (the
-#: differential drive's 7.3 % at 0.1 N*m read 6.3 % with steps of a fortieth of a period)
+#: differential drive's 7.3 % at 0.1 N*m read 6.3 % with steps of a fortieth of a period, on
+#: the set it was measured with)
 RIPPLE_STEPS = 200
 #: longest ripple measurement, s (a rotor turning less than one ripple period in it is
 #: measured over this span instead)

@@ -6,6 +6,8 @@ import importlib.util
 import re
 from pathlib import Path
 
+import pytest
+
 TOOL = Path(__file__).resolve().parents[2] / "tools" / "latency_beside_engine.py"
 
 
@@ -17,6 +19,7 @@ def _tool():
     return module
 
 
+@pytest.mark.slow  # three servers and a real-clock engine beside the suite's workers
 def test_one_round_reports_all_three_cases(capsys) -> None:
     assert _tool().main(["--rounds", "1", "--n", "20"]) == 0
     lines = capsys.readouterr().out.splitlines()[1:]
@@ -30,8 +33,6 @@ def test_one_round_reports_all_three_cases(capsys) -> None:
 
 
 def test_bad_arguments_exit_with_a_message(capsys) -> None:
-    import pytest
-
     with pytest.raises(SystemExit) as exc:
         _tool().main(["--rounds", "0"])
     assert exc.value.code == 2

@@ -44,6 +44,8 @@ MISSES: dict[object, str] = {
     "differential-no-load": "15.44 rpm against the single modes' difference 12.19 (+27 %)",
 }
 
+#: the band the paper itself gives its load curves (8 %): a listed miss stays inside it
+PUBLISHED_BAND = 0.08
 #: targets missed through the power chain only (the slow test below), with its number:
 #: the chain's drive puts the dual curve's loaded end 0.1-0.3 points above the ideal's
 CHAIN_MISSES: dict[tuple[str, int], str] = {
@@ -197,6 +199,8 @@ def test_every_target_holds_through_the_power_chain() -> None:
             if (key, i) in CHAIN_MISSES:
                 if not missed:  # strict, as the xfails above: a miss that holds is news
                     failed.append(f"{key} {speeds[i]:.2f} rpm holds: drop it from CHAIN_MISSES")
+                elif abs(speeds[i] - paper) > PUBLISHED_BAND * paper:
+                    failed.append(f"{key} {speeds[i]:.2f} rpm outside the paper's own band")
             elif (key, i) not in MISSES and missed:
                 failed.append(f"{key} {speeds[i]:.2f} rpm against {paper}")
         below, above = speeds[len(TORQUES):]
