@@ -55,8 +55,8 @@ def test_the_differential_drive_ripples_and_the_stator_alone_does_not(port) -> N
     diff, diff_speed = _ripple_after(port, "DIFF")
     stat, stat_speed = _ripple_after(port, "STAT")
     assert 0.0 < diff_speed < stat_speed
-    # counter-running waves ripple (4.9-5.1 % here with the shipped set, and a change of
-    # 7e-14 in the layer's stiffness moves it across 5 %); ten times a single wave's 0.1 %
+    # counter-running waves ripple (5.3 % here with the shipped set, 4.9 % after a change
+    # of 7e-14 in the layer's stiffness); ten times a single wave's 0.1 %
     assert diff > 1.0
     assert stat < 0.5
     # *RST forgets the readings: the rotor is at rest, no ripple
