@@ -95,3 +95,44 @@ def test_an_interrupt_still_deferred_when_the_command_ends_is_raised_then() -> N
         time.sleep(0.05)  # a re-delivery in flight is dropped, not a second interrupt
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+#: a module whose body gets a SIGINT while it is being imported
+IMPORTED = """
+import signal
+signal.raise_signal(signal.SIGINT)  # handled while the import system's frames run
+for _ in range(3):
+    pass
+COMPLETE = True
+"""
+
+IMPORTING = """
+import contextlib, sys
+from usmdrive import interrupts
+
+sys.path.insert(0, sys.argv[2])
+deferring = (interrupts.interrupts_deferred_from_numba() if sys.argv[1] == "install"
+             else contextlib.nullcontext())
+outcome = "none"
+try:
+    with deferring:
+        import interrupted_module
+        for _ in range(1000):  # the re-delivery comes a millisecond later
+            sum(range(1000))
+except BaseException as exc:
+    outcome = type(exc).__name__
+module = sys.modules.get("interrupted_module")
+print(outcome, getattr(module, "COMPLETE", False))
+"""
+
+
+@pytest.mark.parametrize(("handler", "want"), [
+    ("default", "KeyboardInterrupt False"),  # Python's own: the import torn in half
+    ("install", "KeyboardInterrupt True"),  # after the import, which completes
+])
+def test_an_interrupt_during_an_import_is_raised_after_it(tmp_path, handler, want) -> None:
+    (tmp_path / "interrupted_module.py").write_text(IMPORTED)
+    done = subprocess.run([sys.executable, "-c", IMPORTING, handler, str(tmp_path)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split()[-2:] == want.split(), done.stdout + done.stderr

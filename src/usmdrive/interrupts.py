@@ -8,8 +8,11 @@ raise its ``KeyboardInterrupt`` in that callback; numba's compiled code then rai
 ``except KeyboardInterrupt`` runs: a sweep interrupted there lost the rows it had
 computed. Under :func:`interrupts_deferred_from_numba` the interrupt is raised only from
 a stack without numba's frames; inside them the signal is sent again a millisecond
-later, by then (or at a later try) handled outside them. A Ctrl-C still pending when the
-command ends is raised then, so none is lost.
+later, by then (or at a later try) handled outside them. The import system's frames are
+kept out the same way: a ``KeyboardInterrupt`` raised in its module locks' weakref
+callback is printed as "Exception ignored" and lost (a ``usmdrive bench`` sent SIGINT
+there ran to the end and exited 0). A Ctrl-C still pending when the command ends is
+raised then, so none is lost.
 """
 
 from __future__ import annotations
@@ -38,12 +41,20 @@ _timer: threading.Timer | None = None
 _in_flight = 0
 
 
+#: modules of the import system (frozen: their frames carry these names)
+_IMPORT_SYSTEM = frozenset({
+    "importlib._bootstrap", "importlib._bootstrap_external",
+    "_frozen_importlib", "_frozen_importlib_external",
+})
+
+
 def _in_numba(frame: FrameType | None) -> bool:
     """Whether ``frame`` or a frame it was called from is numba's own Python code (a
-    callback of compiled code, the pickling it runs, or numba compiling)."""
+    callback of compiled code, the pickling it runs, or numba compiling) or the import
+    system's (where a raise may be swallowed, or leave a module half imported)."""
     while frame is not None:
         name = str(frame.f_globals.get("__name__", ""))
-        if name == "numba" or name.startswith("numba."):
+        if name == "numba" or name.startswith("numba.") or name in _IMPORT_SYSTEM:
             return True
         frame = frame.f_back
     return False
