@@ -64,8 +64,8 @@ def test_a_bad_switch_value_stops_with_one_line() -> None:
 
 KERNEL = (
     "import numba\n"
-    "from plant import helper\n"
-    "step = numba.njit(cache=True)(helper.step)\n"
+    "from plant import callee\n"
+    "step = numba.njit(cache=True)(callee.step)\n"
     "@numba.njit(cache=True)\n"
     "def run(x):\n"
     "    return step(x)\n"
@@ -88,17 +88,17 @@ def _run_kernel(root: Path, guarded: bool) -> str:
 
 
 def test_a_changed_callee_in_another_file_recompiles_its_callers(tmp_path) -> None:
-    # numba checks a cached kernel against its own file only: edit the compiled helper
-    # in another file and the caller's cache still runs the old helper
+    # numba checks a cached kernel against its own file only: edit the compiled callee
+    # in another file and the caller's cache still runs the old callee
     (tmp_path / "power").mkdir()
     package = tmp_path / "plant"
     package.mkdir()
     (package / "__init__.py").write_text("")
     (package / "kernel.py").write_text(KERNEL)
-    helper = package / "helper.py"
-    helper.write_text("def step(x):\n    return x + 1.0\n")
+    callee = package / "callee.py"
+    callee.write_text("def step(x):\n    return x + 1.0\n")
     assert _run_kernel(tmp_path, guarded=True) == "2.0"
-    helper.write_text("def step(x):\n    return x + 2.0\n")
+    callee.write_text("def step(x):\n    return x + 2.0\n")
     assert _run_kernel(tmp_path, guarded=False) == "2.0"  # numba alone: stale
     assert _run_kernel(tmp_path, guarded=True) == "3.0"
     assert _run_kernel(tmp_path, guarded=True) == "3.0"  # and cached again
