@@ -24,9 +24,10 @@ import subprocess
 import sys
 import time
 
-from usmdrive.benchmarks.latency import _headline, _served, _stop
+from usmdrive.benchmarks.latency import STOP_S, headline, served_latency
 from usmdrive.host.client import DriveClient
 from usmdrive.host.latency import bench_latency
+from usmdrive.host.served import start_served, stop_process
 
 #: the engine beside the measured server: output on against this brake, N*m
 BRAKE_NM = 0.1
@@ -37,21 +38,13 @@ RUN_IN_S = 2.0
 def engine_beside() -> tuple[subprocess.Popen[str], str]:
     """A real-clock emulator in its own process, output on, past its soft start, and
     its port."""
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "usmdrive", "serve", "--clock", "real"],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
-    )
-    assert proc.stdout is not None
-    port = proc.stdout.readline().strip()
-    if not port:
-        _stop(proc)
-        raise SystemExit("latency_beside_engine: the real-clock emulator printed no port")
+    proc, port = start_served([sys.executable, "-m", "usmdrive", "serve", "--clock", "real"])
     try:
         with DriveClient(port, timeout=5.0) as drive:
             drive.write(f"LOAD:TORQ {BRAKE_NM};:OUTP ON")
         time.sleep(RUN_IN_S)
     except BaseException:
-        _stop(proc)  # not left running behind a failed start or a Ctrl-C
+        stop_process(proc, STOP_S)  # not left running behind a failed start or a Ctrl-C
         raise
     return proc, port
 
@@ -67,13 +60,13 @@ def main(argv: list[str] | None = None) -> int:
     virtual = [sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual"]
     print("case                      p50_ms  p99_ms  commands_per_s")
     for _ in range(args.rounds):
-        alone = _served(virtual, args.n)
+        alone = served_latency(virtual, args.n)
         beside, port = engine_beside()
         try:
-            with_engine = _served(virtual, args.n)
-            real = _headline(bench_latency(port, args.n))
+            with_engine = served_latency(virtual, args.n)
+            real = headline(bench_latency(port, args.n))
         finally:
-            _stop(beside)
+            stop_process(beside, STOP_S)
         for name, fig in (("virtual alone", alone), ("virtual beside an engine", with_engine),
                           ("real clock (the engine)", real)):
             print(f"{name:25s} {fig['p50']:7.3f} {fig['p99']:7.3f} {fig['commands_per_s']:9.0f}")

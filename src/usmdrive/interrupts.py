@@ -48,7 +48,7 @@ _IMPORT_SYSTEM = frozenset({
 })
 
 
-def _in_numba(frame: FrameType | None) -> bool:
+def _in_unsafe_frames(frame: FrameType | None) -> bool:
     """Whether ``frame`` or a frame it was called from is numba's own Python code (a
     callback of compiled code, the pickling it runs, or numba compiling) or the import
     system's (where a raise may be swallowed, or leave a module half imported)."""
@@ -76,7 +76,8 @@ def _send_again() -> None:
 
 
 def raise_interrupt(signum: int, frame: FrameType | None) -> None:
-    """Raise ``KeyboardInterrupt`` here, or, inside numba's frames, a moment later.
+    """Raise ``KeyboardInterrupt`` here, or, inside numba's or the import system's frames, a
+    moment later.
 
     Parameters
     ----------
@@ -98,7 +99,7 @@ def raise_interrupt(signum: int, frame: FrameType | None) -> None:
             if _pending_since is None:
                 return  # a re-delivery of an interrupt already raised
         since = now if _pending_since is None else _pending_since
-        if _in_numba(frame) and now - since < GIVE_UP_S:
+        if _in_unsafe_frames(frame) and now - since < GIVE_UP_S:
             _pending_since = since
             if _timer is None or not _timer.is_alive():
                 # one re-delivery at a time: a second Ctrl-C meanwhile is the same one

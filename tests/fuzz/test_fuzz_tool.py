@@ -10,21 +10,15 @@ from pathlib import Path
 
 import pytest
 
-TOOL = Path(__file__).resolve().parents[2] / "tools" / "fuzz_protocol.py"
+from tests.tool_module import TOOLS, load_tool
+
+TOOL = TOOLS / "fuzz_protocol.py"
 #: seconds of the short atheris run in the default suite
 CI_SECONDS = 3
 
 
-def _load_tool():
-    spec = importlib.util.spec_from_file_location("fuzz_protocol", TOOL)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_each_target_runs_what_its_selector_byte_names() -> None:
-    tool = _load_tool()
+    tool = load_tool("fuzz_protocol")
     harness = tool.Harness(None)
     harness(b"\x02\x05*IDN?;:FREQ?\n")  # 2: interpreter, 5: the chunking
     assert harness.last_replies.startswith(b"usmdrive,")
@@ -39,7 +33,7 @@ def test_each_target_runs_what_its_selector_byte_names() -> None:
 def test_the_control_target_counts_a_lone_cr_as_a_line_end() -> None:
     # Found by atheris: one command per line, the first accepted and the second
     # refused, was taken for one refused line that changed the faults.
-    tool = _load_tool()
+    tool = load_tool("fuzz_protocol")
     harness = tool.Harness(None)
     control = tool.TARGETS.index("control")
     for line in (

@@ -2,23 +2,18 @@
 
 from __future__ import annotations
 
-import importlib.util
 import re
-from pathlib import Path
 
 import pytest
+from tests.tool_module import load_tool
 
-TOOL = Path(__file__).resolve().parents[2] / "tools" / "droop_split.py"
 ROW = re.compile(r"speed +([\d.]+) rpm, crest +([\d.]+) rpm, slip +(-?[\d.]+) rpm")
 
 
 def test_the_split_adds_up_and_the_vibrations_sag_under_load(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    spec = importlib.util.spec_from_file_location("droop_split", TOOL)
-    assert spec is not None and spec.loader is not None
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
+    tool = load_tool("droop_split")
     assert tool.main([]) == 0
     blocks = capsys.readouterr().out.split(" kHz\n")
     rows = [[tuple(map(float, m)) for m in ROW.findall(b)] for b in blocks[1:]]

@@ -20,12 +20,14 @@ import subprocess
 import sys
 import time
 
-from usmdrive.errors import UsmdriveError
 from usmdrive.host import DriveClient
 from usmdrive.host.latency import bench_latency
+from usmdrive.host.served import start_served, stop_process
 
 #: wall time over which simulated time is compared with the wall clock, s
 TRACKING_S = 10.0
+#: how long a server has to end at SIGTERM before it is killed, s
+STOP_S = 20.0
 
 
 def run(params_file: str | None, n: int = 2000) -> dict[str, float]:
@@ -35,11 +37,9 @@ def run(params_file: str | None, n: int = 2000) -> dict[str, float]:
     if params_file:
         cmd += ["--params", params_file]
     started = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    proc, port = start_served(cmd)
+    serve_start_s = time.perf_counter() - started
     try:
-        assert proc.stdout is not None
-        port = proc.stdout.readline().strip()
-        serve_start_s = time.perf_counter() - started
         with DriveClient(port, timeout=5.0) as drive:
             drive.write("LOAD:TORQ 0.1;:OUTP ON")
             time.sleep(2.0)  # past the soft start: the plant runs in steady state
@@ -52,13 +52,13 @@ def run(params_file: str | None, n: int = 2000) -> dict[str, float]:
             wall1, sim1 = time.monotonic(), drive.time()
             overruns = drive.overruns()
             drive.write("OUTP OFF")
-        headline = _headline(figures)
+        worst = headline(figures)
         result = {
-            "latency_p50_ms": headline["p50"],
-            "latency_p99_ms": headline["p99"],
+            "latency_p50_ms": worst["p50"],
+            "latency_p99_ms": worst["p99"],
             "idn_p99_ms": float(figures["idn_p99_ms"]),
             "speed_p99_ms": float(figures["speed_p99_ms"]),
-            "commands_per_s": headline["commands_per_s"],
+            "commands_per_s": worst["commands_per_s"],
             "serve_start_s": serve_start_s,
             "real_clock_tracking_pct": 100.0 * ((sim1 - sim0) / (wall1 - wall0) - 1.0),
             "real_clock_tracking_window_s": wall1 - wall0,
@@ -66,20 +66,20 @@ def run(params_file: str | None, n: int = 2000) -> dict[str, float]:
             "real_clock_overruns_in_window": overruns - overruns0,
         }
     finally:
-        _stop(proc)
+        stop_process(proc, STOP_S)
     # measured once the emulator has stopped: its engine would load the machine
     virtual = ["-m", "usmdrive", "serve", "--clock", "virtual"]
     if params_file:
         virtual += ["--params", params_file]
     for name, server in (("virtual", virtual), ("floor", ["-m", "usmdrive.benchmarks.pty_echo"])):
-        figures = _served([sys.executable, *server], n)
+        figures = served_latency([sys.executable, *server], n)
         result[f"latency_{name}_p50_ms"] = figures["p50"]
         result[f"latency_{name}_p99_ms"] = figures["p99"]
         result[f"commands_per_s_{name}"] = figures["commands_per_s"]
     return result
 
 
-def _served(cmd: list[str], n: int) -> dict[str, float]:
+def served_latency(cmd: list[str], n: int) -> dict[str, float]:
     """Round trips of the same client against a server with no engine thread beside it.
 
     Parameters
@@ -93,23 +93,17 @@ def _served(cmd: list[str], n: int) -> dict[str, float]:
     Returns
     -------
     dict
-        As :func:`_headline`.
+        As :func:`headline`.
     """
-    with subprocess.Popen(
-        cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
-    ) as proc:
-        try:
-            assert proc.stdout is not None and proc.stdin is not None
-            port = proc.stdout.readline().strip()
-            if not port:
-                raise UsmdriveError(f"the latency bench's server {cmd[1:]} printed no port")
-            figures = bench_latency(port, n)
-        finally:
-            _stop(proc)
-    return _headline(figures)
+    proc, port = start_served(cmd, stdin=subprocess.PIPE)
+    try:
+        figures = bench_latency(port, n)
+    finally:
+        stop_process(proc, STOP_S)
+    return headline(figures)
 
 
-def _headline(figures: dict[str, float | int | str]) -> dict[str, float]:
+def headline(figures: dict[str, float | int | str]) -> dict[str, float]:
     """``p50`` and ``p99`` (ms, the worse of ``*IDN?`` and ``MEAS:SPE?``) and
     ``commands_per_s`` of :func:`~usmdrive.host.latency.bench_latency`'s figures."""
     return {
@@ -117,15 +111,3 @@ def _headline(figures: dict[str, float | int | str]) -> dict[str, float]:
         "p99": max(float(figures["idn_p99_ms"]), float(figures["speed_p99_ms"])),
         "commands_per_s": float(figures["commands_per_s"]),
     }
-
-
-def _stop(proc: subprocess.Popen[str]) -> None:
-    """End a server: SIGTERM (and its stdin closed), SIGKILL if it is still there 20 s on."""
-    if proc.stdin is not None:
-        proc.stdin.close()
-    proc.terminate()
-    try:
-        proc.wait(timeout=20)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()

@@ -8,7 +8,6 @@ within 2 % of the set point) and the worst speed error of any sample after it.
 
 from __future__ import annotations
 
-import subprocess
 import sys
 import tempfile
 import time
@@ -16,6 +15,7 @@ from pathlib import Path
 
 from usmdrive.control import SpeedTracker
 from usmdrive.host import DriveClient
+from usmdrive.host.served import start_served, stop_process
 from usmdrive.params import Params
 from usmdrive.sim.scenario import write_scenario
 
@@ -42,10 +42,8 @@ def run(params: Params, params_file: str | None) -> dict[str, object]:
         ]
         if params_file:
             cmd += ["--params", params_file]
-        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        proc, port = start_served(cmd)
         try:
-            assert proc.stdout is not None
-            port = proc.stdout.readline().strip()
             with DriveClient(port, timeout=60.0) as drive:
                 drive.require_clock(virtual=True)
                 drive.set_output(True)
@@ -61,8 +59,7 @@ def run(params: Params, params_file: str | None) -> dict[str, object]:
                 wall = time.perf_counter() - start
                 temp = drive.measure_temperature()
         finally:
-            proc.terminate()
-            proc.wait(timeout=20)
+            stop_process(proc, 20.0)
     return {
         "tracking_wall_s": wall,
         "tracking_lock_time_s": result.lock_time_s,

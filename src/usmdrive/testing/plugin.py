@@ -44,6 +44,7 @@ import pytest
 
 from usmdrive.errors import UsmdriveError
 from usmdrive.host import DriveClient
+from usmdrive.host.served import stop_process
 from usmdrive.sim.scenario import load_scenario, write_scenario
 
 MARKER = "usm_scenario"
@@ -157,19 +158,6 @@ class EmulatedDrive:
         """Stop the emulator; returns what it wrote to stderr."""
         stop_process(self.process)
         return self._stderr()
-
-
-def stop_process(process: subprocess.Popen, timeout_s: float = 30.0) -> str | None:
-    """SIGTERM an emulator process, SIGKILL it if it has not exited within ``timeout_s``
-    seconds; returns its stderr where that is a pipe, else None (``process.returncode``
-    tells how it ended)."""
-    process.terminate()
-    try:
-        _, err = process.communicate(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        _, err = process.communicate()
-    return err
 
 
 def _virtual_client(port: str) -> DriveClient:
