@@ -24,7 +24,7 @@ from hypothesis import example, given
 from hypothesis import strategies as st
 
 from tests.fuzz.profiles import budget
-from tests.fuzz.test_fuzz_tool import _load_tool
+from tests.tool_module import load_tool
 from usmdrive import params
 from usmdrive.faults import FaultKind, SupplySag
 from usmdrive.faults.control import FAULT_NAMES, NUMBERS, SPECS, ControlInterpreter, Op
@@ -33,7 +33,7 @@ from usmdrive.sim import ClockKind, Engine
 from usmdrive.testing import strategies as usm
 from usmdrive.testing.plugin import stop_process
 
-TOOL = _load_tool()
+TOOL = load_tool("fuzz_protocol")
 #: the FAULT:INJect header
 INJECT = next(spec.header for spec in SPECS if spec.op is Op.INJ)
 PUBLISHED = params.load()

@@ -23,13 +23,13 @@ from hypothesis import strategies as st
 
 from tests.fuzz.profiles import budget
 from tests.fuzz.test_control_port_fuzz import LIVE_TIMEOUT_S, LiveServe
-from tests.fuzz.test_fuzz_tool import _load_tool
+from tests.tool_module import load_tool
 from usmdrive import params
 from usmdrive.bench.can.messages import BRAKE_CMD, load_database
 from usmdrive.bench.can.slcan import BITRATES, ERROR, SlcanAdapter
 from usmdrive.testing import strategies as usm
 
-TOOL = _load_tool()
+TOOL = load_tool("fuzz_protocol")
 PUBLISHED = params.load()
 
 _HEX = "0123456789ABCDEFabcdef"
