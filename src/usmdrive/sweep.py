@@ -245,11 +245,11 @@ class Sweep:
             # A differential drive ripples with the rotor angle: average over longer windows.
             window = 0.5 if s.mode is Mode.DIFF else WINDOW_S
             speed, torque, power, p_in, t = _settle_plant(self.motor, drive, window)
-            ripple_pct = self._ripple_pct(drive, speed, window) if ripple else math.nan
+            ripple_pct = self._measure_ripple(drive, speed, window) if ripple else math.nan
             points.append(Point(s, speed * RPM_PER_RAD_S, torque, power, t, p_in, ripple_pct))
         return points
 
-    def _ripple_pct(self, drive: Drive, speed_rad_s: float, window: float) -> float:
+    def _measure_ripple(self, drive: Drive, speed_rad_s: float, window: float) -> float:
         # measured on a copy: the sweep goes on from the point as it settled
         probe = copy.deepcopy(self.motor)
         if speed_rad_s != 0.0:

@@ -125,14 +125,15 @@ def _query_headers(line: str) -> list[str]:
     return headers
 
 
-def _check_unit_count(line: str, message: str | None, *, sentinel: bool = False) -> None:
-    """Refuse a response message with more units than ``line`` has queries (plus the
-    error query appended to it, with ``sentinel``): it answers another line (one joined
-    to the stale half of a departed host's, say), not this one. Fewer is allowed: a
-    query that errors replies nothing."""
+def _checked_units(line: str, message: str | None, *, sentinel: bool = False) -> list[str]:
+    """The response units of ``message``, refused if there are more than ``line`` has
+    queries (plus the error query appended to it, with ``sentinel``): such a message
+    answers another line (one joined to the stale half of a departed host's, say), not
+    this one. Fewer is allowed: a query that errors replies nothing."""
     if message is None:
-        return
-    units, queries = len(split_units(message)), len(_query_headers(line))
+        return []
+    found = split_units(message)
+    units, queries = len(found), len(_query_headers(line))
     if units > queries + sentinel:
         asked = f"{queries} quer{'y' if queries == 1 else 'ies'}"
         if sentinel:
@@ -141,6 +142,7 @@ def _check_unit_count(line: str, message: str | None, *, sentinel: bool = False)
             f"{line!r} asked {asked} but was answered by {units} unit"
             f"{'' if units == 1 else 's'}: {message!r}"
         )
+    return found
 
 
 def _runs_whole(line: str) -> bool:
@@ -422,7 +424,7 @@ class DriveClient:
                 if parse_error_reply(first) is not None:
                     return None, self._error_reply(first, command)
                 message, sentinel = first, self._error_reply(self._readline(ERROR_QUERY), command)
-            _check_unit_count(command, message)
+            _checked_units(command, message)
             return message, sentinel
 
     def _transact_marked(self, command: str) -> tuple[str | None, tuple[int, str]]:
@@ -451,8 +453,7 @@ class DriveClient:
         with self._owed():
             self._send(f"{line};:{ERROR_QUERY}")
             message = self._readline(line)
-            _check_unit_count(line, message, sentinel=True)
-            units = split_units(message)
+            units = _checked_units(line, message, sentinel=True)
             sentinel = self._error_reply(units[-1] if units else "", line)
         self._raise_for(sentinel)
         if len(units) < 2:
