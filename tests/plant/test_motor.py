@@ -167,3 +167,30 @@ def _dual_state(plant):
     phase = default_phase(plant, Mode.DUAL, 47500.0)
     motor, drive = _running(plant, Mode.DUAL, 47500.0, 0.1, phase)
     return motor.modes(motor.x), float(motor.x[9]), drive.omega
+
+
+def test_an_undriven_vibrators_rounding_noise_is_no_share_of_the_contact() -> None:
+    # An implicit integrator leaves an undriven vibrator's modes at rounding noise; taken
+    # as a share of the contact, that noise set the layer's second side and a damping of
+    # order P (1 - share) / |q|^2, and Radau (rtol 1e-8) took 627 000 evaluations over
+    # these 50 ms. As one vibrator's share it takes a few hundred.
+    from scipy.integrate import solve_ivp
+
+    from usmdrive.plant.motor import Ix
+
+    plant = params.load().plant
+    drive = ideal_drive(Mode.STAT, 47500.0, 300.0)._replace(load_torque=0.1)
+    motor = Motor(plant)
+    for _ in range(50):
+        motor.advance(0.01, drive)
+    assert not motor.x[4:8].any()  # the emulator's own integrator keeps them at 0
+    x0 = motor.x.copy()
+    x0[4:8] = [-1.2e-16, 1.2e-17, -4.3e-16, -1.0e-16]
+    waves = motor.waves(motor.modes(x0), float(x0[Ix.ANGLE]), drive.omega)
+    assert waves.stator_share == 1.0
+    reference = Motor(plant)
+    sol = solve_ivp(lambda t, x: reference.rhs(t, x, drive), (0.0, 0.05), x0,
+                    method="Radau", rtol=1e-8, atol=1e-13, max_step=0.005)
+    assert sol.status == 0
+    assert sol.nfev < 5000, sol.nfev
+    assert sol.y[8, -1] == pytest.approx(motor.x[8], rel=1e-6)

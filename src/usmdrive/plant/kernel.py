@@ -180,6 +180,8 @@ contact_half_angle = jit.njit(contact.contact_half_angle)
 contact_mean_slip = jit.njit(contact._mean_slip)
 contact_primitive = jit.njit(contact._primitive)
 contact_series_stiffening = jit.njit(contact.series_stiffening)
+#: a share this close to 1 or 0 is one vibrator's alone (``contact.ONE_SIDED_SHARE``)
+ONE_SIDED_SHARE = contact.ONE_SIDED_SHARE
 
 
 @jit.njit
@@ -357,7 +359,12 @@ def motor_stator_share(sf: complex, rf: complex, sb: complex, rb: complex) -> fl
     floor = 1e-6 * scale
     if abs(total) < floor:
         total = math.copysign(floor, total)
-    return s_part / total
+    share = s_part / total
+    if abs(1.0 - share) <= ONE_SIDED_SHARE:
+        return 1.0
+    if abs(share) <= ONE_SIDED_SHARE:
+        return 0.0
+    return share
 
 
 @jit.njit

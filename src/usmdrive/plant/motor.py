@@ -33,7 +33,7 @@ import numpy as np
 from usmdrive import jit
 from usmdrive.params.plant import PlantParams
 from usmdrive.plant import kernel
-from usmdrive.plant.contact import Contact, ContactState
+from usmdrive.plant.contact import ONE_SIDED_SHARE, Contact, ContactState
 from usmdrive.plant.vibrator import Vibrator, exp_foh
 
 RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
@@ -282,7 +282,11 @@ class Motor:
         on the net wave: in the same direction both shares lie in [0, 1]; in opposite
         directions the stator's share exceeds 1 and the rotor's is negative — the
         stator's power drives the rotor against the rotor's own wave, which the friction
-        pumps (the two vibrators work against each other).
+        pumps (the two vibrators work against each other). A share within
+        ``ONE_SIDED_SHARE`` of 1 or 0 is exactly that: the other vibrator's wave is
+        rounding noise (an undriven one's modes at 1e-16 m), which as a share would
+        reach the layer's stiffness and, through the damping split, give its modes a
+        damping of order P (1 - share) / |q|^2.
         """
         fwd = sf + rf
         bwd = sb + rb
@@ -302,7 +306,12 @@ class Motor:
         floor = 1e-6 * scale
         if abs(total) < floor:
             total = math.copysign(floor, total)
-        return s_part / total
+        share = s_part / total
+        if abs(1.0 - share) <= ONE_SIDED_SHARE:
+            return 1.0
+        if abs(share) <= ONE_SIDED_SHARE:
+            return 0.0
+        return share
 
     def _contact(self, q, angle: float, omega_rotor: float, omega: float):
         w = self.waves(q, angle, omega)
