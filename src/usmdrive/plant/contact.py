@@ -187,6 +187,46 @@ def series_stiffening(rate: float, fraction: float) -> tuple[float, float]:
     return stiffening, -dcompliance * stiffening * stiffening
 
 
+def stator_share(sf: complex, rf: complex, sb: complex, rb: complex) -> float:
+    """The stator's part of the net crest speed ``|sf + rf| − |sb + rb|`` (1).
+
+    The contact stress does work on each vibrator's surface at that vibrator's own
+    tangential speed, so each pays the contact power in proportion to its projection
+    on the net wave: in the same direction both shares lie in [0, 1]; in opposite
+    directions the stator's share exceeds 1 and the rotor's is negative — the
+    stator's power drives the rotor against the rotor's own wave, which the friction
+    pumps (the two vibrators work against each other). A share within
+    :data:`ONE_SIDED_SHARE` of 1 or 0 is exactly that: the other vibrator's wave is
+    rounding noise (an undriven one's modes at 1e-16 m), which as a share would
+    reach the layer's stiffness and, through the damping split, give its modes a
+    damping of order P (1 - share) / |q|^2.
+    """
+    fwd = sf + rf
+    bwd = sb + rb
+    s_part = r_part = 0.0
+    if fwd != 0.0:
+        s_part += (fwd.conjugate() * sf).real / abs(fwd)
+        r_part += (fwd.conjugate() * rf).real / abs(fwd)
+    if bwd != 0.0:
+        s_part -= (bwd.conjugate() * sb).real / abs(bwd)
+        r_part -= (bwd.conjugate() * rb).real / abs(bwd)
+    total = s_part + r_part
+    scale = abs(s_part) + abs(r_part)
+    if scale <= 0.0:
+        return 1.0
+    # where the two cancel exactly the shares are unbounded, the power (∝ the net
+    # speed) is not: keep the ratio finite
+    floor = 1e-6 * scale
+    if abs(total) < floor:
+        total = math.copysign(floor, total)
+    share = s_part / total
+    if abs(1.0 - share) <= ONE_SIDED_SHARE:
+        return 1.0
+    if abs(share) <= ONE_SIDED_SHARE:
+        return 0.0
+    return share
+
+
 def _primitive(s: float) -> tuple[float, float, float]:
     """∫ds, ∫cos s ds, ∫cos² s ds from 0 to s."""
     return s, math.sin(s), 0.5 * s + 0.25 * math.sin(2.0 * s)

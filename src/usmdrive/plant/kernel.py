@@ -180,8 +180,7 @@ contact_half_angle = jit.njit(contact.contact_half_angle)
 contact_mean_slip = jit.njit(contact._mean_slip)
 contact_primitive = jit.njit(contact._primitive)
 contact_series_stiffening = jit.njit(contact.series_stiffening)
-#: a share this close to 1 or 0 is one vibrator's alone (``contact.ONE_SIDED_SHARE``)
-ONE_SIDED_SHARE = contact.ONE_SIDED_SHARE
+contact_stator_share = jit.njit(contact.stator_share)
 
 
 @jit.njit
@@ -341,33 +340,6 @@ def motor_modes(x: np.ndarray) -> tuple[complex, complex, complex, complex]:
 
 
 @jit.njit
-def motor_stator_share(sf: complex, rf: complex, sb: complex, rb: complex) -> float:
-    """The stator's part of the net crest speed (``Motor._stator_share``)."""
-    fwd = sf + rf
-    bwd = sb + rb
-    s_part = r_part = 0.0
-    if fwd != 0.0:
-        s_part += (fwd.conjugate() * sf).real / abs(fwd)
-        r_part += (fwd.conjugate() * rf).real / abs(fwd)
-    if bwd != 0.0:
-        s_part -= (bwd.conjugate() * sb).real / abs(bwd)
-        r_part -= (bwd.conjugate() * rb).real / abs(bwd)
-    total = s_part + r_part
-    scale = abs(s_part) + abs(r_part)
-    if scale <= 0.0:
-        return 1.0
-    floor = 1e-6 * scale
-    if abs(total) < floor:
-        total = math.copysign(floor, total)
-    share = s_part / total
-    if abs(1.0 - share) <= ONE_SIDED_SHARE:
-        return 1.0
-    if abs(share) <= ONE_SIDED_SHARE:
-        return 0.0
-    return share
-
-
-@jit.njit
 def motor_waves(p: np.ndarray, sa: complex, sb: complex, ra: complex, rb: complex,
                 angle: float, omega: float) -> tuple[float, float, float, float, float]:
     """(speed m/s, amplitude m, stator share, stator and rotor amplitude m) of the
@@ -382,7 +354,7 @@ def motor_waves(p: np.ndarray, sa: complex, sb: complex, ra: complex, rb: comple
     bwd_speed = omega * abs(ls * sbk + lr * rbk)
     speed = fwd_speed - bwd_speed
     amplitude = abs(sf + rf + (sbk + rbk) * cmath.exp(2j * p[M_WAVE_NUMBER] * angle))
-    return (speed, amplitude, motor_stator_share(ls * sf, lr * rf, ls * sbk, lr * rbk),
+    return (speed, amplitude, contact_stator_share(ls * sf, lr * rf, ls * sbk, lr * rbk),
             max(abs(sf), abs(sbk)), max(abs(rf), abs(rbk)))
 
 
