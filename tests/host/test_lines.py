@@ -146,3 +146,66 @@ def test_write_port_writes_a_pty_through_its_descriptor_and_a_url_through_pyseri
     with serial.serial_for_url("loop://", timeout=0.05) as loop:
         write_port(loop, b"*IDN?\n")
         assert loop.read(6) == b"*IDN?\n"
+
+
+class _Polls:
+    """``select.poll`` that counts the waits of the pollers it makes."""
+
+    def __init__(self, real: object) -> None:
+        self.real = real
+        self.waits = 0
+
+    def __call__(self) -> object:
+        counter = self
+        poller = self.real()  # type: ignore[operator]
+
+        class Counted:
+            def register(self, fd: int, mask: int) -> None:
+                poller.register(fd, mask)
+
+            def poll(self, ms: float | None = None) -> list[tuple[int, int]]:
+                counter.waits += 1
+                return poller.poll(ms)
+
+        return Counted()
+
+
+@pytest.mark.parametrize(("spin_s", "waits"), [(1e-3, 0), (0.0, 1)])
+def test_a_reply_already_there_is_taken_in_the_spin_without_sleeping_in_poll(
+    monkeypatch: pytest.MonkeyPatch, spin_s: float, waits: int
+) -> None:
+    import usmdrive.host.lines as lines_module
+
+    polls = _Polls(lines_module.select.poll)
+    monkeypatch.setattr(lines_module.select, "poll", polls)
+    master, slave = os.openpty()
+    try:
+        with serial.Serial(os.ttyname(slave), timeout=0.5) as link:
+            lines = LineReader(link, spin_s=spin_s)
+            os.write(master, b"23.78\n")
+            assert lines.readline(1.0) == b"23.78"
+            assert polls.waits == waits  # with no spin, it sleeps in poll first
+    finally:
+        os.close(slave)
+        os.close(master)
+
+
+def test_a_reply_later_than_the_spin_is_read_after_sleeping_in_poll() -> None:
+    import threading
+
+    master, slave = os.openpty()
+    try:
+        with serial.Serial(os.ttyname(slave), timeout=0.5) as link:
+            lines = LineReader(link, spin_s=1e-4)
+            late = threading.Timer(0.05, os.write, (master, b"late\n"))
+            late.start()
+            assert lines.readline(2.0) == b"late"
+            late.join()
+            os.close(master)
+            master = -1
+            with pytest.raises(DriveConnectionError):
+                lines.readline(1.0)  # a port that is gone is still told apart from a quiet one
+    finally:
+        os.close(slave)
+        if master >= 0:
+            os.close(master)

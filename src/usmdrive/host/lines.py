@@ -15,6 +15,10 @@ from usmdrive.host.errors import DriveConnectionError
 LF = b"\n"
 #: bytes asked of a port's descriptor per read, at most
 READ_CHUNK = 4096
+#: how long a read of a POSIX port's descriptor polls it without blocking before it
+#: sleeps in ``poll``, s: a reply that comes within it is taken without the kernel's
+#: wake-up of a sleeping reader (see docs/performance.md)
+SPIN_S = 3e-4
 
 
 def port_descriptor(link: serial.SerialBase) -> int | None:
@@ -58,10 +62,18 @@ class LineReader:
     ----------
     link : serial.SerialBase
         An open pyserial port; its ``timeout`` bounds each wait for more bytes.
+    spin_s : float
+        On a POSIX port, how long each wait first tries the descriptor without blocking,
+        s (at most the port's timeout; 0: it sleeps in ``poll`` at once). A reply that
+        arrives within it is read without the kernel waking a sleeping reader, about
+        half of a pty round trip on a 2-core machine; the spin yields the processor
+        between tries.
     """
 
-    def __init__(self, link: serial.SerialBase) -> None:
+    def __init__(self, link: serial.SerialBase, *, spin_s: float = SPIN_S) -> None:
         self.link = link
+        #: how long each read polls without blocking first, s (0: it blocks at once)
+        self.spin_s = spin_s
         self._buffer = bytearray()
         #: a poll of the port's descriptor (POSIX ports), kept with the descriptor's number
         self._poll: tuple[int, select.poll] | None = None
@@ -148,9 +160,11 @@ class LineReader:
             self._poll = (fd, poller)
         timeout = self.link.timeout
         try:
-            if not self._poll[1].poll(None if timeout is None else timeout * 1e3):
-                return b""
-            chunk = os.read(fd, READ_CHUNK)
+            chunk = self._spin(fd)
+            if chunk is None:
+                if not self._poll[1].poll(None if timeout is None else timeout * 1e3):
+                    return b""
+                chunk = os.read(fd, READ_CHUNK)
         except BlockingIOError:
             return b""  # taken by another reader of the port in between
         except OSError as exc:
@@ -162,3 +176,26 @@ class LineReader:
                 "no data (device disconnected?)"
             )
         return chunk
+
+    def _spin(self, fd: int) -> bytes | None:
+        """What the descriptor holds within :attr:`spin_s`, read without blocking (the
+        descriptor is non-blocking, as pyserial opens it), or None if nothing came.
+
+        Between tries it yields the processor, so a reply whose server needs this core
+        is not held up by the wait for it.
+        """
+        timeout = self.link.timeout
+        spin = self.spin_s if timeout is None else min(self.spin_s, timeout)
+        if spin <= 0:
+            return None
+        deadline = time.perf_counter() + spin
+        while True:
+            # nothing yet reads as b"" (pyserial's VMIN 0) or EAGAIN; so does a port that
+            # is gone, which the blocking poll after the spin then tells apart
+            with contextlib.suppress(BlockingIOError):
+                chunk = os.read(fd, READ_CHUNK)
+                if chunk:
+                    return chunk
+            if time.perf_counter() >= deadline:
+                return None
+            os.sched_yield()
