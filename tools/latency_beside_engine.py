@@ -12,14 +12,19 @@ measured too, after the server beside it. If the tail beside the engine is the r
 clock's (docs/performance.md), the engine's share is the machine's cores, not the
 interpreter: a separate process keeps it.
 
+``--pin`` puts this process, the client, and the servers it starts on the first
+processor it may use and every thread of the engine beside on the second: the engine
+then never takes the processor the reply path runs on (Linux; two processors needed).
+
 Usage::
 
-    python tools/latency_beside_engine.py [--rounds 3] [--n 2000]
+    python tools/latency_beside_engine.py [--rounds 3] [--n 2000] [--pin]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import time
@@ -49,20 +54,38 @@ def engine_beside() -> tuple[subprocess.Popen[str], str]:
     return proc, port
 
 
+def pin_process(pid: int, cpus: set[int]) -> None:
+    """Restrict every thread of process ``pid`` to ``cpus`` (threads it starts later
+    inherit it from theirs)."""
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        os.sched_setaffinity(int(tid), cpus)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Print one line per measurement; returns the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=3, help="alternations (default 3)")
     parser.add_argument("--n", type=int, default=2000, help="round trips per query")
+    parser.add_argument(
+        "--pin", action="store_true",
+        help="the client and the measured server on one processor, the engine on another",
+    )
     args = parser.parse_args(argv)
     if args.rounds < 1 or args.n < 10:
         parser.error("--rounds must be at least 1 and --n at least 10")
+    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    if args.pin:
+        if len(cpus) < 2:
+            parser.error("--pin needs two processors this process may run on")
+        os.sched_setaffinity(0, {cpus[0]})  # the servers started from here inherit it
     virtual = [sys.executable, "-m", "usmdrive", "serve", "--clock", "virtual"]
     print("case                      p50_ms  p99_ms  commands_per_s")
     for _ in range(args.rounds):
         alone = served_latency(virtual, args.n)
         beside, port = engine_beside()
         try:
+            if args.pin:
+                pin_process(beside.pid, {cpus[1]})
             with_engine = served_latency(virtual, args.n)
             real = headline(bench_latency(port, args.n))
         finally:

@@ -26,3 +26,26 @@ def test_bad_arguments_exit_with_a_message(capsys) -> None:
         load_tool("latency_beside_engine").main(["--rounds", "0"])
     assert exc.value.code == 2
     assert "--rounds must be at least 1" in capsys.readouterr().err
+
+
+def test_pin_process_restricts_every_thread_of_the_process() -> None:
+    import os
+    import subprocess
+    import sys
+
+    child = subprocess.Popen(
+        [sys.executable, "-c", "import threading, time\n"
+         "t = threading.Thread(target=time.sleep, args=(30,)); t.start()\n"
+         "print('ready', flush=True); t.join()"],
+        stdout=subprocess.PIPE, text=True,
+    )
+    try:
+        assert child.stdout is not None and child.stdout.readline().strip() == "ready"
+        first = min(os.sched_getaffinity(0))
+        load_tool("latency_beside_engine").pin_process(child.pid, {first})
+        tids = [int(t) for t in os.listdir(f"/proc/{child.pid}/task")]
+        assert len(tids) == 2  # the main thread and the sleeper
+        assert all(os.sched_getaffinity(tid) == {first} for tid in tids)
+    finally:
+        child.kill()
+        child.wait()
