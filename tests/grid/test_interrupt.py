@@ -21,9 +21,12 @@ from usmdrive.sweep import DriveKind
 #: DIFF points through the power chain, one at a time (about 0.6 s each on 2 cores):
 #: slow enough to stop a run midway (ideal-drive points run in lockstep batches, a
 #: thousand a second)
+#: the torques of the grid, N·m: six, so that a run stopped after 3 rows and one killed
+#: 3 rows later leave points for the last run
+TORQUES = "0:0.25:0.05"
 GRID = ["sweep", "grid", "--mode", "DIFF", "--drive", "chain", "--freq", "47400,47600",
-        "--torque", "0:0.35:0.05", "--quiet"]
-POINTS = 2 * 8
+        "--torque", TORQUES, "--quiet"]
+POINTS = 2 * 6
 
 
 def _rows(path: Path) -> list[str]:
@@ -87,7 +90,7 @@ def test_interrupted_and_resumed_grid_equals_an_uninterrupted_one(tmp_path, publ
     assert set(_logged(logs[2])).isdisjoint(int(r.split(",")[0]) for r in after_kill)
 
     spec = build(published, Mode.DIFF, drive=DriveKind.CHAIN,
-                 settings={"freq": "47400,47600", "torque": "0:0.35:0.05"})
+                 settings={"freq": "47400,47600", "torque": TORQUES})
     reference = tmp_path / "reference.csv"
     run_grid(spec, reference)
     assert out.read_text().splitlines()[:2] == reference.read_text().splitlines()[:2]
