@@ -24,6 +24,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import subprocess
 import sys
@@ -55,10 +56,18 @@ def engine_beside() -> tuple[subprocess.Popen[str], str]:
 
 
 def pin_process(pid: int, cpus: set[int]) -> None:
-    """Restrict every thread of process ``pid`` to ``cpus`` (threads it starts later
-    inherit it from theirs)."""
+    """Restrict every thread of a process to some processors (Linux).
+
+    Parameters
+    ----------
+    pid : int
+        The process; threads it starts later inherit the setting from theirs.
+    cpus : set of int
+        The processors it may run on.
+    """
     for tid in os.listdir(f"/proc/{pid}/task"):
-        os.sched_setaffinity(int(tid), cpus)
+        with contextlib.suppress(ProcessLookupError):  # a thread that ended meanwhile
+            os.sched_setaffinity(int(tid), cpus)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import sys
 
 import pytest
 from tests.tool_module import load_tool
@@ -28,10 +29,10 @@ def test_bad_arguments_exit_with_a_message(capsys) -> None:
     assert "--rounds must be at least 1" in capsys.readouterr().err
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="threads are read from /proc")
 def test_pin_process_restricts_every_thread_of_the_process() -> None:
     import os
     import subprocess
-    import sys
 
     child = subprocess.Popen(
         [sys.executable, "-c", "import threading, time\n"

@@ -190,9 +190,15 @@ def test_a_reply_already_there_is_taken_in_the_spin_without_sleeping_in_poll(
         os.close(master)
 
 
-def test_a_reply_later_than_the_spin_is_read_after_sleeping_in_poll() -> None:
+def test_a_reply_later_than_the_spin_is_read_after_sleeping_in_poll(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     import threading
 
+    import usmdrive.host.lines as lines_module
+
+    polls = _Polls(lines_module.select.poll)
+    monkeypatch.setattr(lines_module.select, "poll", polls)
     master, slave = os.openpty()
     try:
         with serial.Serial(os.ttyname(slave), timeout=0.5) as link:
@@ -200,6 +206,7 @@ def test_a_reply_later_than_the_spin_is_read_after_sleeping_in_poll() -> None:
             late = threading.Timer(0.05, os.write, (master, b"late\n"))
             late.start()
             assert lines.readline(2.0) == b"late"
+            assert polls.waits >= 1  # the spin ended and the read slept in poll
             late.join()
             os.close(master)
             master = -1
@@ -209,3 +216,18 @@ def test_a_reply_later_than_the_spin_is_read_after_sleeping_in_poll() -> None:
         os.close(slave)
         if master >= 0:
             os.close(master)
+
+
+def test_a_port_timeout_shorter_than_the_spin_bounds_the_whole_wait() -> None:
+    import time
+
+    master, slave = os.openpty()
+    try:
+        with serial.Serial(os.ttyname(slave), timeout=0.02) as link:
+            lines = LineReader(link, spin_s=5.0)  # far longer than the port's timeout
+            start = time.perf_counter()
+            assert lines.readline(0.0) is None  # one wait of the port's timeout
+            assert time.perf_counter() - start < 1.0
+    finally:
+        os.close(slave)
+        os.close(master)

@@ -67,7 +67,8 @@ class LineReader:
         s (at most the port's timeout; 0: it sleeps in ``poll`` at once). A reply that
         arrives within it is read without the kernel waking a sleeping reader, about
         half of a pty round trip on a 2-core machine; the spin yields the processor
-        between tries.
+        between tries. (Against a server thread in the same process each try also
+        hands it the interpreter lock, so the spin may take longer in wall time.)
     """
 
     def __init__(self, link: serial.SerialBase, *, spin_s: float = SPIN_S) -> None:
@@ -153,16 +154,21 @@ class LineReader:
 
     def _read_descriptor(self, fd: int) -> bytes:
         """What a POSIX port's descriptor holds, once readable within the port's timeout
-        (b"" if it is not): one ``poll`` and one ``read``."""
+        (b"" if it is not): reads without blocking for up to :attr:`spin_s`, then one
+        ``poll`` for the rest of the timeout and one ``read``."""
         if self._poll is None or self._poll[0] != fd:
             poller = select.poll()
             poller.register(fd, select.POLLIN)
             self._poll = (fd, poller)
         timeout = self.link.timeout
         try:
+            started = time.perf_counter()
             chunk = self._spin(fd)
             if chunk is None:
-                if not self._poll[1].poll(None if timeout is None else timeout * 1e3):
+                # the spin took its share of the port's timeout; the poll waits the rest
+                spun = time.perf_counter() - started
+                wait_ms = None if timeout is None else max(0.0, timeout - spun) * 1e3
+                if not self._poll[1].poll(wait_ms):
                     return b""
                 chunk = os.read(fd, READ_CHUNK)
         except BlockingIOError:
