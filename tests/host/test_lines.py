@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import threading
+import time
+from collections.abc import Iterator
 
 import pytest
 import serial
 
+import usmdrive.host.lines as lines_module
 from usmdrive.host import DriveClient
 from usmdrive.host.errors import DriveConnectionError
 from usmdrive.host.lines import LineReader, port_descriptor, write_port
@@ -111,38 +116,52 @@ def test_a_line_held_in_the_buffer_is_never_the_next_querys_reply() -> None:
     assert drive.in_step
 
 
-def test_a_pty_port_is_read_through_its_descriptor_in_chunks() -> None:
-    master, slave = os.openpty()
+class _Pty:
+    """A pty pair for a pyserial port on its slave; :meth:`hang_up` closes the master."""
+
+    def __init__(self) -> None:
+        self.master, self._slave = os.openpty()
+        self.path = os.ttyname(self._slave)
+
+    def hang_up(self) -> None:
+        os.close(self.master)
+        self.master = -1
+
+    def close(self) -> None:
+        os.close(self._slave)
+        if self.master >= 0:
+            self.hang_up()
+
+
+@contextlib.contextmanager
+def _pty() -> Iterator[_Pty]:
+    pair = _Pty()
     try:
-        with serial.Serial(os.ttyname(slave), timeout=0.05) as link:
-            assert port_descriptor(link) == link.fd
-            lines = LineReader(link)
-            os.write(master, b"47505.9;1\nFW")
-            assert lines.readline(1.0) == b"47505.9;1"
-            assert lines.buffered == b"FW"  # the whole chunk was taken in one read
-            assert lines.readline(0.05) is None and lines.buffered == b"FW"
-            os.write(master, b"D\n")
-            assert lines.readline(1.0) == b"FWD"
-            os.close(master)
-            master = -1
-            with pytest.raises(DriveConnectionError):
-                lines.readline(1.0)  # the other side is gone
-        assert port_descriptor(link) is None  # closed
+        yield pair
     finally:
-        os.close(slave)
-        if master >= 0:
-            os.close(master)
+        pair.close()
+
+
+def test_a_pty_port_is_read_through_its_descriptor_in_chunks() -> None:
+    with _pty() as pty, serial.Serial(pty.path, timeout=0.05) as link:
+        assert port_descriptor(link) == link.fd
+        lines = LineReader(link)
+        os.write(pty.master, b"47505.9;1\nFW")
+        assert lines.readline(1.0) == b"47505.9;1"
+        assert lines.buffered == b"FW"  # the whole chunk was taken in one read
+        assert lines.readline(0.05) is None and lines.buffered == b"FW"
+        os.write(pty.master, b"D\n")
+        assert lines.readline(1.0) == b"FWD"
+        pty.hang_up()
+        with pytest.raises(DriveConnectionError):
+            lines.readline(1.0)  # the other side is gone
+    assert port_descriptor(link) is None  # closed
 
 
 def test_write_port_writes_a_pty_through_its_descriptor_and_a_url_through_pyserial() -> None:
-    master, slave = os.openpty()
-    try:
-        with serial.Serial(os.ttyname(slave), timeout=0.05) as link:
-            write_port(link, b"MEAS:SPE?\n" * 8)
-            assert os.read(master, 200) == b"MEAS:SPE?\n" * 8
-    finally:
-        os.close(slave)
-        os.close(master)
+    with _pty() as pty, serial.Serial(pty.path, timeout=0.05) as link:
+        write_port(link, b"MEAS:SPE?\n" * 8)
+        assert os.read(pty.master, 200) == b"MEAS:SPE?\n" * 8
     with serial.serial_for_url("loop://", timeout=0.05) as loop:
         write_port(loop, b"*IDN?\n")
         assert loop.read(6) == b"*IDN?\n"
@@ -174,60 +193,35 @@ class _Polls:
 def test_a_reply_already_there_is_taken_in_the_spin_without_sleeping_in_poll(
     monkeypatch: pytest.MonkeyPatch, spin_s: float, waits: int
 ) -> None:
-    import usmdrive.host.lines as lines_module
-
     polls = _Polls(lines_module.select.poll)
     monkeypatch.setattr(lines_module.select, "poll", polls)
-    master, slave = os.openpty()
-    try:
-        with serial.Serial(os.ttyname(slave), timeout=0.5) as link:
-            lines = LineReader(link, spin_s=spin_s)
-            os.write(master, b"23.78\n")
-            assert lines.readline(1.0) == b"23.78"
-            assert polls.waits == waits  # with no spin, it sleeps in poll first
-    finally:
-        os.close(slave)
-        os.close(master)
+    with _pty() as pty, serial.Serial(pty.path, timeout=0.5) as link:
+        lines = LineReader(link, spin_s=spin_s)
+        os.write(pty.master, b"23.78\n")
+        assert lines.readline(1.0) == b"23.78"
+        assert polls.waits == waits  # with no spin, it sleeps in poll first
 
 
 def test_a_reply_later_than_the_spin_is_read_after_sleeping_in_poll(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    import threading
-
-    import usmdrive.host.lines as lines_module
-
     polls = _Polls(lines_module.select.poll)
     monkeypatch.setattr(lines_module.select, "poll", polls)
-    master, slave = os.openpty()
-    try:
-        with serial.Serial(os.ttyname(slave), timeout=0.5) as link:
-            lines = LineReader(link, spin_s=1e-4)
-            late = threading.Timer(0.05, os.write, (master, b"late\n"))
-            late.start()
-            assert lines.readline(2.0) == b"late"
-            assert polls.waits >= 1  # the spin ended and the read slept in poll
-            late.join()
-            os.close(master)
-            master = -1
-            with pytest.raises(DriveConnectionError):
-                lines.readline(1.0)  # a port that is gone is still told apart from a quiet one
-    finally:
-        os.close(slave)
-        if master >= 0:
-            os.close(master)
+    with _pty() as pty, serial.Serial(pty.path, timeout=0.5) as link:
+        lines = LineReader(link, spin_s=1e-4)
+        late = threading.Timer(0.05, os.write, (pty.master, b"late\n"))
+        late.start()
+        assert lines.readline(2.0) == b"late"
+        assert polls.waits >= 1  # the spin ended and the read slept in poll
+        late.join()
+        pty.hang_up()
+        with pytest.raises(DriveConnectionError):
+            lines.readline(1.0)  # a port that is gone is still told apart from a quiet one
 
 
 def test_a_port_timeout_shorter_than_the_spin_bounds_the_whole_wait() -> None:
-    import time
-
-    master, slave = os.openpty()
-    try:
-        with serial.Serial(os.ttyname(slave), timeout=0.02) as link:
-            lines = LineReader(link, spin_s=5.0)  # far longer than the port's timeout
-            start = time.perf_counter()
-            assert lines.readline(0.0) is None  # one wait of the port's timeout
-            assert time.perf_counter() - start < 1.0
-    finally:
-        os.close(slave)
-        os.close(master)
+    with _pty() as pty, serial.Serial(pty.path, timeout=0.02) as link:
+        lines = LineReader(link, spin_s=5.0)  # far longer than the port's timeout
+        start = time.perf_counter()
+        assert lines.readline(0.0) is None  # one wait of the port's timeout
+        assert time.perf_counter() - start < 1.0

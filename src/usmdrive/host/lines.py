@@ -161,13 +161,12 @@ class LineReader:
             poller.register(fd, select.POLLIN)
             self._poll = (fd, poller)
         timeout = self.link.timeout
+        spin = self.spin_s if timeout is None else min(self.spin_s, timeout)
         try:
-            started = time.perf_counter()
-            chunk = self._spin(fd)
+            chunk = self._spin(fd, spin)
             if chunk is None:
                 # the spin took its share of the port's timeout; the poll waits the rest
-                spun = time.perf_counter() - started
-                wait_ms = None if timeout is None else max(0.0, timeout - spun) * 1e3
+                wait_ms = None if timeout is None else (timeout - max(spin, 0.0)) * 1e3
                 if not self._poll[1].poll(wait_ms):
                     return b""
                 chunk = os.read(fd, READ_CHUNK)
@@ -183,18 +182,16 @@ class LineReader:
             )
         return chunk
 
-    def _spin(self, fd: int) -> bytes | None:
-        """What the descriptor holds within :attr:`spin_s`, read without blocking (the
+    def _spin(self, fd: int, seconds: float) -> bytes | None:
+        """What the descriptor holds within ``seconds``, read without blocking (the
         descriptor is non-blocking, as pyserial opens it), or None if nothing came.
 
         Between tries it yields the processor, so a reply whose server needs this core
         is not held up by the wait for it.
         """
-        timeout = self.link.timeout
-        spin = self.spin_s if timeout is None else min(self.spin_s, timeout)
-        if spin <= 0:
+        if seconds <= 0:
             return None
-        deadline = time.perf_counter() + spin
+        deadline = time.perf_counter() + seconds
         while True:
             # nothing yet reads as b"" (pyserial's VMIN 0) or EAGAIN; so does a port that
             # is gone, which the blocking poll after the spin then tells apart
