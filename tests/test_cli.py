@@ -183,3 +183,22 @@ def test_ctrl_c_during_a_json_sweep_prints_a_complete_object(tmp_path) -> None:
     assert result["interrupted"] is True
     freqs = [r["freq_hz"] for r in result["rows"]]
     assert len(freqs) >= 2 and freqs == [46000.0 + 10 * k for k in range(len(freqs))]
+
+
+def test_a_client_command_starts_without_the_numeric_stack() -> None:
+    # Only the named command's module is imported: `usmdrive host` is a client and a
+    # user runs it again and again; it must not load numba and scipy to parse its line.
+    code = (
+        "import sys\n"
+        "from usmdrive import cli\n"
+        "try:\n"
+        "    cli.main(['host', '--help'])\n"
+        "except SystemExit:\n"
+        "    pass\n"
+        "print('numba' in sys.modules, 'scipy' in sys.modules)\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60
+    )
+    assert "usage: usmdrive host" in done.stdout
+    assert done.stdout.splitlines()[-1] == "False False"

@@ -46,12 +46,18 @@ class _Parser(argparse.ArgumentParser):
         return super()._parse_optional(arg_string)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The full parser with every subcommand registered."""
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser with every subcommand registered, or only ``command``'s.
+
+    Each subcommand's module is imported to register it, and some import the numeric
+    stack (numba, scipy): a parser of one command imports only that command's.
+    """
     parser = _Parser(prog="usmdrive", description="Ultrasonic motor drive emulator")
     parser.add_argument("--version", action="version", version=f"usmdrive {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name, module_name in COMMANDS.items():
+        if command is not None and name != command:
+            continue
         module = importlib.import_module(module_name)
         p = sub.add_parser(name, help=module.HELP, description=module.HELP)
         p.add_argument(
@@ -67,8 +73,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the process exit status."""
-    parser = build_parser()
-    if not (sys.argv[1:] if argv is None else argv):
+    words = list(sys.argv[1:] if argv is None else argv)
+    # the command comes first; anything else (--help, --version, a typo) gets them all
+    parser = build_parser(words[0] if words and words[0] in COMMANDS else None)
+    if not words:
         sys.stderr.write(parser.format_usage())
         sys.stderr.write("usmdrive: error: a command is required ('usmdrive -h' lists them)\n")
         return 2
