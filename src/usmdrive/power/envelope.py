@@ -27,6 +27,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import expm
 
 from usmdrive import jit
 from usmdrive.modes import Direction, Mode
@@ -35,7 +36,6 @@ from usmdrive.params.power import PowerParams
 from usmdrive.power import envelope_kernels
 from usmdrive.power.bridge import BridgeLayout, BridgeSpectrum, _spin_table
 from usmdrive.power.diode_walk import DiodeWalk
-from usmdrive.power.matrix_exp import expm
 from usmdrive.power.modal import ModalNetwork
 from usmdrive.power.network import IL, IM, VC, Bvd, MatchingNetwork
 from usmdrive.power.pwm import (

@@ -38,6 +38,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import expm
 
 from usmdrive.errors import UsageError
 from usmdrive.modes import Direction, Mode
@@ -45,7 +46,6 @@ from usmdrive.params import Params
 from usmdrive.params.power import PowerParams
 from usmdrive.power.bridge import BridgeTopology, has_dead_leg, topology
 from usmdrive.power.envelope import channel_loads
-from usmdrive.power.matrix_exp import expm
 from usmdrive.power.network import I1, IL, IM, N_STATES, VC, Bvd, MatchingNetwork
 from usmdrive.power.period_stack import PeriodStack, maps_hold
 from usmdrive.power.pwm import (
