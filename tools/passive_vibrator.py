@@ -8,11 +8,12 @@ For the stator alone (47.5 kHz, rotor undriven) and the rotor alone (48.0 kHz, s
 undriven), ideal drive at 300 Vpp, at the table's loads, this prints, from the steady
 solver's operating point:
 
-* ``k_zone``: the traveling first harmonic of the contact pressure per metre of the
-  driven wave's amplitude, with the zone held, ``R0 w k_n (a - sin a cos a)``, N/m;
+* ``F1``: the traveling first harmonic of the contact pressure, as a force on a mode
+  shaped like the wave, ``R0 w k_n xi (a - sin a cos a)``, N, and ``k_zone = F1 / xi``,
+  its secant stiffness against the driven wave's amplitude ``xi``, N/m;
 * ``|Z|``: the undriven vibrator's dynamic stiffness ``|k - m w^2 + j w c|`` at the
-  drive frequency, N/m; where ``k_zone`` is not small beside it the undriven ring would
-  follow the driven wave in part;
+  drive frequency, N/m, and ``F1 / |Z|``, the amplitude that force would give the
+  undriven ring, beside the driven wave's own ``xi``, um;
 * ``drag``: the crest speed the friction's first harmonic would take away by dragging
   the undriven ring's surface along, to first order and before any refit,
   ``Re((L_u/L_d)^2 c_contact Y_u) V``, rpm (``Y_u = j w / Z``, ``c_contact`` the
@@ -68,16 +69,18 @@ def main(argv: list[str] | None = None) -> int:
             c_contact = 2.0 * point.contact_power_w / (w**2 * sum(abs(x) ** 2 for x in q))
             _, state, _, _ = motor._contact(point.modes, 0.0, speed, w)
             a = state.half_angle_rad
+            waves = motor.waves(point.modes, 0.0, w)
             k_zone = (
                 contact.radius_m * contact.width_m * contact.normal_stiffness_n_per_m3
                 * (a - math.sin(a) * math.cos(a))
             )
-            crest = abs(motor.waves(point.modes, 0.0, w).speed) / motor.radius
-            drag = (lever_ratio * c_contact * 1j * w / z).real * crest
+            f1 = k_zone * waves.amplitude
+            drag = (lever_ratio * c_contact * 1j * w / z).real * waves.speed / motor.radius
             print(
                 f"  {torque:.1f} N*m: speed {speed * RPM_PER_RAD_S:6.2f} rpm, zone "
-                f"{math.degrees(a):5.1f} deg, k_zone {k_zone:.3g} N/m "
-                f"({k_zone / abs(z):.2f} |Z|), c_contact {c_contact:6.1f} N*s/m, "
+                f"{math.degrees(a):5.1f} deg, F1 {f1:5.1f} N, k_zone {k_zone:.3g} N/m "
+                f"({k_zone / abs(z):.2f} |Z|), xi {waves.amplitude * 1e6:.3f} um, "
+                f"F1/|Z| {f1 / abs(z) * 1e6:.3f} um, c_contact {c_contact:6.1f} N*s/m, "
                 f"drag {drag * RPM_PER_RAD_S:5.2f} rpm"
             )
     return 0
