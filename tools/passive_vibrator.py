@@ -65,11 +65,10 @@ def main(argv: list[str] | None = None) -> int:
         for torque in TORQUES:
             speed = curve.speed_at(torque)
             point = at_speed(motor, drive, speed)
-            q = point.modes[:2] if mode is Mode.STAT else point.modes[2:]
-            c_contact = 2.0 * point.contact_power_w / (w**2 * sum(abs(x) ** 2 for x in q))
-            _, state, _, _ = motor._contact(point.modes, 0.0, speed, w)
+            # the contact as the steady solver evaluated it at this point
+            waves, state, c_stator, c_rotor = motor._contact(point.modes, 0.0, speed, w)
+            c_contact = c_stator if mode is Mode.STAT else c_rotor
             a = state.half_angle_rad
-            waves = motor.waves(point.modes, 0.0, w)
             k_zone = (
                 contact.radius_m * contact.width_m * contact.normal_stiffness_n_per_m3
                 * (a - math.sin(a) * math.cos(a))
