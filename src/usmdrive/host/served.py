@@ -1,15 +1,48 @@
 """An emulator (or any pty server) in a subprocess, as a host's tools start one.
 
 The server prints its port alone on the first line of stdout; it ends at SIGTERM (and,
-if it watches a stdin pipe, when that closes).
+if it watches a stdin pipe, when that closes). It never outlives the one who started
+it: an exception while waiting for its port stops it, and on Linux the kernel sends it
+SIGTERM when its starter's thread ends, however it ends (a starter killed outright runs
+no ``finally``). A real-clock emulator left behind ticks a thousand times a second for
+as long as the machine runs.
 """
 
 from __future__ import annotations
 
+import ctypes
+import os
+import signal
 import subprocess
+import sys
+from collections.abc import Callable
 from typing import IO
 
 from usmdrive.errors import UsmdriveError
+
+#: prctl(2) option: the signal the calling process gets when its parent thread ends
+PR_SET_PDEATHSIG = 1
+
+
+def _load_prctl() -> Callable[..., int] | None:
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        return ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+
+
+#: loaded before any fork: the child between fork and exec only calls it
+_PRCTL = _load_prctl()
+
+
+def _ends_with_starter(starter_pid: int) -> None:
+    """In the child, before exec: SIGTERM when the starting thread ends."""
+    assert _PRCTL is not None
+    _PRCTL(PR_SET_PDEATHSIG, signal.SIGTERM)
+    if os.getppid() != starter_pid:  # the starter ended before the request was made
+        os._exit(1)
 
 
 def start_served(
@@ -34,10 +67,27 @@ def start_served(
     ------
     UsmdriveError
         If it printed no port (it is stopped first).
+
+    Notes
+    -----
+    The server gets SIGTERM when the thread that called this ends (Linux; see the
+    module notes): call it from a thread that lives as long as the server should.
     """
-    proc = subprocess.Popen(cmd, stdin=stdin, stdout=subprocess.PIPE, stderr=stderr, text=True)
+    starter = os.getpid()
+    proc = subprocess.Popen(
+        cmd,
+        stdin=stdin,
+        stdout=subprocess.PIPE,
+        stderr=stderr,
+        text=True,
+        preexec_fn=None if _PRCTL is None else lambda: _ends_with_starter(starter),
+    )
     assert proc.stdout is not None
-    port = proc.stdout.readline().strip()
+    try:
+        port = proc.stdout.readline().strip()
+    except BaseException:  # Ctrl-C, say, while the server starts: it goes too
+        stop_process(proc)
+        raise
     if not port:
         stop_process(proc)
         raise UsmdriveError(f"{' '.join(cmd[1:])} printed no port")
