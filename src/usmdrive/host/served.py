@@ -38,7 +38,12 @@ _PRCTL = _load_prctl()
 
 
 def _ends_with_starter(starter_pid: int) -> None:
-    """In the child, before exec: SIGTERM when the starting thread ends."""
+    """In the child, before exec: SIGTERM when the starting thread ends.
+
+    Run between fork and exec, where another thread of the starter may have held a lock
+    at the fork: it only makes two system calls (no import, no lock, no allocation a
+    lock guards), which is what keeps a ``preexec_fn`` safe there.
+    """
     assert _PRCTL is not None
     _PRCTL(PR_SET_PDEATHSIG, signal.SIGTERM)
     if os.getppid() != starter_pid:  # the starter ended before the request was made
