@@ -31,6 +31,7 @@ import os
 import re
 import shlex
 import signal
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -43,6 +44,9 @@ ROOT = Path(__file__).resolve().parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 #: a sweep of at most this many points runs to the end (a few seconds)
 FULL_POINTS = 6
+#: how long what a command started may take to end after it, s (pool workers watch
+#: their parent at intervals)
+LEFT_RUNNING_S = 10.0
 #: words of a synopsis that stand for a value the reader supplies
 PLACEHOLDERS = {
     "FILE",
@@ -352,6 +356,31 @@ def test_the_docs_show_the_commands_expected() -> None:
     assert len(GROUPS) >= 12
 
 
+def _left_running(cwd: Path) -> list[str]:
+    """Processes still running in ``cwd`` (every command here runs there, and so do the
+    servers and workers it starts): their pid and command line."""
+    left = []
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            if Path(os.readlink(proc / "cwd")) != cwd:
+                continue
+            state = (proc / "stat").read_text().rsplit(")", 1)[1].split()[0]
+            line = (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:  # gone meanwhile, or not ours to look at
+            continue
+        if state not in ("Z", "X"):
+            left.append(f"{proc.name}: {line.strip()}")
+    return left
+
+
 @pytest.mark.parametrize("group", GROUPS, ids=[g[0].where for g in GROUPS])
 def test_doc_command_runs_as_written(group: list[DocCommand], tmp_path) -> None:
     _run_one(group[0], tmp_path, group[1:])
+    # Nothing a command started outlives it: a bench stopped as its latency section
+    # started once left a real-clock server ticking for an hour.
+    deadline = time.monotonic() + LEFT_RUNNING_S
+    while (left := _left_running(tmp_path.resolve())) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not left, left
