@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.processes import running
 from usmdrive import jit
 
 #: set in the environment of the run; every worker, server and tool the tests start
@@ -34,20 +35,7 @@ def pytest_configure(config: pytest.Config) -> None:
 def _started_by_this_run(mark: str) -> list[tuple[int, str]]:
     """Processes other than this one whose environment carries this run's mark."""
     needle = f"{SESSION_MARK}={mark}".encode()
-    found = []
-    for proc in Path("/proc").iterdir():
-        if not proc.name.isdigit() or int(proc.name) == os.getpid():
-            continue
-        try:
-            if needle not in (proc / "environ").read_bytes().split(b"\0"):
-                continue
-            state = (proc / "stat").read_text().rsplit(")", 1)[1].split()[0]
-            line = (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode().strip()
-        except OSError:  # gone meanwhile
-            continue
-        if state not in ("Z", "X"):
-            found.append((int(proc.name), line))
-    return found
+    return running(lambda proc: needle in (proc / "environ").read_bytes().split(b"\0"))
 
 
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:

@@ -38,6 +38,7 @@ from pathlib import Path
 import pytest
 
 from tests.cli_process import CliProcess
+from tests.processes import running
 from usmdrive.sweep import parse_values
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -356,23 +357,10 @@ def test_the_docs_show_the_commands_expected() -> None:
     assert len(GROUPS) >= 12
 
 
-def _left_running(cwd: Path) -> list[str]:
+def _left_running(cwd: Path) -> list[tuple[int, str]]:
     """Processes still running in ``cwd`` (every command here runs there, and so do the
-    servers and workers it starts): their pid and command line."""
-    left = []
-    for proc in Path("/proc").iterdir():
-        if not proc.name.isdigit():
-            continue
-        try:
-            if Path(os.readlink(proc / "cwd")) != cwd:
-                continue
-            state = (proc / "stat").read_text().rsplit(")", 1)[1].split()[0]
-            line = (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-        except OSError:  # gone meanwhile, or not ours to look at
-            continue
-        if state not in ("Z", "X"):
-            left.append(f"{proc.name}: {line.strip()}")
-    return left
+    servers and workers it starts)."""
+    return running(lambda proc: Path(os.readlink(proc / "cwd")) == cwd)
 
 
 @pytest.mark.parametrize("group", GROUPS, ids=[g[0].where for g in GROUPS])
