@@ -28,7 +28,9 @@ def pytest_configure(config: pytest.Config) -> None:
     # the same kernels at once, on the same two cores.
     if hasattr(config, "workerinput"):
         return
-    os.environ.setdefault(SESSION_MARK, uuid.uuid4().hex)
+    # a mark of this run's own, even inside another run (a test running pytest): each
+    # run looks only for what it started itself
+    os.environ[SESSION_MARK] = uuid.uuid4().hex
     jit.compile_kernels(every=True)
 
 
