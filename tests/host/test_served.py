@@ -101,3 +101,17 @@ def test_a_server_ends_when_its_starter_is_killed_outright(tmp_path: Path) -> No
             server = int(pid_file.read_text())
             if not _gone(server, within_s=0.0):
                 os.kill(server, signal.SIGKILL)  # a failed test leaves nothing running
+
+
+def test_the_start_runs_no_fork_handlers_in_the_starter(tmp_path: Path) -> None:
+    # A fork (which a preexec_fn forces) runs the starter's fork handlers, and a Ctrl-C
+    # that lands in one is ignored: the doc-command test of `usmdrive bench` once saw
+    # its SIGINT lost there, and the bench ran to the end.
+    calls = []
+    os.register_at_fork(after_in_parent=lambda: calls.append("fork"))
+    proc, port = start_served([sys.executable, "-c", SLOW_SERVER, str(tmp_path / "pid"), "0"])
+    try:
+        assert port == "/dev/null"
+        assert calls == []
+    finally:
+        stop_process(proc)

@@ -10,44 +10,36 @@ as long as the machine runs.
 
 from __future__ import annotations
 
-import ctypes
 import os
-import signal
 import subprocess
 import sys
-from collections.abc import Callable
 from typing import IO
 
 from usmdrive.errors import UsmdriveError
 
-#: prctl(2) option: the signal the calling process gets when its parent thread ends
-PR_SET_PDEATHSIG = 1
+#: Run by a child Python before the server, which it then becomes (exec): it asks the
+#: kernel for SIGTERM when its parent thread ends (prctl PR_SET_PDEATHSIG = 1, kept
+#: across exec), and leaves at once if that parent is gone already. A launcher rather
+#: than a ``preexec_fn``: with one, the starter forks instead of spawning, runs its
+#: fork handlers, and a Ctrl-C that lands in one of those is lost.
+LAUNCHER = (
+    "import os, signal, sys\n"
+    "try:\n"
+    "    import ctypes\n"
+    "    ctypes.CDLL(None).prctl(1, signal.SIGTERM)\n"
+    "except Exception:\n"
+    "    pass\n"
+    "if os.getppid() != int(sys.argv[1]):\n"
+    "    sys.exit(1)\n"
+    "os.execvp(sys.argv[2], sys.argv[2:])\n"
+)
 
 
-def _load_prctl() -> Callable[..., int] | None:
+def _launched(cmd: list[str]) -> list[str]:
+    """``cmd`` behind :data:`LAUNCHER` on Linux (unchanged elsewhere)."""
     if not sys.platform.startswith("linux"):
-        return None
-    try:
-        return ctypes.CDLL(None, use_errno=True).prctl
-    except (OSError, AttributeError):
-        return None
-
-
-#: loaded before any fork: the child between fork and exec only calls it
-_PRCTL = _load_prctl()
-
-
-def _ends_with_starter(starter_pid: int) -> None:
-    """In the child, before exec: SIGTERM when the starting thread ends.
-
-    Run between fork and exec, where another thread of the starter may have held a lock
-    at the fork: it only makes two system calls (no import, no lock, no allocation a
-    lock guards), which is what keeps a ``preexec_fn`` safe there.
-    """
-    assert _PRCTL is not None
-    _PRCTL(PR_SET_PDEATHSIG, signal.SIGTERM)
-    if os.getppid() != starter_pid:  # the starter ended before the request was made
-        os._exit(1)
+        return list(cmd)
+    return [sys.executable, "-I", "-S", "-c", LAUNCHER, str(os.getpid()), *cmd]
 
 
 def start_served(
@@ -78,14 +70,8 @@ def start_served(
     The server gets SIGTERM when the thread that called this ends (Linux; see the
     module notes): call it from a thread that lives as long as the server should.
     """
-    starter = os.getpid()
     proc = subprocess.Popen(
-        cmd,
-        stdin=stdin,
-        stdout=subprocess.PIPE,
-        stderr=stderr,
-        text=True,
-        preexec_fn=None if _PRCTL is None else lambda: _ends_with_starter(starter),
+        _launched(cmd), stdin=stdin, stdout=subprocess.PIPE, stderr=stderr, text=True
     )
     assert proc.stdout is not None
     try:
