@@ -7,6 +7,13 @@ from collections.abc import Callable
 from pathlib import Path
 
 
+def state(proc: Path) -> str:
+    """A process's state letter (``R``, ``S``, ``Z`` for a zombie, ...) from its /proc
+    directory; raises OSError if it is gone."""
+    # the command name in parentheses may hold spaces or parentheses itself
+    return (proc / "stat").read_text().rsplit(")", 1)[1].split()[0]
+
+
 def running(chosen: Callable[[Path], bool]) -> list[tuple[int, str]]:
     """Pid and command line of every live process but this one for which
     ``chosen(its /proc directory)`` is true (zombies and processes that end meanwhile,
@@ -18,10 +25,10 @@ def running(chosen: Callable[[Path], bool]) -> list[tuple[int, str]]:
         try:
             if not chosen(proc):
                 continue
-            state = (proc / "stat").read_text().rsplit(")", 1)[1].split()[0]
+            letter = state(proc)
             line = (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode().strip()
         except OSError:
             continue
-        if state not in ("Z", "X"):
+        if letter not in ("Z", "X"):
             found.append((int(proc.name), line))
     return found

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
+from tests.processes import state
 
 from usmdrive.host.served import start_served, stop_process
 
@@ -28,10 +29,9 @@ def _gone(pid: int, within_s: float = 10.0) -> bool:
     deadline = time.monotonic() + within_s
     while True:  # looked at once at least
         try:
-            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+            if state(Path(f"/proc/{pid}")) in ("Z", "X"):
+                return True
         except FileNotFoundError:
-            return True
-        if state in ("Z", "X"):
             return True
         if time.monotonic() >= deadline:
             return False
